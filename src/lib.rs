@@ -11,6 +11,8 @@
 //! | `neighbours` (yes) | [`neighbours`] | `meshfree-neighbours`: cell lists |
 //! | `sph` (yes) | [`sph`] | `meshfree-sph`: weakly-compressible SPH on the CPU |
 //! | `mps` (yes) | [`mps`] | `meshfree-mps`: MPS with its pressure Poisson equation |
+//! | `probes` (yes) | [`probes`] | `meshfree-probes`: gauges, pressure sensors, forces |
+//! | `scene` (yes) | [`scene`] | `meshfree-scene`: scenes, TOML, outputs, the `meshfree` command |
 //!
 //! The physics reference is "A comparison between SPH and MPS methods for dam-breaking event"
 //! (Amaro Jr, Cheng, Buruchenko); doc comments cite its equations by number.
@@ -33,6 +35,10 @@ pub use meshfree_kernels as kernels;
 pub use meshfree_mps as mps;
 #[cfg(feature = "neighbours")]
 pub use meshfree_neighbours as neighbours;
+#[cfg(feature = "probes")]
+pub use meshfree_probes as probes;
+#[cfg(feature = "scene")]
+pub use meshfree_scene as scene;
 #[cfg(feature = "sph")]
 pub use meshfree_sph as sph;
 

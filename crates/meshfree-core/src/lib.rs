@@ -29,6 +29,7 @@
 mod error;
 pub mod lattice;
 pub mod measure;
+pub mod motion;
 mod particles;
 mod permutation;
 mod real;

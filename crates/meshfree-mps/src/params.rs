@@ -109,6 +109,10 @@ pub struct MpsParameters<const D: usize> {
     pub max_iterations: usize,
     /// Preconditioner; IC(0) in 2 blocks by default.
     pub preconditioner: Preconditioner,
+    /// Remove fluid particles that leave the domain (and count them, see
+    /// [`MpsSolver::escaped`](crate::MpsSolver::escaped)) instead of stopping with
+    /// [`MpsError::Escaped`](crate::MpsError::Escaped) (default: stop).
+    pub remove_escaped: bool,
     /// Lower corner of the domain; fluid particles outside it have escaped.
     pub domain_min: Vector<f64, D>,
     /// Upper corner of the domain.
@@ -153,6 +157,7 @@ impl<const D: usize> MpsParameters<D> {
             tolerance: 1e-8,
             max_iterations: 2000,
             preconditioner: Preconditioner::IncompleteCholesky { blocks: 2 },
+            remove_escaped: false,
             domain_min,
             domain_max,
         }

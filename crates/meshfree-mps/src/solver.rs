@@ -6,8 +6,8 @@ use crate::params::{
 };
 use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
 use meshfree_core::{
-    MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation, Reorder,
-    Solver, StepReport, Vector,
+    Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
+    Reorder, Solver, StepReport, Vector,
 };
 use meshfree_kernels::StandardWeight;
 use meshfree_neighbours::CellList;
@@ -41,13 +41,25 @@ struct Fields<const D: usize> {
     scratch_scalar: Vec<f64>,
     scratch_vector: Vec<Vector<f64, D>>,
     scratch_flag: Vec<bool>,
+    /// Moving solids only (empty otherwise): index of the particle's motion, or `NO_BODY`, and
+    /// its position at t = 0.
+    body: Vec<u32>,
+    origin: Vec<Vector<f64, D>>,
+    scratch_body: Vec<u32>,
 }
+
+/// `Fields::body` of a particle that follows no imposed motion.
+const NO_BODY: u32 = u32::MAX;
 
 impl<const D: usize> Reorder for Fields<D> {
     fn reorder(&mut self, perm: &Permutation) {
         perm.apply(&mut self.number_density, &mut self.scratch_scalar);
         perm.apply(&mut self.surface, &mut self.scratch_flag);
         perm.apply(&mut self.velocity_change, &mut self.scratch_vector);
+        if !self.body.is_empty() {
+            perm.apply(&mut self.body, &mut self.scratch_body);
+            perm.apply(&mut self.origin, &mut self.scratch_vector);
+        }
     }
 }
 
@@ -111,6 +123,11 @@ where
     steps: u64,
     dt: f64,
     info: MpsStepInfo,
+    /// Imposed motions of solid bodies (none unless [`MpsSolver::set_motion`] was called).
+    motions: Vec<Box<dyn Motion<f64, D>>>,
+    /// Displacement and velocity of each motion at the current step (a reused buffer).
+    motion_frames: Vec<(Vector<f64, D>, Vector<f64, D>)>,
+    escaped: usize,
 }
 
 impl<const D: usize> MpsSolver<D> {
@@ -191,6 +208,9 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
             steps: 0,
             dt: 0.0,
             info: MpsStepInfo::default(),
+            motions: Vec::new(),
+            motion_frames: Vec::new(),
+            escaped: 0,
         };
         solver.refresh_neighbours()?;
         solver.detect_surface();
@@ -262,31 +282,148 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
             .sum()
     }
 
-    fn refresh_neighbours(&mut self) -> Result<(), MpsError> {
-        match self.search.update(self.particles.positions()) {
-            Ok(perm) => {
-                self.particles.reorder(perm);
-                self.fields.reorder(perm);
-                Ok(())
+    /// Makes the solid (wall and dummy) particles with the given ids follow `motion` (a gate, a
+    /// piston…): their position becomes `x(0) + motion.displacement(t)` and their velocity
+    /// `motion.velocity(t)`, set at the start of every step for its end time, so the pressure
+    /// equation sees the walls where they will be. Returns how many particles move.
+    ///
+    /// Errors if an id is unknown, not a solid particle, or already moving. A scene without
+    /// motions pays nothing.
+    pub fn set_motion(
+        &mut self,
+        ids: &[u32],
+        motion: impl Motion<f64, D> + 'static,
+    ) -> Result<usize, MpsError> {
+        let n = self.particles.len();
+        if self.fields.body.is_empty() {
+            self.fields.body = vec![NO_BODY; n];
+            self.fields.origin = vec![Vector::zeros(); n];
+        }
+        let body = self.motions.len() as u32;
+        let index_of_id: std::collections::HashMap<u32, usize> = self
+            .particles
+            .ids()
+            .iter()
+            .enumerate()
+            .map(|(i, &id)| (id, i))
+            .collect();
+        let displacement = motion.displacement(self.time);
+        for &id in ids {
+            let invalid = |reason: &str| MpsError::InvalidParticle {
+                particle: id,
+                reason: reason.to_string(),
+            };
+            let &i = index_of_id
+                .get(&id)
+                .ok_or_else(|| invalid("no particle has this id"))?;
+            if !self.particles.kinds()[i].is_solid() {
+                return Err(invalid("only solid particles can follow an imposed motion"));
             }
-            Err(NeighbourError::OutsideGrid {
-                count,
-                first_index,
-                position,
-            }) => Err(MpsError::Escaped {
-                step: self.steps + 1,
-                time: self.time,
-                count,
-                particle: self.particles.ids()[first_index],
-                position,
-            }),
-            Err(NeighbourError::NonFinitePosition { index }) => Err(MpsError::NonFinite {
-                step: self.steps + 1,
-                time: self.time,
-                particle: self.particles.ids()[index],
-                quantity: "position",
-            }),
-            Err(e) => Err(MpsError::Neighbour(e)),
+            if self.fields.body[i] != NO_BODY {
+                return Err(invalid("the particle already follows another motion"));
+            }
+            self.fields.body[i] = body;
+            self.fields.origin[i] = self.particles.positions()[i] - displacement;
+        }
+        self.motions.push(Box::new(motion));
+        self.apply_motion(self.time);
+        Ok(ids.len())
+    }
+
+    /// Puts every moving solid where its motion says it is at time `t`.
+    fn apply_motion(&mut self, t: f64) {
+        if self.motions.is_empty() {
+            return;
+        }
+        self.motion_frames.clear();
+        self.motion_frames.extend(
+            self.motions
+                .iter()
+                .map(|m| (m.displacement(t), m.velocity(t))),
+        );
+        let frames = &self.motion_frames;
+        let p = self.particles.split_mut();
+        p.position
+            .par_iter_mut()
+            .zip(p.velocity.par_iter_mut())
+            .zip(self.fields.body.par_iter())
+            .zip(self.fields.origin.par_iter())
+            .for_each(|(((x, v), &body), origin)| {
+                if body != NO_BODY {
+                    let (displacement, velocity) = frames[body as usize];
+                    *x = origin + displacement;
+                    *v = velocity;
+                }
+            });
+    }
+
+    /// Fluid particles removed because they left the domain (with
+    /// [`MpsParameters::remove_escaped`]).
+    pub fn escaped(&self) -> usize {
+        self.escaped
+    }
+
+    /// Moves the particles outside the domain to the end, stably, and drops them. Solids never
+    /// leave (they are fixed or follow a motion inside the domain). A rare event, so it may
+    /// allocate.
+    fn remove_outside_domain(&mut self) {
+        let (lo, hi) = (self.params.domain_min, self.params.domain_max);
+        let inside = |x: &Vector<f64, D>| (0..D).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
+        let positions = self.particles.positions();
+        let (mut kept, removed): (Vec<u32>, Vec<u32>) =
+            (0..positions.len() as u32).partition(|&i| inside(&positions[i as usize]));
+        let n = kept.len();
+        self.escaped += removed.len();
+        kept.extend(removed);
+        let perm = Permutation::from_order(kept).expect("a partition of 0..n is a permutation");
+        self.particles.reorder(&perm);
+        self.fields.reorder(&perm);
+        self.particles.truncate(n);
+        let f = &mut self.fields;
+        f.number_density.truncate(n);
+        f.surface.truncate(n);
+        f.velocity_change.truncate(n);
+        f.body.truncate(n.min(f.body.len()));
+        f.origin.truncate(n.min(f.origin.len()));
+    }
+
+    fn refresh_neighbours(&mut self) -> Result<(), MpsError> {
+        loop {
+            match self.search.update(self.particles.positions()) {
+                Ok(perm) => {
+                    self.particles.reorder(perm);
+                    self.fields.reorder(perm);
+                    return Ok(());
+                }
+                Err(NeighbourError::OutsideGrid { .. }) if self.params.remove_escaped => {
+                    self.remove_outside_domain();
+                    if self.particles.count_of(ParticleKind::Fluid) == 0 {
+                        return Err(MpsError::NoFluid);
+                    }
+                }
+                Err(NeighbourError::OutsideGrid {
+                    count,
+                    first_index,
+                    position,
+                }) => {
+                    return Err(MpsError::Escaped {
+                        step: self.steps + 1,
+                        time: self.time,
+                        count,
+                        particle: self.particles.ids()[first_index],
+                        position,
+                    })
+                }
+                Err(NeighbourError::NonFinitePosition { index }) => {
+                    return Err(MpsError::NonFinite {
+                        step: self.steps + 1,
+                        time: self.time,
+                        particle: self.particles.ids()[index],
+                        quantity: "position",
+                    })
+                }
+                Err(e) => return Err(MpsError::Neighbour(e)),
+            }
         }
     }
 
@@ -674,6 +811,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     /// Advances one time step.
     pub fn advance(&mut self) -> Result<StepReport<f64>, MpsError> {
         let dt = self.time_step();
+        self.apply_motion(self.time + dt);
         self.refresh_neighbours()?;
         self.viscous_and_gravity(dt);
         self.apply_velocity_change(dt, true);

@@ -612,6 +612,68 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             .reduce(T::zero, |a, b| a + b)
     }
 
+    /// Force of the fluid on the solid particles for which `is_member(id)` holds (N, or N/m in
+    /// 2D): `Σ_b m_b a_b` with `a_b` the acceleration that the momentum equation, Eq. (3) with
+    /// the solver's viscosity, gives boundary particle `b` from its fluid neighbours. This is
+    /// DualSPHysics' force on a fixed or moving solid (Section 3.2 of the reference paper); the
+    /// solver never moves solids by it. Pressures and sound speeds are taken from the current
+    /// densities, so the force belongs to the state at [`time`](Self::time).
+    pub fn force_on_solids(&self, is_member: &(dyn Fn(u32) -> bool + Sync)) -> Vector<T, D> {
+        let c = self.constants;
+        let kernel = self.kernel;
+        let p = &self.particles;
+        let solid = self.solid_count;
+        let (solid_pos, fluid_pos) = p.positions().split_at(solid);
+        let side = |i: usize| {
+            let rho = p.densities()[i];
+            let ratio = rho / c.rho0;
+            PairSide {
+                velocity: p.velocities()[i],
+                density: rho,
+                inverse_density: T::one() / rho,
+                pressure: c.tait_b * (ratio.powf(c.gamma) - T::one()),
+                sound_speed: c.c0 * ratio.powf(T::of(0.5) * (c.gamma - T::one())),
+                mass: p.masses()[i],
+            }
+        };
+        (0..solid)
+            .into_par_iter()
+            .filter(|&b| is_member(p.ids()[b]))
+            .map(|b| {
+                let solid_side = side(b);
+                let mut force = Vector::<T, D>::zeros();
+                self.fluid_search
+                    .for_each_near_point(fluid_pos, &solid_pos[b], |nb| {
+                        if nb.distance < c.support && nb.distance > T::zero() {
+                            let a = solid + nb.index;
+                            let fluid_side = side(a);
+                            let mut sums = FluidSums {
+                                acceleration: Vector::zeros(),
+                                density_rate: T::zero(),
+                                diffusion: T::zero(),
+                                near_solid: false,
+                                viscous_rate: T::zero(),
+                            };
+                            // The pair law seen from the fluid particle; Newton's third law
+                            // gives the solid the opposite force.
+                            fluid_pair(
+                                &c,
+                                &kernel,
+                                &fluid_side,
+                                &solid_side,
+                                &(-nb.offset),
+                                nb.distance,
+                                false,
+                                &mut sums,
+                            );
+                            force -= sums.acceleration * fluid_side.mass;
+                        }
+                    });
+                force
+            })
+            .reduce(Vector::zeros, |x, y| x + y)
+    }
+
     /// Makes the solid particles with the given ids follow `motion` (a gate, a piston…): from
     /// then on their position is `x(0) + motion.displacement(t)` and their velocity
     /// `motion.velocity(t)`, at every stage of the integrator. Returns how many particles move.

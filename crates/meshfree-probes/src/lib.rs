@@ -1,0 +1,209 @@
+//! Measurements on a particle state, for any method: wave gauges, pressure sensors and forces
+//! on solid faces, as the experiments of the reference paper measure them.
+//!
+//! Every function reads positions, a neighbour query and per-particle closures, so the same
+//! code serves SPH (kernel sums of Eq. (16)) and MPS (the pressure of the nearest wall
+//! particle, pressure × area over a face); what differs between methods is what the caller
+//! passes. Nothing here allocates: probes are evaluated at their sampling interval inside the
+//! step loop.
+//!
+//! # Example: the water height of a still layer
+//! ```
+//! use meshfree_core::{NeighbourSearch, Vector};
+//! use meshfree_kernels::WendlandC2;
+//! use meshfree_neighbours::CellList;
+//! use meshfree_probes::{kernel_fraction, WaveGauge};
+//!
+//! // A layer 0.2 m deep on a 0.01 m lattice, 0.4 m wide.
+//! let dp = 0.01;
+//! let mut positions = Vec::new();
+//! for i in 0..40 {
+//!     for k in 0..20 {
+//!         positions.push(Vector::from([(i as f64 + 0.5) * dp, (k as f64 + 0.5) * dp]));
+//!     }
+//! }
+//! let kernel = WendlandC2::<f64, 2>::new(1.5 * dp).unwrap();
+//! let mut search = CellList::new(Vector::from([0.0, 0.0]), Vector::from([0.4, 0.5]), 3.0 * dp).unwrap();
+//! let order = search.update(&positions).unwrap().clone();
+//! order.apply(&mut positions, &mut Vec::new());
+//!
+//! let gauge = WaveGauge::new(Vector::from([0.2, 0.0]), 0.5, dp / 4.0).unwrap();
+//! let height = gauge.height(|x| kernel_fraction(&kernel, &search, &positions, |_| dp * dp, x));
+//! assert!((height - 0.2).abs() < dp / 2.0, "height {height}");
+//! ```
+#![warn(missing_docs)]
+
+use meshfree_core::{ParameterError, PointQuery, Real, SphKernel, Vector};
+
+/// Filling fraction at `point`: `Σ_b V_b W(|x − x_b|)` over the particles the query returns,
+/// with `V_b = volume(b)` (0 for particles that do not count, e.g. solids). It is 1 inside a
+/// fluid filled to beyond the kernel support and ½ on a flat free surface: the kernel-sum
+/// threshold of DualSPHysics' gauges, made dimensionless. For MPS, pass a smooth kernel of
+/// support `r_e` and `V_b = l0^D`: the number density at the point, normalised by its value in
+/// a filled neighbourhood.
+pub fn kernel_fraction<T: Real, const D: usize, K, Q>(
+    kernel: &K,
+    query: &Q,
+    positions: &[Vector<T, D>],
+    volume: impl Fn(usize) -> T,
+    point: &Vector<T, D>,
+) -> T
+where
+    K: SphKernel<T, D>,
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let support = kernel.support_radius();
+    let mut sum = T::zero();
+    query.visit_near_point(positions, point, &mut |nb| {
+        if nb.distance < support {
+            sum += volume(nb.index) * kernel.value(nb.distance);
+        }
+    });
+    sum
+}
+
+/// Shepard-filtered pressure at `point`, Eq. (16) of the reference paper:
+/// `P = Σ_b P_b W_ab / Σ_b W_ab` over the particles with `pressure(b) = Some(P_b)` (the fluid
+/// particles: DualSPHysics' default pressure output). `None` when no such particle lies within
+/// the kernel support (a dry sensor).
+pub fn shepard_pressure<T: Real, const D: usize, K, Q>(
+    kernel: &K,
+    query: &Q,
+    positions: &[Vector<T, D>],
+    pressure: impl Fn(usize) -> Option<T>,
+    point: &Vector<T, D>,
+) -> Option<T>
+where
+    K: SphKernel<T, D>,
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let support = kernel.support_radius();
+    let (mut weighted, mut weights) = (T::zero(), T::zero());
+    query.visit_near_point(positions, point, &mut |nb| {
+        if nb.distance < support {
+            if let Some(p) = pressure(nb.index) {
+                let w = kernel.value(nb.distance);
+                weighted += p * w;
+                weights += w;
+            }
+        }
+    });
+    (weights > T::zero()).then(|| weighted / weights)
+}
+
+/// Pressure of the particle nearest to `point` among those with `pressure(b) = Some(P_b)`
+/// within the query's radius: the MPS sensor of the reference paper (the wall particle closest
+/// to the sensor). `None` when there is none.
+pub fn nearest_pressure<T: Real, const D: usize, Q>(
+    query: &Q,
+    positions: &[Vector<T, D>],
+    pressure: impl Fn(usize) -> Option<T>,
+    point: &Vector<T, D>,
+) -> Option<T>
+where
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let mut best: Option<(T, T)> = None;
+    query.visit_near_point(positions, point, &mut |nb| {
+        if let Some(p) = pressure(nb.index) {
+            if best.is_none_or(|(r, _)| nb.distance < r) {
+                best = Some((nb.distance, p));
+            }
+        }
+    });
+    best.map(|(_, p)| p)
+}
+
+/// Force of a pressure on a face discretised by particles: `Σ P_b A_b n` over the particles
+/// with `pressure_area(b) = Some((P_b, A_b))`, `n` the unit normal pointing into the solid.
+/// The MPS force of the reference paper (Section 3.2): wall-particle pressure × the area each
+/// wall particle stands for (`l0^(D−1)`).
+pub fn pressure_force<T: Real, const D: usize>(
+    count: usize,
+    pressure_area: impl Fn(usize) -> Option<(T, T)>,
+    into_solid: &Vector<T, D>,
+) -> Vector<T, D> {
+    let total = (0..count)
+        .filter_map(&pressure_area)
+        .fold(T::zero(), |sum, (p, area)| sum + p * area);
+    into_solid * total
+}
+
+/// A vertical sampling line from `base` up to `top` (along the last axis) at `spacing`, read as
+/// the height of water above `base`: the highest point where the filling fraction reaches
+/// `threshold` (½ by default), interpolated linearly between samples, as DualSPHysics'
+/// MeasureTool reads its gauges. 0 when the line is dry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WaveGauge<T: Real, const D: usize> {
+    base: Vector<T, D>,
+    top: T,
+    spacing: T,
+    threshold: T,
+}
+
+impl<T: Real, const D: usize> WaveGauge<T, D> {
+    /// A gauge from `base` to the height `top` (a coordinate of the last axis), sampled every
+    /// `spacing`; errors unless `top > base` and `spacing > 0`.
+    pub fn new(base: Vector<T, D>, top: T, spacing: T) -> Result<Self, ParameterError> {
+        ParameterError::check_positive("gauge spacing", spacing.to_f64())?;
+        if !(top.finite() && top > base[D - 1]) || !base.iter().all(|c| c.finite()) {
+            return Err(ParameterError::Invalid {
+                name: "gauge top",
+                value: top.to_f64(),
+                expected: "a finite height above the gauge base",
+            });
+        }
+        Ok(Self {
+            base,
+            top,
+            spacing,
+            threshold: T::of(0.5),
+        })
+    }
+
+    /// The same gauge with another filling-fraction threshold in (0, 1).
+    pub fn with_threshold(mut self, threshold: T) -> Result<Self, ParameterError> {
+        if !(threshold > T::zero() && threshold < T::one()) {
+            return Err(ParameterError::Invalid {
+                name: "gauge threshold",
+                value: threshold.to_f64(),
+                expected: "a filling fraction in (0, 1)",
+            });
+        }
+        self.threshold = threshold;
+        Ok(self)
+    }
+
+    /// Number of sampling points.
+    pub fn samples(&self) -> usize {
+        ((self.top - self.base[D - 1]) / self.spacing)
+            .to_f64()
+            .floor() as usize
+            + 1
+    }
+
+    /// The sampling point `k` (0 at the base).
+    pub fn point(&self, k: usize) -> Vector<T, D> {
+        let mut x = self.base;
+        x[D - 1] += self.spacing * T::of(k as f64);
+        x
+    }
+
+    /// Water height above the base, from the filling fraction `fraction(x)` (e.g.
+    /// [`kernel_fraction`]), scanning down from the top.
+    pub fn height(&self, fraction: impl Fn(&Vector<T, D>) -> T) -> T {
+        let mut above = T::zero();
+        for k in (0..self.samples()).rev() {
+            let f = fraction(&self.point(k));
+            if f >= self.threshold {
+                let z = self.spacing * T::of(k as f64);
+                if k + 1 == self.samples() || f <= above {
+                    return z;
+                }
+                return z + self.spacing * (f - self.threshold) / (f - above);
+            }
+            above = f;
+        }
+        T::zero()
+    }
+}

@@ -1,0 +1,157 @@
+//! The two validation cases of `../shared/reference/cases.md` as scenes.
+
+use crate::error::SceneError;
+use crate::spec::{Comparison, Face, LinearMotionSpec, Method, ProbeSpec, Scene, Shape};
+
+/// Case 1: the MARIN dam break with a box (Kleefsman et al. 2005, SPHERIC Test 2), with the
+/// gauges H1–H4 and the pressure sensors P1–P8 of `cases.md`, compared with the measured H2,
+/// H4, P1 and P3 of `../shared/data/kleefsman_experiment.csv` (when that file is there).
+pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneError> {
+    let gauge = |name: &str, x: f64| ProbeSpec::Gauge {
+        name: name.into(),
+        x,
+        y: 0.5,
+        z_min: None,
+        z_max: None,
+    };
+    let sensor = |name: &str, position: [f64; 3], normal: [f64; 3]| ProbeSpec::Pressure {
+        name: name.into(),
+        position,
+        normal,
+        offset: None,
+    };
+    let front = [1.0, 0.0, 0.0];
+    let up = [0.0, 0.0, 1.0];
+    let data = "../shared/data/kleefsman_experiment.csv";
+    let compare = |probe: &str, column: &str| Comparison {
+        probe: probe.into(),
+        file: data.into(),
+        column: column.into(),
+    };
+    Scene::builder("kleefsman", method, dp, t_end)
+        .tank([0.0; 3], [3.22, 1.0, 1.0])
+        .fluid_block(Shape::cuboid([1.992, 0.0, 0.0], [3.22, 1.0, 0.55]))
+        .solid(
+            "box",
+            Shape::cuboid([0.6635, 0.2955, 0.0], [0.8245, 0.6985, 0.161]),
+        )
+        .probe(gauge("H1", 0.496))
+        .probe(gauge("H2", 0.992))
+        .probe(gauge("H3", 1.488))
+        .probe(gauge("H4", 2.638))
+        .probe(sensor("P1", [0.8245, 0.471, 0.021], front))
+        .probe(sensor("P2", [0.8245, 0.471, 0.061], front))
+        .probe(sensor("P3", [0.8245, 0.471, 0.101], front))
+        .probe(sensor("P4", [0.8245, 0.471, 0.141], front))
+        .probe(sensor("P5", [0.8035, 0.471, 0.161], up))
+        .probe(sensor("P6", [0.7635, 0.471, 0.161], up))
+        .probe(sensor("P7", [0.7235, 0.471, 0.161], up))
+        .probe(sensor("P8", [0.6835, 0.471, 0.161], up))
+        .with(|s| {
+            s.output.compare = vec![
+                compare("H2", "H2_m"),
+                compare("H4", "H4_m"),
+                compare("P1", "P1_Pa"),
+                compare("P3", "P3_Pa"),
+            ]
+        })
+        .build()
+}
+
+/// Case 2 (Aureli et al. 2015): a dam-break wave on a dry bed hitting a block, the gate lifted
+/// at 1.25 m/s. Only the reservoir depth (0.1 m), the gate speed and the reservoir plan area
+/// (≈ 0.95 m², from the paper's particle counts) are known; every other dimension here is a
+/// **reconstruction**, a parameter of the scene with its default stated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AureliFlume {
+    /// Flume width, m (reconstruction: 1.0).
+    pub width: f64,
+    /// Reservoir length upstream of the gate, m (reconstruction: 0.95, so the plan area is the
+    /// known ≈ 0.95 m²).
+    pub reservoir_length: f64,
+    /// Reservoir water depth, m (known: 0.1).
+    pub water_depth: f64,
+    /// Channel length downstream of the gate, m (reconstruction: 1.5).
+    pub channel_length: f64,
+    /// Gate thickness, m (reconstruction: 0.015; at least 3 dp is used).
+    pub gate_thickness: f64,
+    /// Gate lifting speed, m/s (known: 1.25).
+    pub gate_speed: f64,
+    /// Distance from the gate's downstream face to the block's upstream face, m
+    /// (reconstruction: 0.6).
+    pub block_distance: f64,
+    /// Block length along the flow, width across and height, m (reconstruction:
+    /// 0.12 × 0.3 × 0.2), centred across the flume.
+    pub block_size: [f64; 3],
+    /// Height of the flume walls, m (reconstruction: 0.3).
+    pub wall_height: f64,
+}
+
+impl Default for AureliFlume {
+    fn default() -> Self {
+        Self {
+            width: 1.0,
+            reservoir_length: 0.95,
+            water_depth: 0.1,
+            channel_length: 1.5,
+            gate_thickness: 0.015,
+            gate_speed: 1.25,
+            block_distance: 0.6,
+            block_size: [0.12, 0.3, 0.2],
+            wall_height: 0.3,
+        }
+    }
+}
+
+impl AureliFlume {
+    /// The scene: reservoir at `x ∈ [0, reservoir_length]`, the gate beyond it lifted from
+    /// t = 0 until it clears the walls, the block downstream with a force probe `Fx` on its
+    /// upstream face.
+    pub fn scene(&self, method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneError> {
+        // A gate thinner than three spacings would hold no particle layer to speak of.
+        let gate_thickness = self.gate_thickness.max(3.0 * dp);
+        let length = self.reservoir_length + gate_thickness + self.channel_length;
+        let gate_x = self.reservoir_length;
+        let block_x = gate_x + gate_thickness + self.block_distance;
+        let [bl, bw, bh] = self.block_size;
+        let y0 = 0.5 * (self.width - bw);
+        // The gate stops once it is a wall height above the bed: clear of the flow, inside
+        // the domain.
+        let lift_time = self.wall_height / self.gate_speed;
+        Scene::builder("aureli", method, dp, t_end)
+            .tank([0.0; 3], [length, self.width, self.wall_height])
+            .fluid_block(Shape::cuboid(
+                [0.0, 0.0, 0.0],
+                [self.reservoir_length, self.width, self.water_depth],
+            ))
+            .moving_solid(
+                "gate",
+                Shape::cuboid(
+                    [gate_x, 0.0, 0.0],
+                    [gate_x + gate_thickness, self.width, self.wall_height],
+                ),
+                LinearMotionSpec {
+                    velocity: [0.0, 0.0, self.gate_speed],
+                    start: 0.0,
+                    stop: Some(lift_time),
+                },
+            )
+            .solid(
+                "block",
+                Shape::cuboid([block_x, y0, 0.0], [block_x + bl, y0 + bw, bh]),
+            )
+            .probe(ProbeSpec::Force {
+                name: "Fx".into(),
+                solid: "block".into(),
+                face: Face::MinX,
+                component: Some(0),
+            })
+            .with(|s| {
+                // Room above the walls for the lifted gate.
+                let (lo, mut hi) = s.domain_bounds();
+                hi[2] = 2.0 * self.wall_height + 4.0 * dp;
+                s.domain = Some(crate::spec::Domain { min: lo, max: hi });
+            })
+            .build()
+    }
+}

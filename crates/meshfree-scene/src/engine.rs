@@ -1,0 +1,221 @@
+//! The solver a scene runs with, built from its settings and particles.
+
+use crate::error::SceneError;
+use crate::generate::SceneParticles;
+use crate::spec::{Method, Scene};
+use meshfree_core::motion::LinearMotion;
+use meshfree_core::{BoundaryModel, ParticleSet, Vector};
+use meshfree_mps::{MpsParameters, MpsSolver, TimeStep, WallAndDummy};
+use meshfree_sph::{
+    DensityDiffusion, DynamicBoundary, EscapePolicy, SphParameters, SphSolver, Viscosity,
+};
+
+/// A scene's solver: SPH or MPS on the CPU, both in f64.
+pub enum Engine {
+    /// Weakly-compressible SPH.
+    Sph(Box<SphSolver<f64, 3>>),
+    /// MPS.
+    Mps(Box<MpsSolver<3>>),
+}
+
+fn vector(p: [f64; 3]) -> Vector<f64, 3> {
+    Vector::from(p)
+}
+
+impl Scene {
+    /// Water height of the sound speed (SPH) and of the MPS time-step cap: the highest top of
+    /// a fluid block above the tank floor (or above the block's own bottom without a tank).
+    pub fn water_height(&self) -> f64 {
+        let floor = self.tank.as_ref().map(|t| t.min[2]);
+        self.fluid_blocks
+            .iter()
+            .map(|b| {
+                let (lo, hi) = b.shape.bounds();
+                hi[2] - floor.unwrap_or(lo[2])
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The SPH parameters of the scene: the library defaults, overridden by `[sph]`.
+    pub fn sph_parameters(&self) -> SphParameters<f64, 3> {
+        let (lo, hi) = self.domain_bounds();
+        let s = &self.sph;
+        let height = s.reference_height.unwrap_or_else(|| self.water_height());
+        let mut p = SphParameters::new(self.dp, height, vector(lo), vector(hi));
+        p.rho0 = self.fluid.rho0;
+        p.gravity = vector(self.fluid.gravity);
+        if let Some(v) = s.h_over_dp {
+            p.h_over_dp = v;
+        }
+        if let Some(v) = s.coef_sound {
+            p.coef_sound = v;
+        }
+        if let Some(v) = s.cfl {
+            p.cfl = v;
+        }
+        if let Some(alpha) = s.alpha {
+            p.viscosity = Viscosity::Artificial { alpha };
+        }
+        if s.laminar == Some(true) {
+            p.viscosity = Viscosity::Laminar { nu: self.fluid.nu };
+        }
+        let delta = s.delta.unwrap_or(0.1);
+        p.density_diffusion = match s.diffusion.as_deref() {
+            Some("none") => DensityDiffusion::None,
+            Some("fourtakas") => DensityDiffusion::Fourtakas { delta },
+            _ => DensityDiffusion::MolteniColagrossi { delta },
+        };
+        p.escape = if s.remove_escaped.unwrap_or(true) {
+            EscapePolicy::Remove
+        } else {
+            EscapePolicy::Stop
+        };
+        p.dt_min = 1e-4 * p.smoothing_length() / p.sound_speed();
+        p
+    }
+
+    /// The MPS parameters of the scene: the library defaults, overridden by `[mps]`.
+    pub fn mps_parameters(&self) -> MpsParameters<3> {
+        let (lo, hi) = self.domain_bounds();
+        let s = &self.mps;
+        let mut p = MpsParameters::new(self.dp, self.water_height(), vector(lo), vector(hi));
+        p.rho = self.fluid.rho0;
+        p.nu = self.fluid.nu;
+        p.gravity = vector(self.fluid.gravity);
+        if let Some(v) = s.re_over_l0 {
+            p.re_over_l0 = v;
+        }
+        if let Some(v) = s.compressibility {
+            p.compressibility = v;
+        }
+        if let Some(v) = s.relaxation {
+            p.relaxation = v;
+        }
+        if s.collision == Some(false) {
+            p.collision = None;
+        }
+        if let Some(v) = s.tolerance {
+            p.tolerance = v;
+        }
+        if let TimeStep::Cfl { cfl, max_dt } = p.time_step {
+            p.time_step = TimeStep::Cfl {
+                cfl: s.cfl.unwrap_or(cfl),
+                max_dt: s.max_dt.unwrap_or(max_dt),
+            };
+        }
+        p.remove_escaped = true;
+        p
+    }
+}
+
+impl Engine {
+    /// Generates the scene's particles for its method, sets the initial state (hydrostatic
+    /// densities for SPH), builds the solver and starts the imposed motions.
+    pub fn build(scene: &Scene) -> Result<(Self, SceneParticles), SceneError> {
+        scene.validate()?;
+        match scene.method {
+            Method::Sph => {
+                let params = scene.sph_parameters();
+                let support = 2.0 * params.smoothing_length();
+                let layers =
+                    BoundaryModel::<f64, 3>::layer_kinds(&DynamicBoundary, support, scene.dp);
+                let mut generated = scene.generate(&layers)?;
+                let depths: Vec<f64> = (0..generated.particles.len())
+                    .map(|i| {
+                        let x = generated.particles.positions()[i];
+                        let fluid = generated.particles.kinds()[i].is_fluid();
+                        generated.depth_of_water_above(&x, fluid)
+                    })
+                    .collect();
+                for (i, depth) in depths.into_iter().enumerate() {
+                    generated.particles.densities_mut()[i] = params.hydrostatic_density(depth);
+                }
+                let mut solver = SphSolver::new(generated.particles.clone(), params)?;
+                for (s, solid) in scene.solids.iter().enumerate() {
+                    if let Some(m) = &solid.motion {
+                        let ids = generated.solid_ids(s);
+                        solver.set_motion(&ids, linear(m))?;
+                    }
+                }
+                Ok((Self::Sph(Box::new(solver)), generated))
+            }
+            Method::Mps => {
+                let params = scene.mps_parameters();
+                let layers = BoundaryModel::<f64, 3>::layer_kinds(
+                    &WallAndDummy,
+                    params.effective_radius(),
+                    scene.dp,
+                );
+                let generated = scene.generate(&layers)?;
+                let mut solver = MpsSolver::new(generated.particles.clone(), params)?;
+                for (s, solid) in scene.solids.iter().enumerate() {
+                    if let Some(m) = &solid.motion {
+                        let ids = generated.solid_ids(s);
+                        solver.set_motion(&ids, linear(m))?;
+                    }
+                }
+                Ok((Self::Mps(Box::new(solver)), generated))
+            }
+        }
+    }
+
+    /// Advances one step.
+    pub fn advance(&mut self) -> Result<(), SceneError> {
+        match self {
+            Self::Sph(s) => s.advance().map(|_| ()).map_err(SceneError::Sph),
+            Self::Mps(s) => s.advance().map(|_| ()).map_err(SceneError::Mps),
+        }
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        match self {
+            Self::Sph(s) => s.time(),
+            Self::Mps(s) => s.time(),
+        }
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        match self {
+            Self::Sph(s) => s.steps(),
+            Self::Mps(s) => s.steps(),
+        }
+    }
+
+    /// The last time step, s.
+    pub fn last_dt(&self) -> f64 {
+        match self {
+            Self::Sph(s) => s.last_dt(),
+            Self::Mps(s) => s.last_dt(),
+        }
+    }
+
+    /// The current particles (cell-sorted).
+    pub fn particles(&self) -> &ParticleSet<f64, 3> {
+        match self {
+            Self::Sph(s) => s.particles(),
+            Self::Mps(s) => s.particles(),
+        }
+    }
+
+    /// Fluid particles removed after leaving the domain.
+    pub fn escaped(&self) -> usize {
+        match self {
+            Self::Sph(s) => s.escaped(),
+            Self::Mps(s) => s.escaped(),
+        }
+    }
+
+    /// The method's parameters, as Rust writes them (for run summaries).
+    pub fn parameters_description(&self) -> String {
+        match self {
+            Self::Sph(s) => format!("{:?}", s.parameters()),
+            Self::Mps(s) => format!("{:?}", s.parameters()),
+        }
+    }
+}
+
+fn linear(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, 3> {
+    LinearMotion::new(vector(m.velocity), m.start, m.stop.unwrap_or(f64::MAX))
+}

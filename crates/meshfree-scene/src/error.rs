@@ -1,0 +1,94 @@
+use meshfree_core::ParameterError;
+use meshfree_mps::MpsError;
+use meshfree_sph::SphError;
+
+/// What can go wrong with a scene: reading it, checking it, building its particles, running it
+/// or writing its outputs. Messages name the field (as a TOML path) and the problem.
+#[derive(Debug)]
+pub enum SceneError {
+    /// The TOML text does not parse into a scene (unknown key, missing field, wrong type); the
+    /// message is the parser's, with line and column.
+    Toml {
+        /// What the parser said.
+        message: String,
+    },
+    /// A field has a value the scene cannot use.
+    Field {
+        /// The field, as a TOML path (e.g. `fluid_block[0].shape`).
+        field: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A file could not be read or written.
+    Io {
+        /// The file.
+        path: String,
+        /// What the system said.
+        message: String,
+    },
+    /// A parameter the method rejected.
+    Parameter(ParameterError),
+    /// The SPH solver failed (the message has the step, time and particle).
+    Sph(SphError),
+    /// The MPS solver failed (the message has the step, time and particle).
+    Mps(MpsError),
+}
+
+impl SceneError {
+    /// A [`SceneError::Field`].
+    pub fn field(field: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self::Field {
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+
+    pub(crate) fn io(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        Self::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        }
+    }
+}
+
+impl std::fmt::Display for SceneError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Toml { message } => write!(f, "scene file: {message}"),
+            Self::Field { field, problem } => write!(f, "scene field `{field}`: {problem}"),
+            Self::Io { path, message } => write!(f, "{path}: {message}"),
+            Self::Parameter(e) => write!(f, "{e}"),
+            Self::Sph(e) => write!(f, "SPH run: {e}"),
+            Self::Mps(e) => write!(f, "MPS run: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SceneError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Parameter(e) => Some(e),
+            Self::Sph(e) => Some(e),
+            Self::Mps(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<ParameterError> for SceneError {
+    fn from(e: ParameterError) -> Self {
+        Self::Parameter(e)
+    }
+}
+
+impl From<SphError> for SceneError {
+    fn from(e: SphError) -> Self {
+        Self::Sph(e)
+    }
+}
+
+impl From<MpsError> for SceneError {
+    fn from(e: MpsError) -> Self {
+        Self::Mps(e)
+    }
+}

@@ -1,0 +1,234 @@
+//! Particles of a scene: water and solids on one lattice of spacing `dp`, shapes tested through
+//! parry3d, solids given the layers the method's boundary model asks for.
+
+use crate::error::SceneError;
+use crate::spec::{Point, Scene, Shape};
+use meshfree_core::{ParticleKind, ParticleSet, Vector};
+use parry3d::math::{Pose, Vector as PVector};
+use std::collections::{HashMap, HashSet};
+
+/// A shape as parry3d sees it.
+struct ParryShape {
+    shape: Box<dyn parry3d::shape::Shape>,
+    pose: Pose,
+}
+
+impl ParryShape {
+    fn new(shape: &Shape) -> Self {
+        let v = |p: [f64; 3]| PVector::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        match *shape {
+            Shape::Cuboid { min, max } => {
+                let half = [0, 1, 2].map(|k| 0.5 * (max[k] - min[k]));
+                let centre = [0, 1, 2].map(|k| 0.5 * (max[k] + min[k]));
+                Self {
+                    shape: Box::new(parry3d::shape::Cuboid::new(v(half))),
+                    pose: Pose::from_translation(v(centre)),
+                }
+            }
+            Shape::Ball { centre, radius } => Self {
+                shape: Box::new(parry3d::shape::Ball::new(radius as f32)),
+                pose: Pose::from_translation(v(centre)),
+            },
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => {
+                // parry's cylinders stand along y: a quarter turn about x stands them along z.
+                let centre = [base[0], base[1], base[2] + 0.5 * height];
+                Self {
+                    shape: Box::new(parry3d::shape::Cylinder::new(
+                        0.5 * height as f32,
+                        radius as f32,
+                    )),
+                    pose: Pose::new(
+                        v(centre),
+                        PVector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0),
+                    ),
+                }
+            }
+        }
+    }
+
+    /// `Some(depth below the surface)` for a point inside, `None` outside.
+    fn depth(&self, x: &[f64; 3]) -> Option<f64> {
+        let p = PVector::new(x[0] as f32, x[1] as f32, x[2] as f32);
+        let projection = self.shape.project_point(&self.pose, p, false);
+        projection
+            .is_inside
+            .then(|| f64::from((projection.point - p).length()))
+    }
+}
+
+/// Which part of the scene a particle belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Owner {
+    /// Water.
+    Fluid,
+    /// The tank walls.
+    Tank,
+    /// The solid of this index in [`Scene::solids`].
+    Solid(usize),
+}
+
+/// The particles of a scene and the part each belongs to.
+#[derive(Clone, Debug)]
+pub struct SceneParticles {
+    /// Water first, then the tank walls, then the solids in scene order; densities are zero
+    /// until the method sets them (see [`SceneParticles::depth_of_water_above`]).
+    pub particles: ParticleSet<f64, 3>,
+    /// Owner of each particle, indexed by particle id.
+    pub owner: Vec<Owner>,
+    /// Particle spacing.
+    pub dp: f64,
+    /// Top of the water column over each lattice column, for hydrostatic initial states.
+    column_top: HashMap<(i64, i64), f64>,
+    origin: Point,
+    layers: usize,
+}
+
+/// Lattice index range covering `[a, b]` on an axis with centres at `origin + (k + ½) dp`.
+fn index_range(a: f64, b: f64, origin: f64, dp: f64) -> std::ops::RangeInclusive<i64> {
+    let first = ((a - origin) / dp - 0.5 - 1e-9).ceil() as i64;
+    let last = ((b - origin) / dp - 0.5 + 1e-9).floor() as i64;
+    first..=last
+}
+
+impl Scene {
+    /// The lattice anchor: the tank's inner corner, or the domain's lower corner.
+    fn lattice_origin(&self) -> Point {
+        match &self.tank {
+            Some(t) => t.min,
+            None => self.domain_bounds().0,
+        }
+    }
+
+    /// Generates the scene's particles with `layer_kinds[k]` for solid particles `k` spacings
+    /// under a surface (e.g. `[Boundary; 3]` for SPH, `[Wall, Dummy, Dummy]` for MPS).
+    ///
+    /// Water fills each fluid block on the lattice; the tank gets its walls outside its inner
+    /// box; each solid is filled, its particles taking the layer kind of their depth (deeper
+    /// ones the last kind). Errors if water overlaps a solid.
+    pub fn generate(&self, layer_kinds: &[ParticleKind]) -> Result<SceneParticles, SceneError> {
+        self.validate()?;
+        if layer_kinds.is_empty() {
+            return Err(SceneError::field(
+                "layers",
+                "the boundary model asked for no layer",
+            ));
+        }
+        let dp = self.dp;
+        let origin = self.lattice_origin();
+        let mass = self.fluid.rho0 * dp * dp * dp;
+        let centre = |i: [i64; 3]| [0, 1, 2].map(|k| origin[k] + (i[k] as f64 + 0.5) * dp);
+        let solids: Vec<ParryShape> = self
+            .solids
+            .iter()
+            .map(|s| ParryShape::new(&s.shape))
+            .collect();
+        let mut particles = ParticleSet::new();
+        let mut owner = Vec::new();
+        let mut taken = HashSet::new();
+        let mut column_top: HashMap<(i64, i64), f64> = HashMap::new();
+
+        for (b, block) in self.fluid_blocks.iter().enumerate() {
+            let shape = ParryShape::new(&block.shape);
+            let (lo, hi) = block.shape.bounds();
+            for ix in index_range(lo[0], hi[0], origin[0], dp) {
+                for iy in index_range(lo[1], hi[1], origin[1], dp) {
+                    for iz in index_range(lo[2], hi[2], origin[2], dp) {
+                        let x = centre([ix, iy, iz]);
+                        if shape.depth(&x).is_none() || !taken.insert([ix, iy, iz]) {
+                            continue;
+                        }
+                        if let Some(s) = solids.iter().position(|s| s.depth(&x).is_some()) {
+                            return Err(SceneError::field(
+                                format!("fluid_block[{b}]"),
+                                format!(
+                                    "water at {x:?} lies inside solid `{}`: fluid and solids must not overlap",
+                                    self.solids[s].name
+                                ),
+                            ));
+                        }
+                        particles.push(ParticleKind::Fluid, Vector::from(x), mass);
+                        owner.push(Owner::Fluid);
+                        let top = column_top.entry((ix, iy)).or_insert(f64::NEG_INFINITY);
+                        *top = top.max(x[2] + 0.5 * dp);
+                    }
+                }
+            }
+        }
+
+        if let Some(tank) = &self.tank {
+            let added = particles.fill_tank_walls(
+                layer_kinds,
+                Vector::from(tank.min),
+                Vector::from(tank.max),
+                dp,
+                tank.open_top,
+                self.fluid.rho0,
+            )?;
+            owner.extend(std::iter::repeat_n(Owner::Tank, added));
+        }
+
+        let inside_tank = |x: &Point| match &self.tank {
+            Some(t) => (0..3).all(|k| x[k] > t.min[k] && x[k] < t.max[k]),
+            None => true,
+        };
+        for (s, (solid, shape)) in self.solids.iter().zip(&solids).enumerate() {
+            let (lo, hi) = solid.shape.bounds();
+            for ix in index_range(lo[0], hi[0], origin[0], dp) {
+                for iy in index_range(lo[1], hi[1], origin[1], dp) {
+                    for iz in index_range(lo[2], hi[2], origin[2], dp) {
+                        let x = centre([ix, iy, iz]);
+                        let Some(depth) = shape.depth(&x) else {
+                            continue;
+                        };
+                        // Where a solid reaches into the tank walls, the walls are the solid.
+                        if !inside_tank(&x) || !taken.insert([ix, iy, iz]) {
+                            continue;
+                        }
+                        let layer = ((depth / dp).floor() as usize).min(layer_kinds.len() - 1);
+                        particles.push(layer_kinds[layer], Vector::from(x), mass);
+                        owner.push(Owner::Solid(s));
+                    }
+                }
+            }
+        }
+        Ok(SceneParticles {
+            particles,
+            owner,
+            dp,
+            column_top,
+            origin,
+            layers: layer_kinds.len(),
+        })
+    }
+}
+
+impl SceneParticles {
+    /// Depth of still water above `x` at t = 0: under a water column, its top minus the height
+    /// of `x`; solids beside water (within the layer thickness) take the nearest column's; 0
+    /// elsewhere. SPH turns it into a hydrostatic initial density.
+    pub fn depth_of_water_above(&self, x: &Vector<f64, 3>, is_fluid: bool) -> f64 {
+        let cell = |k: usize| ((x[k] - self.origin[k]) / self.dp - 0.5).round() as i64;
+        let (ix, iy) = (cell(0), cell(1));
+        let reach = if is_fluid { 0 } else { self.layers as i64 };
+        let mut top = f64::NEG_INFINITY;
+        for dx in -reach..=reach {
+            for dy in -reach..=reach {
+                if let Some(&t) = self.column_top.get(&(ix + dx, iy + dy)) {
+                    top = top.max(t);
+                }
+            }
+        }
+        (top - x[2]).max(0.0)
+    }
+
+    /// Ids of the particles of solid `index` of the scene.
+    pub fn solid_ids(&self, index: usize) -> Vec<u32> {
+        (0..self.owner.len() as u32)
+            .filter(|&id| self.owner[id as usize] == Owner::Solid(index))
+            .collect()
+    }
+}

@@ -1,0 +1,49 @@
+//! Scenes for **meshfree**: what a user runs. A scene declares the domain, water, solids (a
+//! tank, obstacles, a gate with an imposed motion), fluid properties, the method and its
+//! settings, probes and outputs; it is built in Rust ([`Scene::builder`]) or read from TOML
+//! ([`Scene::from_file`]) with the same validation, and [`run`] turns it into `probes.csv`,
+//! VTU snapshots, a JSON summary and PNG plots against measured data.
+//!
+//! - Geometry goes through parry3d shapes ([`Shape`]: cuboids, balls, vertical cylinders);
+//!   particles sit on one lattice of spacing `dp` anchored at the tank's inner corner, and
+//!   each method gets the solid layers its boundary model asks for
+//!   ([`meshfree_core::BoundaryModel::layer_kinds`]).
+//! - Only what the scene declares is computed: no probe, no sampling; no snapshot interval, no
+//!   VTU; no moving solid, no motion bookkeeping in the solver.
+//! - Probes ([`ProbeSpec`]): wave gauges, pressure sensors (Eq. (16) for SPH, the nearest wall
+//!   particle for MPS) and forces on faces (Section 3.2 of the reference paper), computed by
+//!   `meshfree-probes`.
+//!
+//! Scenes are 3D (x along the tank, z up); every length is in metres and the solvers run in
+//! f64.
+//!
+//! ```no_run
+//! use meshfree_scene::{run, RunOptions, Scene};
+//!
+//! let scene = Scene::from_file("scenes/kleefsman.toml").unwrap();
+//! let summary = run(&scene, &RunOptions::default()).unwrap();
+//! println!("{} steps, {:.3e} particle-steps/s", summary.steps, summary.particle_steps_per_s);
+//! ```
+#![warn(missing_docs)]
+
+pub mod cases;
+mod engine;
+mod error;
+mod generate;
+mod output;
+pub mod plot;
+mod probes;
+mod run;
+mod spec;
+mod validate;
+
+pub use engine::Engine;
+pub use error::SceneError;
+pub use generate::{Owner, SceneParticles};
+pub use output::{ProbeCsv, Snapshots};
+pub use probes::ProbeSet;
+pub use run::{run, RunOptions, RunSummary};
+pub use spec::{
+    Comparison, Domain, Face, FluidBlock, FluidProperties, LinearMotionSpec, Method, MpsSettings,
+    OutputSettings, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid, SphSettings, Tank,
+};

@@ -1,0 +1,578 @@
+//! What a scene declares, as plain data: built in Rust (see [`SceneBuilder`]) or read from TOML
+//! (see [`Scene::from_toml`]), with one validation for both.
+
+use crate::error::SceneError;
+use serde::{Deserialize, Serialize};
+
+/// A point or vector in metres.
+pub type Point = [f64; 3];
+
+/// The particle method a scene runs with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Weakly-compressible SPH (`meshfree-sph`).
+    Sph,
+    /// MPS with its pressure Poisson equation (`meshfree-mps`).
+    Mps,
+}
+
+impl std::str::FromStr for Method {
+    type Err = SceneError;
+    fn from_str(s: &str) -> Result<Self, SceneError> {
+        match s {
+            "sph" => Ok(Self::Sph),
+            "mps" => Ok(Self::Mps),
+            _ => Err(SceneError::field(
+                "method",
+                format!("`{s}` (expected sph or mps)"),
+            )),
+        }
+    }
+}
+
+impl Method {
+    /// `"sph"` or `"mps"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sph => "sph",
+            Self::Mps => "mps",
+        }
+    }
+}
+
+/// A scene: domain, fluid, solids, method, probes and outputs. Unknown TOML keys are errors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Name of the scene (used for the default output folder).
+    pub name: String,
+    /// The method to run.
+    pub method: Method,
+    /// Particle spacing `dp` (SPH) or `l0` (MPS), m.
+    pub dp: f64,
+    /// Simulated time, s.
+    pub t_end: f64,
+    /// Fluid properties and gravity.
+    #[serde(default)]
+    pub fluid: FluidProperties,
+    /// SPH settings (used when `method = "sph"`); unset fields keep the library defaults.
+    #[serde(default)]
+    pub sph: SphSettings,
+    /// MPS settings (used when `method = "mps"`); unset fields keep the library defaults.
+    #[serde(default)]
+    pub mps: MpsSettings,
+    /// Domain bounds; by default the tank and solids with their boundary layers, with half the
+    /// tank height above its walls for splashes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub domain: Option<Domain>,
+    /// The tank (an inner box, its walls generated outside it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tank: Option<Tank>,
+    /// Water at rest at t = 0 (`[[fluid_block]]` tables).
+    #[serde(default, rename = "fluid_block")]
+    pub fluid_blocks: Vec<FluidBlock>,
+    /// Rigid solids: obstacles, gates (`[[solid]]` tables).
+    #[serde(default, rename = "solid", skip_serializing_if = "Vec::is_empty")]
+    pub solids: Vec<Solid>,
+    /// Probes (`[[probe]]` tables); only those declared are computed.
+    #[serde(default, rename = "probe", skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<ProbeSpec>,
+    /// Outputs.
+    #[serde(default)]
+    pub output: OutputSettings,
+}
+
+/// Fluid properties.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FluidProperties {
+    /// Reference density ρ0, kg/m³.
+    pub rho0: f64,
+    /// Kinematic viscosity ν, m²/s (MPS; SPH uses its artificial viscosity unless `laminar`).
+    pub nu: f64,
+    /// Gravity, m/s².
+    pub gravity: Point,
+}
+
+impl Default for FluidProperties {
+    fn default() -> Self {
+        Self {
+            rho0: 1000.0,
+            nu: 1e-6,
+            gravity: [0.0, 0.0, -9.81],
+        }
+    }
+}
+
+/// SPH settings; `None` keeps the default of [`meshfree_sph::SphParameters::new`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SphSettings {
+    /// Artificial viscosity α of Eq. (4) (default 0.01).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// Use laminar viscosity with the fluid's ν instead of Eq. (4).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub laminar: Option<bool>,
+    /// `h / dp` (default 1.5: support 2h = 3 dp, Table 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub h_over_dp: Option<f64>,
+    /// `c0 = coef_sound · √(g H)` (default 20).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coef_sound: Option<f64>,
+    /// Water height `H` of the sound speed, m (default: the highest fluid block top above the
+    /// tank floor).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_height: Option<f64>,
+    /// CFL number (default 0.2).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cfl: Option<f64>,
+    /// Density diffusion: `"molteni"` (Eq. (6), default), `"fourtakas"`, `"none"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diffusion: Option<String>,
+    /// Density-diffusion coefficient δ (default 0.1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delta: Option<f64>,
+    /// Remove particles that leave the domain instead of stopping (default true).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remove_escaped: Option<bool>,
+}
+
+/// MPS settings; `None` keeps the default of [`meshfree_mps::MpsParameters::new`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MpsSettings {
+    /// `r_e / l0` (default 2.1, Table 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub re_over_l0: Option<f64>,
+    /// Courant number of the time step (default 0.2).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cfl: Option<f64>,
+    /// Largest time step, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_dt: Option<f64>,
+    /// Artificial compressibility α_c of the PPE (default 1e-8).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compressibility: Option<f64>,
+    /// Relaxation γ of the PPE source (default 0.01).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub relaxation: Option<f64>,
+    /// The collision model (default on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision: Option<bool>,
+    /// PPE relative tolerance (default 1e-8).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+}
+
+/// Domain bounds, m; particles beyond them have escaped.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// Lower corner.
+    pub min: Point,
+    /// Upper corner.
+    pub max: Point,
+}
+
+/// A rectangular tank: the inner box; its walls (the layers the method needs) lie outside it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tank {
+    /// Inner lower corner; the particle lattice is anchored here.
+    pub min: Point,
+    /// Inner upper corner.
+    pub max: Point,
+    /// No roof (default true).
+    #[serde(default = "yes")]
+    pub open_top: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// A geometric shape (parry3d), for fluid blocks and solids.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    /// An axis-aligned box.
+    Cuboid {
+        /// Lower corner.
+        min: Point,
+        /// Upper corner.
+        max: Point,
+    },
+    /// A sphere.
+    Ball {
+        /// Centre.
+        centre: Point,
+        /// Radius.
+        radius: f64,
+    },
+    /// A vertical cylinder (axis along z).
+    Cylinder {
+        /// Centre of the bottom disc.
+        base: Point,
+        /// Radius.
+        radius: f64,
+        /// Height.
+        height: f64,
+    },
+}
+
+impl Shape {
+    /// An axis-aligned box.
+    pub fn cuboid(min: Point, max: Point) -> Self {
+        Self::Cuboid { min, max }
+    }
+
+    /// Axis-aligned bounds.
+    pub fn bounds(&self) -> (Point, Point) {
+        match *self {
+            Self::Cuboid { min, max } => (min, max),
+            Self::Ball {
+                centre: c,
+                radius: r,
+            } => (
+                [c[0] - r, c[1] - r, c[2] - r],
+                [c[0] + r, c[1] + r, c[2] + r],
+            ),
+            Self::Cylinder {
+                base: b,
+                radius: r,
+                height,
+            } => (
+                [b[0] - r, b[1] - r, b[2]],
+                [b[0] + r, b[1] + r, b[2] + height],
+            ),
+        }
+    }
+}
+
+/// Water at rest at t = 0, filling a shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    /// The region filled with water.
+    pub shape: Shape,
+}
+
+/// A rigid solid filled with particles (the method's layers under its surface).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Solid {
+    /// Name, used by force probes.
+    pub name: String,
+    /// Its shape.
+    pub shape: Shape,
+    /// An imposed motion; fixed when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<LinearMotionSpec>,
+}
+
+/// Translation at constant velocity from `start` to `stop`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearMotionSpec {
+    /// Velocity, m/s.
+    pub velocity: Point,
+    /// Start time, s (default 0).
+    #[serde(default)]
+    pub start: f64,
+    /// Stop time, s (default: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop: Option<f64>,
+}
+
+/// A face of a cuboid solid, or a wall of the tank, by its outward normal: `-x` is the face at
+/// the smallest x (for the tank: the wall at `tank.min[0]`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Face {
+    /// Face at the smallest x.
+    #[serde(rename = "-x")]
+    MinX,
+    /// Face at the largest x.
+    #[serde(rename = "+x")]
+    MaxX,
+    /// Face at the smallest y.
+    #[serde(rename = "-y")]
+    MinY,
+    /// Face at the largest y.
+    #[serde(rename = "+y")]
+    MaxY,
+    /// Face at the smallest z.
+    #[serde(rename = "-z")]
+    MinZ,
+    /// Face at the largest z.
+    #[serde(rename = "+z")]
+    MaxZ,
+}
+
+impl Face {
+    /// Axis (0, 1, 2) and whether the face is at the upper end of it.
+    pub fn axis_and_side(self) -> (usize, bool) {
+        match self {
+            Self::MinX => (0, false),
+            Self::MaxX => (0, true),
+            Self::MinY => (1, false),
+            Self::MaxY => (1, true),
+            Self::MinZ => (2, false),
+            Self::MaxZ => (2, true),
+        }
+    }
+}
+
+/// A probe, sampled every `output.probe_interval`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ProbeSpec {
+    /// Water height at `(x, y)` (column `<name>_m`), read on a vertical line from `z_min`
+    /// (default: the tank floor) to `z_max` (default: the top of the tank walls).
+    Gauge {
+        /// Name (the column is `<name>_m`).
+        name: String,
+        /// x of the line.
+        x: f64,
+        /// y of the line.
+        y: f64,
+        /// Bottom of the line.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        z_min: Option<f64>,
+        /// Top of the line.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        z_max: Option<f64>,
+    },
+    /// Pressure at a point on a solid face (column `<name>_Pa`). SPH: Eq. (16) at the point
+    /// moved `offset` along `normal` into the fluid (default offset: the smoothing length h);
+    /// MPS: the wall particle nearest to the point.
+    Pressure {
+        /// Name (the column is `<name>_Pa`).
+        name: String,
+        /// Point on the face.
+        position: Point,
+        /// Unit normal of the face, pointing into the fluid.
+        normal: Point,
+        /// SPH offset into the fluid, m.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        offset: Option<f64>,
+    },
+    /// Force of the fluid on a face of a cuboid solid or a tank wall, one component (column
+    /// `<name>_N`). SPH: `Σ m a` of the face's boundary particles; MPS: `Σ P A` of its wall
+    /// particles (Section 3.2).
+    Force {
+        /// Name (the column is `<name>_N`).
+        name: String,
+        /// The solid's name, or `"tank"`.
+        solid: String,
+        /// Which face.
+        face: Face,
+        /// Component reported: 0 = x, 1 = y, 2 = z (default: the face's axis).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        component: Option<usize>,
+    },
+}
+
+impl ProbeSpec {
+    /// The probe's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Gauge { name, .. } | Self::Pressure { name, .. } | Self::Force { name, .. } => {
+                name
+            }
+        }
+    }
+
+    /// The column of `probes.csv`: the name and the unit.
+    pub fn column(&self) -> String {
+        let unit = match self {
+            Self::Gauge { .. } => "m",
+            Self::Pressure { .. } => "Pa",
+            Self::Force { .. } => "N",
+        };
+        format!("{}_{unit}", self.name())
+    }
+}
+
+/// A probe series to compare with measured data in a PNG plot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Comparison {
+    /// The probe's name.
+    pub probe: String,
+    /// CSV file with a `time_s` column (a path relative to the working directory).
+    pub file: String,
+    /// The data column.
+    pub column: String,
+}
+
+/// What a run writes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSettings {
+    /// Output folder (default `out/<scene name>`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dir: Option<String>,
+    /// Probe sampling interval, s (1 ms, like the experiment).
+    pub probe_interval: f64,
+    /// VTU snapshot interval, s (none when absent).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshot_interval: Option<f64>,
+    /// Plots of probes against data (`[[output.compare]]`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub compare: Vec<Comparison>,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self {
+            dir: None,
+            probe_interval: 1e-3,
+            snapshot_interval: None,
+            compare: Vec::new(),
+        }
+    }
+}
+
+impl Scene {
+    /// Reads a scene from TOML text and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, SceneError> {
+        let scene: Self = toml::from_str(text).map_err(|e| SceneError::Toml {
+            message: e.to_string(),
+        })?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Reads and validates a TOML scene file.
+    pub fn from_file(path: impl AsRef<std::path::Path>) -> Result<Self, SceneError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml(&text).map_err(|e| match e {
+            SceneError::Toml { message } => SceneError::Toml {
+                message: format!("{}: {message}", path.display()),
+            },
+            e => e,
+        })
+    }
+
+    /// The scene as TOML text (what [`from_toml`](Self::from_toml) reads back).
+    pub fn to_toml(&self) -> Result<String, SceneError> {
+        toml::to_string(self).map_err(|e| SceneError::Toml {
+            message: e.to_string(),
+        })
+    }
+
+    /// Starts a scene in Rust; [`SceneBuilder::build`] validates it.
+    pub fn builder(name: &str, method: Method, dp: f64, t_end: f64) -> SceneBuilder {
+        SceneBuilder {
+            scene: Scene {
+                name: name.to_string(),
+                method,
+                dp,
+                t_end,
+                fluid: FluidProperties::default(),
+                sph: SphSettings::default(),
+                mps: MpsSettings::default(),
+                domain: None,
+                tank: None,
+                fluid_blocks: Vec::new(),
+                solids: Vec::new(),
+                probes: Vec::new(),
+                output: OutputSettings::default(),
+            },
+        }
+    }
+
+    /// The output folder.
+    pub fn output_dir(&self) -> std::path::PathBuf {
+        match &self.output.dir {
+            Some(dir) => dir.into(),
+            None => std::path::Path::new("out").join(&self.name),
+        }
+    }
+}
+
+/// Builds a [`Scene`] in Rust, with the validation of TOML scenes.
+///
+/// ```
+/// use meshfree_scene::{Method, ProbeSpec, Scene, Shape};
+///
+/// let scene = Scene::builder("tank", Method::Sph, 0.02, 0.5)
+///     .tank([0.0; 3], [0.3, 0.2, 0.4])
+///     .fluid_block(Shape::cuboid([0.0; 3], [0.3, 0.2, 0.2]))
+///     .probe(ProbeSpec::Gauge { name: "H".into(), x: 0.15, y: 0.1, z_min: None, z_max: None })
+///     .build()
+///     .unwrap();
+/// assert_eq!(scene.probes[0].column(), "H_m");
+/// ```
+#[derive(Clone, Debug)]
+pub struct SceneBuilder {
+    scene: Scene,
+}
+
+impl SceneBuilder {
+    /// An open tank with inner corners `min`, `max`.
+    pub fn tank(mut self, min: Point, max: Point) -> Self {
+        self.scene.tank = Some(Tank {
+            min,
+            max,
+            open_top: true,
+        });
+        self
+    }
+
+    /// Explicit domain bounds.
+    pub fn domain(mut self, min: Point, max: Point) -> Self {
+        self.scene.domain = Some(Domain { min, max });
+        self
+    }
+
+    /// Water filling `shape` at t = 0.
+    pub fn fluid_block(mut self, shape: Shape) -> Self {
+        self.scene.fluid_blocks.push(FluidBlock { shape });
+        self
+    }
+
+    /// A fixed solid.
+    pub fn solid(mut self, name: &str, shape: Shape) -> Self {
+        self.scene.solids.push(Solid {
+            name: name.into(),
+            shape,
+            motion: None,
+        });
+        self
+    }
+
+    /// A solid with an imposed linear motion.
+    pub fn moving_solid(mut self, name: &str, shape: Shape, motion: LinearMotionSpec) -> Self {
+        self.scene.solids.push(Solid {
+            name: name.into(),
+            shape,
+            motion: Some(motion),
+        });
+        self
+    }
+
+    /// A probe.
+    pub fn probe(mut self, probe: ProbeSpec) -> Self {
+        self.scene.probes.push(probe);
+        self
+    }
+
+    /// Changes the scene directly (settings, fluid, outputs).
+    pub fn with(mut self, change: impl FnOnce(&mut Scene)) -> Self {
+        change(&mut self.scene);
+        self
+    }
+
+    /// Validates and returns the scene.
+    pub fn build(self) -> Result<Scene, SceneError> {
+        self.scene.validate()?;
+        Ok(self.scene)
+    }
+}

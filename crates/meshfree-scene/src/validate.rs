@@ -1,0 +1,325 @@
+//! The checks every scene passes before particles are generated, whether it came from TOML or
+//! from the builder.
+
+use crate::error::SceneError;
+use crate::spec::{Method, Point, ProbeSpec, Scene, Shape};
+
+fn finite_point(field: &str, p: &Point) -> Result<(), SceneError> {
+    if p.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(SceneError::field(
+            field,
+            format!("{p:?} is not a finite point"),
+        ))
+    }
+}
+
+fn positive(field: &str, value: f64) -> Result<(), SceneError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SceneError::field(
+            field,
+            format!("{value} (expected a finite value > 0)"),
+        ))
+    }
+}
+
+fn check_box(field: &str, min: &Point, max: &Point) -> Result<(), SceneError> {
+    finite_point(&format!("{field}.min"), min)?;
+    finite_point(&format!("{field}.max"), max)?;
+    for k in 0..3 {
+        if max[k] <= min[k] {
+            return Err(SceneError::field(
+                format!("{field}.max"),
+                format!("{max:?} is not above min {min:?} on axis {k}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_shape(field: &str, shape: &Shape) -> Result<(), SceneError> {
+    match shape {
+        Shape::Cuboid { min, max } => check_box(field, min, max),
+        Shape::Ball { centre, radius } => {
+            finite_point(&format!("{field}.centre"), centre)?;
+            positive(&format!("{field}.radius"), *radius)
+        }
+        Shape::Cylinder {
+            base,
+            radius,
+            height,
+        } => {
+            finite_point(&format!("{field}.base"), base)?;
+            positive(&format!("{field}.radius"), *radius)?;
+            positive(&format!("{field}.height"), *height)
+        }
+    }
+}
+
+fn inside(p: &Point, lo: &Point, hi: &Point, tolerance: f64) -> bool {
+    (0..3).all(|k| p[k] >= lo[k] - tolerance && p[k] <= hi[k] + tolerance)
+}
+
+impl Scene {
+    /// Solid layers the scene's method puts under walls: `⌈2h/dp⌉` for SPH's dynamic
+    /// boundaries (3 with the default h = 1.5 dp), one wall and two dummy layers (or more when
+    /// `r_e > 3 l0`) for MPS.
+    pub fn boundary_layers(&self) -> usize {
+        match self.method {
+            Method::Sph => {
+                let h_over_dp = self.sph.h_over_dp.unwrap_or(1.5);
+                ((2.0 * h_over_dp) - 1e-6).ceil().max(1.0) as usize
+            }
+            Method::Mps => {
+                let re = self.mps.re_over_l0.unwrap_or(2.1);
+                (re - 1e-6).ceil().max(3.0) as usize
+            }
+        }
+    }
+
+    /// The domain: `domain` when given; otherwise the tank (or the fluid and solids) with the
+    /// boundary layers and two more spacings around, and half the tank height above the walls
+    /// for splashes.
+    pub fn domain_bounds(&self) -> (Point, Point) {
+        if let Some(d) = &self.domain {
+            return (d.min, d.max);
+        }
+        let (mut lo, mut hi) = match &self.tank {
+            Some(t) => (t.min, t.max),
+            None => ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+        };
+        let shapes = self
+            .fluid_blocks
+            .iter()
+            .map(|b| &b.shape)
+            .chain(self.solids.iter().map(|s| &s.shape));
+        for shape in shapes {
+            let (a, b) = shape.bounds();
+            for k in 0..3 {
+                lo[k] = lo[k].min(a[k]);
+                hi[k] = hi[k].max(b[k]);
+            }
+        }
+        let margin = (self.boundary_layers() as f64 + 2.0) * self.dp;
+        let height = hi[2] - lo[2];
+        for k in 0..3 {
+            lo[k] -= margin;
+            hi[k] += margin;
+        }
+        hi[2] += 0.5 * height;
+        (lo, hi)
+    }
+
+    /// Checks every field: positive sizes and intervals, well-formed shapes, water and probes
+    /// inside the domain (and the tank), probes with unique names that refer to existing
+    /// solids. Overlaps of water and solids are found when particles are generated.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        if self.name.trim().is_empty() {
+            return Err(SceneError::field("name", "is empty"));
+        }
+        positive("dp", self.dp)?;
+        positive("t_end", self.t_end)?;
+        positive("fluid.rho0", self.fluid.rho0)?;
+        if !(self.fluid.nu.is_finite() && self.fluid.nu >= 0.0) {
+            return Err(SceneError::field(
+                "fluid.nu",
+                format!("{} (expected a finite value ≥ 0)", self.fluid.nu),
+            ));
+        }
+        finite_point("fluid.gravity", &self.fluid.gravity)?;
+        positive("output.probe_interval", self.output.probe_interval)?;
+        if let Some(s) = self.output.snapshot_interval {
+            positive("output.snapshot_interval", s)?;
+        }
+        if let Some(d) = &self.sph.diffusion {
+            if !matches!(d.as_str(), "molteni" | "fourtakas" | "none") {
+                return Err(SceneError::field(
+                    "sph.diffusion",
+                    format!("`{d}` (expected molteni, fourtakas or none)"),
+                ));
+            }
+        }
+        if let Some(tank) = &self.tank {
+            check_box("tank", &tank.min, &tank.max)?;
+        }
+        if let Some(d) = &self.domain {
+            check_box("domain", &d.min, &d.max)?;
+        }
+        if self.fluid_blocks.is_empty() {
+            return Err(SceneError::field(
+                "fluid_block",
+                "a scene needs at least one fluid block",
+            ));
+        }
+        let (lo, hi) = self.domain_bounds();
+        let tolerance = 1e-9 * (hi[0] - lo[0]).abs().max(1.0);
+        for (i, block) in self.fluid_blocks.iter().enumerate() {
+            let field = format!("fluid_block[{i}].shape");
+            check_shape(&field, &block.shape)?;
+            let (a, b) = block.shape.bounds();
+            if !(inside(&a, &lo, &hi, tolerance) && inside(&b, &lo, &hi, tolerance)) {
+                return Err(SceneError::field(
+                    field,
+                    format!("water from {a:?} to {b:?} lies outside the domain {lo:?} to {hi:?}"),
+                ));
+            }
+            if let Some(tank) = &self.tank {
+                if !(inside(&a, &tank.min, &tank.max, tolerance)
+                    && inside(&b, &tank.min, &tank.max, tolerance))
+                {
+                    return Err(SceneError::field(
+                        field,
+                        format!(
+                            "water from {a:?} to {b:?} lies outside the tank {:?} to {:?}",
+                            tank.min, tank.max
+                        ),
+                    ));
+                }
+            }
+        }
+        for (i, solid) in self.solids.iter().enumerate() {
+            let field = format!("solid[{i}]");
+            if solid.name.trim().is_empty() || solid.name == "tank" {
+                return Err(SceneError::field(
+                    format!("{field}.name"),
+                    format!(
+                        "`{}` (expected a non-empty name other than `tank`)",
+                        solid.name
+                    ),
+                ));
+            }
+            if self.solids[..i].iter().any(|s| s.name == solid.name) {
+                return Err(SceneError::field(
+                    format!("{field}.name"),
+                    format!("`{}` is used by another solid", solid.name),
+                ));
+            }
+            check_shape(&format!("{field}.shape"), &solid.shape)?;
+            if let Some(m) = &solid.motion {
+                finite_point(&format!("{field}.motion.velocity"), &m.velocity)?;
+                if !m.start.is_finite() || m.stop.is_some_and(|s| !(s >= m.start)) {
+                    return Err(SceneError::field(
+                        format!("{field}.motion"),
+                        format!(
+                            "start {} / stop {:?} (expected a finite start before the stop)",
+                            m.start, m.stop
+                        ),
+                    ));
+                }
+            }
+        }
+        for (i, probe) in self.probes.iter().enumerate() {
+            let field = format!("probe[{i}]");
+            let name = probe.name();
+            if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+                return Err(SceneError::field(
+                    format!("{field}.name"),
+                    format!("`{name}` (expected letters, digits and `_`: it becomes a CSV column)"),
+                ));
+            }
+            if self.probes[..i].iter().any(|p| p.name() == name) {
+                return Err(SceneError::field(
+                    format!("{field}.name"),
+                    format!("`{name}` is used by another probe"),
+                ));
+            }
+            let outside = |p: &Point| {
+                SceneError::field(
+                    field.clone(),
+                    format!("probe `{name}` at {p:?} lies outside the domain {lo:?} to {hi:?}"),
+                )
+            };
+            match probe {
+                ProbeSpec::Gauge {
+                    x, y, z_min, z_max, ..
+                } => {
+                    let base = [*x, *y, z_min.unwrap_or(lo[2])];
+                    finite_point(&field, &base)?;
+                    if !inside(&base, &lo, &hi, tolerance) {
+                        return Err(outside(&base));
+                    }
+                    if let (Some(a), Some(b)) = (z_min, z_max) {
+                        if b <= a {
+                            return Err(SceneError::field(
+                                format!("{field}.z_max"),
+                                format!("{b} is not above z_min {a}"),
+                            ));
+                        }
+                    }
+                }
+                ProbeSpec::Pressure {
+                    position,
+                    normal,
+                    offset,
+                    ..
+                } => {
+                    finite_point(&format!("{field}.position"), position)?;
+                    if !inside(position, &lo, &hi, tolerance) {
+                        return Err(outside(position));
+                    }
+                    let norm = normal.iter().map(|c| c * c).sum::<f64>().sqrt();
+                    if !(norm.is_finite() && norm > 0.0) {
+                        return Err(SceneError::field(
+                            format!("{field}.normal"),
+                            format!("{normal:?} (expected a non-zero vector into the fluid)"),
+                        ));
+                    }
+                    if let Some(o) = offset {
+                        if !(o.is_finite() && *o >= 0.0) {
+                            return Err(SceneError::field(
+                                format!("{field}.offset"),
+                                format!("{o} (expected a finite distance ≥ 0)"),
+                            ));
+                        }
+                    }
+                }
+                ProbeSpec::Force {
+                    solid, component, ..
+                } => {
+                    if solid == "tank" {
+                        if self.tank.is_none() {
+                            return Err(SceneError::field(
+                                format!("{field}.solid"),
+                                "`tank`, but the scene has no tank",
+                            ));
+                        }
+                    } else {
+                        match self.solids.iter().find(|s| &s.name == solid) {
+                            None => {
+                                return Err(SceneError::field(
+                                    format!("{field}.solid"),
+                                    format!("no solid is named `{solid}`"),
+                                ))
+                            }
+                            Some(s) if !matches!(s.shape, Shape::Cuboid { .. }) => {
+                                return Err(SceneError::field(
+                                    format!("{field}.solid"),
+                                    format!("`{solid}` is not a cuboid: forces are measured on cuboid faces"),
+                                ))
+                            }
+                            Some(_) => {}
+                        }
+                    }
+                    if component.is_some_and(|c| c > 2) {
+                        return Err(SceneError::field(
+                            format!("{field}.component"),
+                            format!("{component:?} (expected 0, 1 or 2 for x, y, z)"),
+                        ));
+                    }
+                }
+            }
+        }
+        for (i, c) in self.output.compare.iter().enumerate() {
+            if !self.probes.iter().any(|p| p.name() == c.probe) {
+                return Err(SceneError::field(
+                    format!("output.compare[{i}].probe"),
+                    format!("no probe is named `{}`", c.probe),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,104 @@
+//! Probes on a hydrostatic tank, for both methods: a gauge reads the depth within dp/2, a
+//! pressure sensor on a side wall reads ρ0 g d within 3 %, and the force on a side wall is
+//! ρ0 g H² W / 2 within 3 % (issue 5).
+//!
+//! MPS imposes P = 0 on its surface particles, whose centres sit l0/2 below the water surface,
+//! so its hydrostatic pressure is that of a depth measured from them: `d − l0/2` (the wall
+//! force `ρ0 g (H − l0/2)² W / 2`). The MPS checks use that depth; against the geometric depth
+//! MPS reads 8 % (sensor) and 12 % (force) low at l0 = 0.02 m in a 0.2 m deep tank, a bias
+//! that shrinks like l0/d. Values are averaged over the second half of the run, so
+//! the acoustic waves of SPH's start (and MPS's pressure noise) average out, as a laboratory
+//! reading of a still tank would.
+
+use meshfree::scene::{Engine, Face, Method, ProbeSet, ProbeSpec, Scene, Shape};
+
+const DEPTH: f64 = 0.2;
+const WIDTH: f64 = 0.2;
+const SENSOR_Z: f64 = 0.05;
+
+fn tank(method: Method, dp: f64, t_end: f64) -> Scene {
+    Scene::builder("hydrostatic", method, dp, t_end)
+        .tank([0.0; 3], [0.3, WIDTH, 0.4])
+        .fluid_block(Shape::cuboid([0.0; 3], [0.3, WIDTH, DEPTH]))
+        .probe(ProbeSpec::Gauge {
+            name: "H".into(),
+            x: 0.15,
+            y: 0.1,
+            z_min: None,
+            z_max: None,
+        })
+        .probe(ProbeSpec::Pressure {
+            name: "P".into(),
+            position: [0.0, 0.1, SENSOR_Z],
+            normal: [1.0, 0.0, 0.0],
+            offset: None,
+        })
+        .probe(ProbeSpec::Force {
+            name: "F".into(),
+            solid: "tank".into(),
+            face: Face::MinX,
+            component: None,
+        })
+        .build()
+        .unwrap()
+}
+
+/// Mean of each probe over `t ∈ [t_end / 2, t_end]`.
+fn mean_readings(scene: &Scene) -> Vec<f64> {
+    let (mut engine, generated) = Engine::build(scene).unwrap();
+    let probes = ProbeSet::new(scene, &generated, &engine).unwrap();
+    let mut values = vec![0.0; probes.columns().len()];
+    let mut sums = vec![0.0; values.len()];
+    let mut samples = 0;
+    while engine.time() < scene.t_end {
+        engine.advance().unwrap();
+        if engine.time() >= 0.5 * scene.t_end {
+            probes.sample(&engine, &mut values);
+            for (s, v) in sums.iter_mut().zip(&values) {
+                *s += v;
+            }
+            samples += 1;
+        }
+    }
+    sums.iter().map(|s| s / samples as f64).collect()
+}
+
+fn check(method: Method, dp: f64, t_end: f64) {
+    let scene = tank(method, dp, t_end);
+    let readings = mean_readings(&scene);
+    let (height, pressure, force) = (readings[0], readings[1], readings[2]);
+    let g = 9.81;
+    let pressure_depth = match method {
+        Method::Sph => DEPTH,
+        Method::Mps => DEPTH - dp / 2.0,
+    };
+    let expected_pressure = 1000.0 * g * (pressure_depth - SENSOR_Z);
+    // Water pushes the wall at x = 0 towards −x.
+    let expected_force = -1000.0 * g * pressure_depth * pressure_depth * WIDTH / 2.0;
+    println!(
+        "{method:?}: height {height:.4} m (exp {DEPTH}), pressure {pressure:.1} Pa (exp {expected_pressure:.1}), force {force:.2} N (exp {expected_force:.2})"
+    );
+    assert!(
+        (height - DEPTH).abs() <= dp / 2.0,
+        "{method:?}: gauge reads {height} m for a depth of {DEPTH} m (tolerance dp/2 = {})",
+        dp / 2.0
+    );
+    assert!(
+        (pressure / expected_pressure - 1.0).abs() <= 0.03,
+        "{method:?}: sensor reads {pressure} Pa, hydrostatic {expected_pressure} Pa (tolerance 3 %)"
+    );
+    assert!(
+        (force / expected_force - 1.0).abs() <= 0.03,
+        "{method:?}: side-wall force {force} N, hydrostatic {expected_force} N (tolerance 3 %)"
+    );
+}
+
+#[test]
+fn sph_probes_read_a_hydrostatic_tank() {
+    check(Method::Sph, 0.02, 0.4);
+}
+
+#[test]
+fn mps_probes_read_a_hydrostatic_tank() {
+    check(Method::Mps, 0.02, 1.0);
+}
