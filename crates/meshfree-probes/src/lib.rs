@@ -146,7 +146,7 @@ impl<T: Real, const D: usize> WaveGauge<T, D> {
     /// `spacing`; errors unless `top > base` and `spacing > 0`.
     pub fn new(base: Vector<T, D>, top: T, spacing: T) -> Result<Self, ParameterError> {
         ParameterError::check_positive("gauge spacing", spacing.to_f64())?;
-        if !(top.finite() && top > base[D - 1]) || !base.iter().all(|c| c.finite()) {
+        if !(top.finite() && top > base[D - 1] && base.iter().all(|c| c.finite())) {
             return Err(ParameterError::Invalid {
                 name: "gauge top",
                 value: top.to_f64(),

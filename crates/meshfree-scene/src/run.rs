@@ -215,12 +215,13 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
                 .position(|p| p.name() == c.probe)
                 .expect("validated")]
             .column();
-            let mut lines = vec![Series {
-                label: "meshfree",
-                points: series,
-            }];
+            let mut lines = Vec::with_capacity(2);
             let data = match data {
-                Ok(d) => d,
+                // Measured data beyond the simulated time would only squeeze the plot.
+                Ok(d) => d
+                    .into_iter()
+                    .filter(|&(t, _)| t <= time)
+                    .collect::<Vec<_>>(),
                 Err(e) => {
                     eprintln!("warning: no plot of {}: {e}", c.probe);
                     continue;
@@ -229,6 +230,10 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
             lines.push(Series {
                 label: "experiment",
                 points: &data,
+            });
+            lines.push(Series {
+                label: "meshfree",
+                points: series,
             });
             let title = format!(
                 "{} — {} ({}, dp = {} m)",

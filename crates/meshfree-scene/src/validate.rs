@@ -200,7 +200,7 @@ impl Scene {
             check_shape(&format!("{field}.shape"), &solid.shape)?;
             if let Some(m) = &solid.motion {
                 finite_point(&format!("{field}.motion.velocity"), &m.velocity)?;
-                if !m.start.is_finite() || m.stop.is_some_and(|s| !(s >= m.start)) {
+                if !m.start.is_finite() || m.stop.is_some_and(|s| s.is_nan() || s < m.start) {
                     return Err(SceneError::field(
                         format!("{field}.motion"),
                         format!(

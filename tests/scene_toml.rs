@@ -1,0 +1,220 @@
+//! Scene files: the shipped TOML scenes round-trip and build the examples' particles; bad
+//! scenes get an error naming the field; a run writes its files; a gate follows its motion.
+
+use meshfree::core::ParticleKind;
+use meshfree::scene::{cases, run, Engine, Method, RunOptions, Scene, SceneError};
+use std::path::PathBuf;
+
+fn scene_file(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("meshfree-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn kleefsman_toml_round_trips_and_matches_the_example() {
+    let from_file = Scene::from_file(scene_file("kleefsman.toml")).unwrap();
+    let again = Scene::from_toml(&from_file.to_toml().unwrap()).unwrap();
+    assert_eq!(
+        from_file, again,
+        "file → scene → file → scene changed the scene"
+    );
+    let example = cases::kleefsman(Method::Sph, 0.05, 6.0).unwrap();
+    assert_eq!(
+        from_file, example,
+        "scenes/kleefsman.toml differs from the example's scene"
+    );
+
+    // The same particles for both methods' layers (SPH: 3 boundary layers, MPS: wall + 2
+    // dummies), at the file's dp.
+    for layers in [
+        vec![ParticleKind::Boundary; 3],
+        vec![ParticleKind::Wall, ParticleKind::Dummy, ParticleKind::Dummy],
+    ] {
+        let a = from_file.generate(&layers).unwrap().particles;
+        let b = example.generate(&layers).unwrap().particles;
+        assert_eq!(a.len(), b.len());
+        assert_eq!(a.positions(), b.positions());
+        assert_eq!(a.kinds(), b.kinds());
+    }
+}
+
+#[test]
+fn aureli_toml_round_trips_and_matches_the_example() {
+    let from_file = Scene::from_file(scene_file("aureli.toml")).unwrap();
+    let again = Scene::from_toml(&from_file.to_toml().unwrap()).unwrap();
+    assert_eq!(from_file, again);
+    let example = cases::AureliFlume::default()
+        .scene(Method::Sph, 0.02, 3.0)
+        .unwrap();
+    assert_eq!(from_file, example);
+}
+
+const SMALL: &str = r#"
+name = "small"
+method = "sph"
+dp = 0.02
+t_end = 0.01
+
+[tank]
+min = [0.0, 0.0, 0.0]
+max = [0.3, 0.2, 0.3]
+
+[[fluid_block]]
+shape = { type = "cuboid", min = [0.0, 0.0, 0.0], max = [0.1, 0.2, 0.2] }
+
+[[solid]]
+name = "block"
+shape = { type = "cuboid", min = [0.2, 0.05, 0.0], max = [0.24, 0.15, 0.06] }
+
+[[probe]]
+type = "gauge"
+name = "H"
+x = 0.05
+y = 0.1
+"#;
+
+/// The error of `SMALL` with `from` replaced by `to`.
+fn error_of(from: &str, to: &str) -> String {
+    assert!(SMALL.contains(from), "test edit `{from}` not in the scene");
+    let text = SMALL.replacen(from, to, 1);
+    let scene = Scene::from_toml(&text);
+    let err = match scene {
+        Ok(scene) => scene
+            .generate(&[ParticleKind::Boundary; 3])
+            .map(|_| ())
+            .expect_err("the scene should have been rejected"),
+        Err(e) => e,
+    };
+    err.to_string()
+}
+
+#[test]
+fn the_small_scene_is_valid() {
+    let scene = Scene::from_toml(SMALL).unwrap();
+    let generated = scene.generate(&[ParticleKind::Boundary; 3]).unwrap();
+    assert_eq!(
+        generated.particles.count_of(ParticleKind::Fluid),
+        5 * 10 * 10
+    );
+}
+
+#[test]
+fn bad_scenes_name_the_field_and_the_problem() {
+    let cases = [
+        (
+            "t_end = 0.01",
+            "t_end = 0.01\ncolour = \"blue\"",
+            "unknown field `colour`",
+        ),
+        ("dp = 0.02\n", "", "missing field `dp`"),
+        (
+            "dp = 0.02",
+            "dp = 0.0",
+            "`dp`: 0 (expected a finite value > 0)",
+        ),
+        ("dp = 0.02", "dp = -1.0", "`dp`"),
+        (
+            "max = [0.1, 0.2, 0.2]",
+            "max = [0.1, 0.2, 0.5]",
+            "`fluid_block[0].shape`: water from",
+        ),
+        (
+            "max = [0.1, 0.2, 0.2] }",
+            "max = [0.22, 0.2, 0.2] }",
+            "inside solid `block`: fluid and solids must not overlap",
+        ),
+        ("x = 0.05", "x = 5.0", "`probe[0]`: probe `H` at [5.0, 0.1"),
+        (
+            "type = \"gauge\"",
+            "type = \"thermometer\"",
+            "unknown variant `thermometer`",
+        ),
+        ("name = \"block\"", "name = \"tank\"", "`solid[0].name`"),
+    ];
+    for (from, to, expected) in cases {
+        let message = error_of(from, to);
+        assert!(
+            message.contains(expected),
+            "editing `{from}` → `{to}`: expected an error containing `{expected}`, got `{message}`"
+        );
+    }
+}
+
+#[test]
+fn a_force_probe_needs_an_existing_cuboid() {
+    let text = format!(
+        "{SMALL}\n[[probe]]\ntype = \"force\"\nname = \"F\"\nsolid = \"wall\"\nface = \"-x\"\n"
+    );
+    let err = Scene::from_toml(&text).unwrap_err();
+    assert!(
+        matches!(&err, SceneError::Field { field, .. } if field == "probe[1].solid"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_run_writes_probes_summary_and_snapshots() {
+    let dir = temp_dir("run");
+    let mut scene = cases::kleefsman(Method::Sph, 0.1, 0.004).unwrap();
+    scene.output.dir = Some(dir.display().to_string());
+    scene.output.snapshot_interval = Some(0.002);
+    let summary = run(&scene, &RunOptions { progress: false }).unwrap();
+    let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+    assert_eq!(
+        csv.lines().next().unwrap(),
+        "time_s,H1_m,H2_m,H3_m,H4_m,P1_Pa,P2_Pa,P3_Pa,P4_Pa,P5_Pa,P6_Pa,P7_Pa,P8_Pa"
+    );
+    // One row per millisecond of simulated time (the first at t = 0).
+    let rows = csv.lines().count() - 1;
+    assert!(
+        (4..=6).contains(&rows),
+        "{rows} rows for 4 ms sampled every 1 ms"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(json["status"], "completed");
+    assert_eq!(json["steps"].as_u64().unwrap(), summary.steps);
+    assert!(json["particle_steps_per_s"].as_f64().unwrap() > 0.0);
+    let pvd = std::fs::read_to_string(dir.join("snapshots.pvd")).unwrap();
+    assert!(pvd.matches("<DataSet").count() >= 2, "{pvd}");
+    let vtu = std::fs::read(dir.join("snapshot_00000.vtu")).unwrap();
+    assert!(vtu.starts_with(b"<?xml") && vtu.ends_with(b"</VTKFile>\n"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_gate_follows_its_imposed_motion_in_both_methods() {
+    for method in [Method::Sph, Method::Mps] {
+        let scene = cases::AureliFlume::default()
+            .scene(method, 0.04, 0.02)
+            .unwrap();
+        let (mut engine, generated) = Engine::build(&scene).unwrap();
+        let gate = generated.solid_ids(0);
+        let start: Vec<f64> = gate
+            .iter()
+            .map(|&id| generated.particles.positions()[id as usize].z)
+            .collect();
+        while engine.time() < scene.t_end {
+            engine.advance().unwrap();
+        }
+        let p = engine.particles();
+        let index_of: std::collections::HashMap<u32, usize> =
+            p.ids().iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        let rise = 1.25 * engine.time();
+        for (&id, z0) in gate.iter().zip(&start) {
+            let z = p.positions()[index_of[&id]].z;
+            assert!(
+                (z - z0 - rise).abs() < 1e-9,
+                "{method:?}: gate particle {id} rose {} m, expected {rise} m",
+                z - z0
+            );
+        }
+    }
+}
