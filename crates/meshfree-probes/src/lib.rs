@@ -207,3 +207,122 @@ impl<T: Real, const D: usize> WaveGauge<T, D> {
         T::zero()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use meshfree_core::NeighbourSearch;
+    use meshfree_kernels::WendlandC2;
+    use meshfree_neighbours::CellList;
+
+    /// A 2D lattice block `[0, 0.4] × [0, depth]` at spacing dp, cell-sorted, and its search.
+    fn layer(dp: f64, depth: f64) -> (Vec<Vector<f64, 2>>, CellList<f64, 2>) {
+        let mut positions = Vec::new();
+        for i in 0..(0.4 / dp).round() as usize {
+            for k in 0..(depth / dp).round() as usize {
+                positions.push(Vector::from([(i as f64 + 0.5) * dp, (k as f64 + 0.5) * dp]));
+            }
+        }
+        let mut search =
+            CellList::new(Vector::zeros(), Vector::from([0.4, 1.0]), 3.0 * dp).unwrap();
+        let order = search.update(&positions).unwrap().clone();
+        order.apply(&mut positions, &mut Vec::new());
+        (positions, search)
+    }
+
+    #[test]
+    fn gauge_interpolates_between_samples() {
+        // A fraction falling linearly from 1 at z = 0.2 to 0 at z = 0.3 crosses ½ at 0.25,
+        // which lies between samples 0.24 and 0.26: interpolation must land on it (to 1e-12).
+        let gauge = WaveGauge::new(Vector::from([0.0, 0.0]), 0.5, 0.02).unwrap();
+        let fraction = |x: &Vector<f64, 2>| ((0.3 - x.y) / 0.1).clamp(0.0, 1.0);
+        assert!((gauge.height(fraction) - 0.25).abs() < 1e-12);
+        assert_eq!(gauge.height(|_| 0.0), 0.0, "a dry line reads 0");
+        assert_eq!(gauge.height(|_| 1.0), 0.5, "a full line reads its top");
+        assert!(WaveGauge::new(Vector::from([0.0, 0.6]), 0.5, 0.01).is_err());
+        assert!(gauge.with_threshold(1.5).is_err());
+    }
+
+    #[test]
+    fn kernel_fraction_is_one_inside_and_a_half_on_the_surface() {
+        // Kernel sums on a lattice are exact to about 1e-3 at 2h = 3 dp (the kernels' own unit
+        // integral test); the surface value of a half-space is ½ to the same order (2 %).
+        let dp = 0.01;
+        let (positions, search) = layer(dp, 0.2);
+        let kernel = WendlandC2::<f64, 2>::new(1.5 * dp).unwrap();
+        let at = |z: f64| {
+            kernel_fraction(
+                &kernel,
+                &search,
+                &positions,
+                |_| dp * dp,
+                &Vector::from([0.2, z]),
+            )
+        };
+        assert!((at(0.1) - 1.0).abs() < 5e-3, "inside: {}", at(0.1));
+        assert!((at(0.2) - 0.5).abs() < 0.02, "surface: {}", at(0.2));
+        assert_eq!(at(0.3), 0.0);
+    }
+
+    #[test]
+    fn shepard_pressure_reproduces_a_linear_field_where_the_kernel_is_full() {
+        // Eq. (16) is exact for constants and, where the neighbourhood is symmetric, for linear
+        // fields: the lattice point (0.2, 0.1) is surrounded symmetrically.
+        let dp = 0.01;
+        let (positions, search) = layer(dp, 0.2);
+        let kernel = WendlandC2::<f64, 2>::new(1.5 * dp).unwrap();
+        let point = Vector::from([0.2, 0.1]);
+        let p = shepard_pressure(
+            &kernel,
+            &search,
+            &positions,
+            |b| Some(1000.0 * 9.81 * (0.2 - positions[b].y)),
+            &point,
+        )
+        .unwrap();
+        assert!((p - 981.0).abs() < 1e-9, "{p}");
+        let constant = shepard_pressure(
+            &kernel,
+            &search,
+            &positions,
+            |_| Some(7.0),
+            &Vector::from([0.2, 0.195]),
+        )
+        .unwrap();
+        assert!((constant - 7.0).abs() < 1e-12);
+        assert!(shepard_pressure(
+            &kernel,
+            &search,
+            &positions,
+            |_| Some(1.0),
+            &Vector::from([0.2, 0.5])
+        )
+        .is_none());
+    }
+
+    #[test]
+    fn nearest_pressure_picks_the_closest_accepted_particle() {
+        let dp = 0.01;
+        let (positions, search) = layer(dp, 0.2);
+        let point = Vector::from([0.101, 0.052]);
+        // Accept only particles with y > 0.06: the nearest of those is at (0.105, 0.065).
+        let p = nearest_pressure(
+            &search,
+            &positions,
+            |b| (positions[b].y > 0.06).then(|| positions[b].x + 10.0 * positions[b].y),
+            &point,
+        )
+        .unwrap();
+        assert!((p - (0.105 + 0.65)).abs() < 1e-12, "{p}");
+    }
+
+    #[test]
+    fn pressure_force_sums_pressure_times_area_along_the_normal() {
+        let force = pressure_force(
+            4,
+            |b| (b != 2).then(|| (b as f64, 0.5)),
+            &Vector::from([-1.0, 0.0]),
+        );
+        assert_eq!(force, Vector::from([-(0.0 + 1.0 + 3.0) * 0.5, 0.0]));
+    }
+}
