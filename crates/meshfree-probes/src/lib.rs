@@ -320,7 +320,7 @@ mod tests {
     fn pressure_force_sums_pressure_times_area_along_the_normal() {
         let force = pressure_force(
             4,
-            |b| (b != 2).then(|| (b as f64, 0.5)),
+            |b| (b != 2).then_some((b as f64, 0.5)),
             &Vector::from([-1.0, 0.0]),
         );
         assert_eq!(force, Vector::from([-(0.0 + 1.0 + 3.0) * 0.5, 0.0]));
