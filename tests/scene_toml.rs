@@ -218,3 +218,45 @@ fn the_gate_follows_its_imposed_motion_in_both_methods() {
         }
     }
 }
+
+#[test]
+fn parry_shapes_fill_their_volume() {
+    // A lattice fills a shape with one particle per dp³ cell whose centre is inside, so the
+    // count times dp³ is the volume up to cells cut by the surface; over a smooth surface
+    // the cut cells inside and outside cancel on average, leaving well under 1 % at
+    // r = 10 dp. 2 % fails a wrong radius, a misplaced centre or a cylinder lying along y.
+    let dp = 0.01;
+    for (shape, volume) in [
+        (
+            meshfree::scene::Shape::Ball {
+                centre: [0.15, 0.15, 0.15],
+                radius: 0.1,
+            },
+            4.0 / 3.0 * std::f64::consts::PI * 1e-3,
+        ),
+        (
+            meshfree::scene::Shape::Cylinder {
+                base: [0.15, 0.15, 0.0],
+                radius: 0.1,
+                height: 0.2,
+            },
+            std::f64::consts::PI * 0.01 * 0.2,
+        ),
+    ] {
+        let scene = Scene::builder("shape", Method::Sph, dp, 0.1)
+            .tank([0.0; 3], [0.3, 0.3, 0.3])
+            .fluid_block(shape.clone())
+            .build()
+            .unwrap();
+        let n = scene
+            .generate(&[ParticleKind::Boundary; 3])
+            .unwrap()
+            .particles
+            .count_of(ParticleKind::Fluid);
+        let filled = n as f64 * dp * dp * dp;
+        assert!(
+            (filled / volume - 1.0).abs() < 0.02,
+            "{shape:?}: {n} particles fill {filled} m³ of {volume} m³"
+        );
+    }
+}
