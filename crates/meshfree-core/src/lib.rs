@@ -27,6 +27,7 @@
 #![warn(missing_docs)]
 
 mod error;
+pub mod guard;
 pub mod lattice;
 pub mod measure;
 pub mod motion;

@@ -28,6 +28,42 @@ pub enum MpsError {
         /// The tolerance asked for.
         tolerance: f64,
     },
+    /// The CFL time step fell below `dt_min`: particles are moving implausibly fast.
+    TimeStepCollapsed {
+        /// Step about to be taken.
+        step: u64,
+        /// Simulated time (s).
+        time: f64,
+        /// The time step the CFL rule gave (s).
+        dt: f64,
+        /// The floor (s).
+        dt_min: f64,
+    },
+    /// The number-density guard tripped: an interior fluid particle is compressed beyond
+    /// `number_density_limit`.
+    NumberDensityRunaway {
+        /// Step during which it happened.
+        step: u64,
+        /// Simulated time at the start of that step (s).
+        time: f64,
+        /// Id of the most compressed particle.
+        particle: u32,
+        /// Its `n*/n0 − 1`.
+        compression: f64,
+        /// The limit.
+        limit: f64,
+    },
+    /// The wall guard tripped: a fluid particle crossed the wall layer.
+    WallPenetration {
+        /// Step during which it happened.
+        step: u64,
+        /// Simulated time at the start of that step (s).
+        time: f64,
+        /// Id of the first such particle.
+        particle: u32,
+        /// Its position.
+        position: Vec<f64>,
+    },
     /// A value became NaN or infinite.
     NonFinite {
         /// Step during which it happened.
@@ -75,6 +111,41 @@ impl fmt::Display for MpsError {
                 "the pressure Poisson equation did not converge at step {step} (t = {time:.6} s): \
                  relative residual {residual:e} after {iterations} iterations (tolerance \
                  {tolerance:e}); a smaller time step or a larger max_iterations usually helps"
+            ),
+            Self::TimeStepCollapsed {
+                step,
+                time,
+                dt,
+                dt_min,
+            } => write!(
+                f,
+                "time step collapsed to {dt:e} s (< dt_min = {dt_min:e} s) at step {step} \
+                 (t = {time:.6} s): particles move implausibly fast; a smaller CFL number or a \
+                 smaller relaxation coefficient γ usually helps"
+            ),
+            Self::NumberDensityRunaway {
+                step,
+                time,
+                particle,
+                compression,
+                limit,
+            } => write!(
+                f,
+                "number density of particle {particle} is {:.0} % above n0 at step {step} \
+                 (t = {time:.6} s), beyond number_density_limit = {:.0} %: a smaller time step \
+                 (CFL) or the collision model usually helps",
+                100.0 * compression,
+                100.0 * limit
+            ),
+            Self::WallPenetration {
+                step,
+                time,
+                particle,
+                position,
+            } => write!(
+                f,
+                "fluid particle {particle} went through a wall at step {step} (t = {time:.6} s), \
+                 at {position:?}: a smaller time step (CFL) usually helps"
             ),
             Self::NonFinite {
                 step,

@@ -23,6 +23,7 @@ mod solver;
 
 pub use boundary::{MpsBoundary, WallAndDummy};
 pub use error::MpsError;
+pub use meshfree_core::guard::GuardAction;
 pub use operators::MpsOperators;
 pub use params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, TimeStep,

@@ -1,4 +1,5 @@
 use crate::error::MpsError;
+use meshfree_core::guard::GuardAction;
 use meshfree_core::{ParameterError, Vector};
 
 /// How the time step is chosen.
@@ -113,6 +114,18 @@ pub struct MpsParameters<const D: usize> {
     /// [`MpsSolver::escaped`](crate::MpsSolver::escaped)) instead of stopping with
     /// [`MpsError::Escaped`](crate::MpsError::Escaped) (default: stop).
     pub remove_escaped: bool,
+    /// Compression `n*/n0 − 1` of an interior fluid particle at which the number-density guard
+    /// trips (default 1: particles packed twice as densely as the lattice mean the run is
+    /// breaking down); `None` switches it off.
+    pub number_density_limit: Option<f64>,
+    /// Trip when a fluid particle crosses the wall layer into the dummy layers behind it.
+    /// Default on.
+    pub wall_guard: bool,
+    /// Floor of the CFL time step, s (default `1e-3 · max_dt`); a CFL step below it trips the
+    /// time-step guard (a fixed time step is the user's choice and is not checked).
+    pub dt_min: f64,
+    /// What a tripped guard does: stop with its error (default) or record a warning.
+    pub guard_action: GuardAction,
     /// Lower corner of the domain; fluid particles outside it have escaped.
     pub domain_min: Vector<f64, D>,
     /// Upper corner of the domain.
@@ -158,6 +171,10 @@ impl<const D: usize> MpsParameters<D> {
             max_iterations: 2000,
             preconditioner: Preconditioner::IncompleteCholesky { blocks: 2 },
             remove_escaped: false,
+            number_density_limit: Some(1.0),
+            wall_guard: true,
+            dt_min: 2e-4 * l0 / speed,
+            guard_action: GuardAction::Stop,
             domain_min,
             domain_max,
         }
@@ -171,6 +188,10 @@ impl<const D: usize> MpsParameters<D> {
     /// Checks every parameter; the error names the first one out of range and its value.
     pub fn validate(&self) -> Result<(), MpsError> {
         ParameterError::check_positive("l0", self.l0)?;
+        ParameterError::check_positive("dt_min", self.dt_min)?;
+        if let Some(limit) = self.number_density_limit {
+            ParameterError::check_positive("number_density_limit", limit)?;
+        }
         if !(self.re_over_l0.is_finite() && self.re_over_l0 > 1.0) {
             return Err(invalid(
                 "re_over_l0",

@@ -5,6 +5,7 @@ use crate::params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, TimeStep,
 };
 use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
+use meshfree_core::guard::{GuardAction, WallGuard};
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
     Reorder, Solver, StepReport, Vector,
@@ -128,6 +129,10 @@ where
     /// Displacement and velocity of each motion at the current step (a reused buffer).
     motion_frames: Vec<(Vector<f64, D>, Vector<f64, D>)>,
     escaped: usize,
+    /// Cells behind the wall layer of the fixed solids (`params.wall_guard`).
+    wall_guard: Option<WallGuard<f64, D>>,
+    /// Guards that tripped under `GuardAction::Warn` (the first 100).
+    warnings: Vec<String>,
 }
 
 impl<const D: usize> MpsSolver<D> {
@@ -211,7 +216,10 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
             motions: Vec::new(),
             motion_frames: Vec::new(),
             escaped: 0,
+            wall_guard: None,
+            warnings: Vec::new(),
         };
+        solver.build_wall_guard();
         solver.refresh_neighbours()?;
         solver.detect_surface();
         Ok(solver)
@@ -327,7 +335,97 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         }
         self.motions.push(Box::new(motion));
         self.apply_motion(self.time);
+        self.build_wall_guard();
         Ok(ids.len())
+    }
+
+    /// The wall guard of the fixed solids (moving ones are left out: their cells move).
+    fn build_wall_guard(&mut self) {
+        self.wall_guard = None;
+        if !self.params.wall_guard {
+            return;
+        }
+        let p = &self.particles;
+        let fixed: Vec<Vector<f64, D>> = (0..p.len())
+            .filter(|&i| {
+                p.kinds()[i].is_solid() && self.fields.body.get(i).is_none_or(|&b| b == NO_BODY)
+            })
+            .map(|i| p.positions()[i])
+            .collect();
+        self.wall_guard = WallGuard::new(&fixed, self.params.l0);
+    }
+
+    /// Warnings of guards that tripped under [`GuardAction::Warn`] (at most 100 are kept).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The number-density and wall guards over the fluid after a step.
+    fn check_guards(&mut self) -> Result<(), MpsError> {
+        let limit = self.params.number_density_limit;
+        if limit.is_none() && self.wall_guard.is_none() {
+            return Ok(());
+        }
+        let n0 = self.operators.n0();
+        let p = &self.particles;
+        let (density, surface) = (&self.fields.number_density, &self.fields.surface);
+        let guard = self.wall_guard.as_ref();
+        let (worst, crossed) = (0..p.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&i| p.kinds()[i].is_fluid())
+            .map(|i| {
+                let compression = if surface[i] {
+                    0.0
+                } else {
+                    density[i] / n0 - 1.0
+                };
+                let crossed = guard
+                    .is_some_and(|g| g.penetrated(&p.positions()[i]))
+                    .then_some(i);
+                ((compression, i), crossed)
+            })
+            .reduce(
+                || ((0.0, usize::MAX), None),
+                |(a, ca), (b, cb)| {
+                    let worst = if b.0 > a.0 { b } else { a };
+                    let crossed = match (ca, cb) {
+                        (Some(x), Some(y)) => Some(x.min(y)),
+                        (x, y) => x.or(y),
+                    };
+                    (worst, crossed)
+                },
+            );
+        let (step, time) = (self.steps + 1, self.time);
+        let tripped = if let Some(i) = crossed {
+            Some(MpsError::WallPenetration {
+                step,
+                time,
+                particle: p.ids()[i],
+                position: p.positions()[i].iter().copied().collect(),
+            })
+        } else {
+            match limit {
+                Some(limit) if worst.0 > limit => Some(MpsError::NumberDensityRunaway {
+                    step,
+                    time,
+                    particle: p.ids()[worst.1],
+                    compression: worst.0,
+                    limit,
+                }),
+                _ => None,
+            }
+        };
+        match (tripped, self.params.guard_action) {
+            (None, _) => Ok(()),
+            (Some(e), GuardAction::Stop) => Err(e),
+            (Some(e), GuardAction::Warn) => {
+                if self.warnings.len() < 100 {
+                    self.warnings.push(e.to_string());
+                }
+                Ok(())
+            }
+        }
     }
 
     /// Puts every moving solid where its motion says it is at time `t`.
@@ -811,6 +909,15 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     /// Advances one time step.
     pub fn advance(&mut self) -> Result<StepReport<f64>, MpsError> {
         let dt = self.time_step();
+        let cfl_rule = matches!(self.params.time_step, TimeStep::Cfl { .. });
+        if !(dt.is_finite() && (dt >= self.params.dt_min || !cfl_rule)) {
+            return Err(MpsError::TimeStepCollapsed {
+                step: self.steps + 1,
+                time: self.time,
+                dt,
+                dt_min: self.params.dt_min,
+            });
+        }
         self.apply_motion(self.time + dt);
         self.refresh_neighbours()?;
         self.viscous_and_gravity(dt);
@@ -825,6 +932,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         self.pressure_gradient(dt);
         self.apply_velocity_change(dt, false);
         self.check_state()?;
+        self.check_guards()?;
         self.info = MpsStepInfo {
             iterations: report.iterations,
             residual: report.residual,

@@ -50,6 +50,31 @@ pub enum SphError {
         /// The floor `dt_min` (s).
         dt_min: f64,
     },
+    /// The density guard tripped: a fluid particle's density is further from ρ0 than
+    /// `density_error_limit` allows.
+    DensityRunaway {
+        /// Step during which it happened.
+        step: u64,
+        /// Simulated time at the start of that step (s).
+        time: f64,
+        /// Id of the particle with the largest error.
+        particle: u32,
+        /// Its relative density error `ρ/ρ0 − 1`.
+        error: f64,
+        /// The limit.
+        limit: f64,
+    },
+    /// The wall guard tripped: a fluid particle crossed the first layer of a wall.
+    WallPenetration {
+        /// Step during which it happened.
+        step: u64,
+        /// Simulated time at the start of that step (s).
+        time: f64,
+        /// Id of the first such particle.
+        particle: u32,
+        /// Its position.
+        position: Vec<f64>,
+    },
     /// Every fluid particle left the domain and was removed.
     AllFluidEscaped {
         /// Step during which the last one left.
@@ -98,6 +123,31 @@ impl fmt::Display for SphError {
                 f,
                 "time step collapsed to {dt:e} s (< dt_min = {dt_min:e} s) at step {step} \
                  (t = {time:.6} s): particles are approaching each other too fast"
+            ),
+            Self::DensityRunaway {
+                step,
+                time,
+                particle,
+                error,
+                limit,
+            } => write!(
+                f,
+                "density error {:.1} % of particle {particle} at step {step} (t = {time:.6} s) \
+                 exceeds density_error_limit = {:.1} %: raise coef_sound (the flow is too fast for \
+                 the speed of sound) or lower the CFL number",
+                100.0 * error,
+                100.0 * limit
+            ),
+            Self::WallPenetration {
+                step,
+                time,
+                particle,
+                position,
+            } => write!(
+                f,
+                "fluid particle {particle} went through a wall at step {step} (t = {time:.6} s), \
+                 at {position:?}: lower the CFL number or raise coef_sound (the boundary's \
+                 repulsion grows with the speed of sound)"
             ),
             Self::AllFluidEscaped { step } => {
                 write!(f, "every fluid particle left the domain by step {step}")

@@ -42,5 +42,6 @@ mod solver;
 
 pub use boundary::{DynamicBoundary, SphBoundary};
 pub use error::SphError;
+pub use meshfree_core::guard::GuardAction;
 pub use params::{DensityDiffusion, EscapePolicy, Integrator, SphParameters, Viscosity};
 pub use solver::{CpuBackend, SphSolver};

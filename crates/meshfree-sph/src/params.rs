@@ -1,4 +1,5 @@
 use crate::error::SphError;
+use meshfree_core::guard::GuardAction;
 use meshfree_core::{ParameterError, Real, Vector};
 
 /// Viscosity model of the momentum equation.
@@ -121,6 +122,16 @@ pub struct SphParameters<T: Real, const D: usize> {
     /// Extra search radius (m) that lets the neighbour structure be reused between rebuilds; a
     /// rebuild happens early whenever particles may have moved more than half of it.
     pub neighbour_skin: T,
+    /// Relative density error `|ρ/ρ0 − 1|` of a fluid particle at which the density guard
+    /// trips (default 0.3, the [700, 1300] kg/m³ window outside which DualSPHysics excludes
+    /// particles: weakly-compressible SPH aims at ~1 %, and 30 % means the run is blowing up
+    /// or the speed of sound is far too low for the flow); `None` switches it off.
+    pub density_error_limit: Option<T>,
+    /// Trip when a fluid particle crosses the first layer of a wall (into the cells of the
+    /// layers behind it; needs at least three layers). Default on.
+    pub wall_guard: bool,
+    /// What a tripped guard does: stop with its error (default) or record a warning.
+    pub guard_action: GuardAction,
 }
 
 impl<T: Real, const D: usize> SphParameters<T, D> {
@@ -155,6 +166,9 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             rebuild_interval: 1,
             cells_per_support: 2,
             neighbour_skin: T::zero(),
+            density_error_limit: Some(T::of(0.3)),
+            wall_guard: true,
+            guard_action: GuardAction::Stop,
         }
     }
 
@@ -241,6 +255,9 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             if euler_interval == 0 {
                 return Err(invalid("euler_interval", 0.0, "at least 1 step"));
             }
+        }
+        if let Some(limit) = self.density_error_limit {
+            ParameterError::check_positive("density_error_limit", limit.to_f64())?;
         }
         if self.rebuild_interval == 0 {
             return Err(invalid("rebuild_interval", 0.0, "at least 1 pass"));

@@ -1,6 +1,7 @@
 use crate::boundary::{DynamicBoundary, SphBoundary};
 use crate::error::SphError;
 use crate::params::{DensityDiffusion, EscapePolicy, Integrator, SphParameters, Viscosity};
+use meshfree_core::guard::{GuardAction, WallGuard};
 use meshfree_core::{
     Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation, Real, Reorder,
     Solver, SphKernel, StepReport, Vector,
@@ -352,6 +353,10 @@ where
     passes_since_rebuild: u32,
     drift_since_rebuild: T,
     fresh: bool,
+    /// Cells behind the first layer of the fixed solids (`params.wall_guard`).
+    wall_guard: Option<WallGuard<T, D>>,
+    /// Guards that tripped under `GuardAction::Warn` (the first 100).
+    warnings: Vec<String>,
 }
 
 impl<T: Real, const D: usize> SphSolver<T, D> {
@@ -537,7 +542,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             passes_since_rebuild: 0,
             drift_since_rebuild: T::zero(),
             fresh: true,
+            wall_guard: None,
+            warnings: Vec::new(),
         };
+        solver.build_wall_guard();
         // Sorts the particles and validates their positions against the domain at once, so the
         // neighbour search is usable (e.g. by probes) before the first step.
         solver.refresh_neighbours()?;
@@ -719,7 +727,89 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         self.motions.push(Box::new(motion));
         self.apply_motion(self.time);
         self.fresh = true;
+        self.build_wall_guard();
         Ok(ids.len())
+    }
+
+    /// The wall guard of the fixed solids (moving ones are left out: their cells move).
+    fn build_wall_guard(&mut self) {
+        self.wall_guard = None;
+        if !self.params.wall_guard {
+            return;
+        }
+        let fixed: Vec<Vector<T, D>> = (0..self.solid_count)
+            .filter(|&i| self.fields.body.get(i).is_none_or(|&b| b == NO_BODY))
+            .map(|i| self.particles.positions()[i])
+            .collect();
+        self.wall_guard = WallGuard::new(&fixed, self.params.dp);
+    }
+
+    /// Warnings of guards that tripped under [`GuardAction::Warn`] (at most 100 are kept).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The density and wall guards over the fluid after a step.
+    fn check_guards(&mut self) -> Result<(), SphError> {
+        let limit = self.params.density_error_limit;
+        if limit.is_none() && self.wall_guard.is_none() {
+            return Ok(());
+        }
+        let rho0 = self.constants.rho0;
+        let p = &self.particles;
+        let solid = self.solid_count;
+        let guard = self.wall_guard.as_ref();
+        let (worst, crossed) = (solid..p.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| {
+                let error = (p.densities()[i] / rho0 - T::one()).abs();
+                let crossed = guard
+                    .is_some_and(|g| g.penetrated(&p.positions()[i]))
+                    .then_some(i);
+                ((error, i), crossed)
+            })
+            .reduce(
+                || ((T::zero(), usize::MAX), None),
+                |(a, ca), (b, cb)| {
+                    let worst = if b.0 > a.0 { b } else { a };
+                    let crossed = match (ca, cb) {
+                        (Some(x), Some(y)) => Some(x.min(y)),
+                        (x, y) => x.or(y),
+                    };
+                    (worst, crossed)
+                },
+            );
+        let (step, time) = (self.steps + 1, self.time.to_f64());
+        let tripped = if let Some(i) = crossed {
+            Some(SphError::WallPenetration {
+                step,
+                time,
+                particle: p.ids()[i],
+                position: p.positions()[i].iter().map(|c| c.to_f64()).collect(),
+            })
+        } else {
+            match limit {
+                Some(limit) if worst.0 > limit => Some(SphError::DensityRunaway {
+                    step,
+                    time,
+                    particle: p.ids()[worst.1],
+                    error: (p.densities()[worst.1] / rho0 - T::one()).to_f64(),
+                    limit: limit.to_f64(),
+                }),
+                _ => None,
+            }
+        };
+        match (tripped, self.params.guard_action) {
+            (None, _) => Ok(()),
+            (Some(e), GuardAction::Stop) => Err(e),
+            (Some(e), GuardAction::Warn) => {
+                if self.warnings.len() < 100 {
+                    self.warnings.push(e.to_string());
+                }
+                Ok(())
+            }
+        }
     }
 
     /// Puts every moving solid where its motion says it is at time `t`.
@@ -1176,6 +1266,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             Integrator::Symplectic => self.step_symplectic()?,
             Integrator::Verlet { euler_interval } => self.step_verlet(euler_interval)?,
         };
+        self.check_guards()?;
         self.steps += 1;
         self.time += dt;
         self.dt = dt;

@@ -1,0 +1,148 @@
+//! Run-time guards shared by the solvers: cheap checks, always on, that stop a run (or warn)
+//! the moment it leaves the physics instead of producing plausible-looking garbage.
+
+use crate::real::{Real, Vector};
+
+/// What a guard does when it trips.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum GuardAction {
+    /// End the run with the guard's error (default).
+    #[default]
+    Stop,
+    /// Record a warning (see the solvers' `warnings()`) and go on.
+    Warn,
+}
+
+/// Detects fluid particles that went through a wall: a grid of cells of size `dp` centred on
+/// the solid lattice, where a cell is *inner* when it and its 2·D face neighbours all hold
+/// solid particles (the layers behind a wall's first one). A fluid particle in an inner cell
+/// has crossed the first layer. One bit per cell of the solids' bounding box; a lookup per
+/// fluid particle per step.
+#[derive(Clone, Debug)]
+pub struct WallGuard<T: Real, const D: usize> {
+    origin: Vector<T, D>,
+    inverse_dp: T,
+    dims: [usize; D],
+    inner: Vec<u64>,
+}
+
+impl<T: Real, const D: usize> WallGuard<T, D> {
+    /// The guard of solids at `positions` on a lattice of spacing `dp`; `None` when there are
+    /// no solids or their bounding box would need more than 2^32 cells.
+    pub fn new(positions: &[Vector<T, D>], dp: T) -> Option<Self> {
+        let first = positions.first()?;
+        let (mut lo, mut hi) = (*first, *first);
+        for x in positions {
+            lo = lo.inf(x);
+            hi = hi.sup(x);
+        }
+        // Cells centred on the particles, with one spare cell on each side.
+        let origin = lo - Vector::repeat(dp * T::of(1.5));
+        let inverse_dp = T::one() / dp;
+        let mut dims = [0usize; D];
+        let mut total = 1usize;
+        for k in 0..D {
+            dims[k] = ((hi[k] - origin[k]) * inverse_dp).to_f64().floor() as usize + 2;
+            total = total.checked_mul(dims[k])?;
+        }
+        if total > 1 << 32 {
+            return None;
+        }
+        let mut occupied = vec![false; total];
+        let guard = Self {
+            origin,
+            inverse_dp,
+            dims,
+            inner: vec![0; total.div_ceil(64)],
+        };
+        for x in positions {
+            if let Some(c) = guard.cell(x) {
+                occupied[c] = true;
+            }
+        }
+        let mut inner = guard.inner.clone();
+        let mut stride = [1usize; D];
+        for k in 1..D {
+            stride[k] = stride[k - 1] * dims[k - 1];
+        }
+        for (c, &occ) in occupied.iter().enumerate() {
+            if !occ {
+                continue;
+            }
+            let all_neighbours = (0..D).all(|k| {
+                let i = (c / stride[k]) % dims[k];
+                i > 0 && i + 1 < dims[k] && occupied[c - stride[k]] && occupied[c + stride[k]]
+            });
+            if all_neighbours {
+                inner[c / 64] |= 1 << (c % 64);
+            }
+        }
+        Some(Self { inner, ..guard })
+    }
+
+    fn cell(&self, x: &Vector<T, D>) -> Option<usize> {
+        let mut c = 0;
+        let mut stride = 1;
+        for k in 0..D {
+            let f = ((x[k] - self.origin[k]) * self.inverse_dp).to_f64();
+            if !(f >= 0.0) {
+                return None;
+            }
+            let i = f as usize;
+            if i >= self.dims[k] {
+                return None;
+            }
+            c += i * stride;
+            stride *= self.dims[k];
+        }
+        Some(c)
+    }
+
+    /// Whether `x` lies in an inner solid cell (behind a wall's first layer).
+    #[inline]
+    pub fn penetrated(&self, x: &Vector<T, D>) -> bool {
+        self.cell(x)
+            .is_some_and(|c| self.inner[c / 64] & (1 << (c % 64)) != 0)
+    }
+
+    /// Number of inner cells.
+    pub fn inner_cells(&self) -> usize {
+        self.inner.iter().map(|w| w.count_ones() as usize).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_three_layer_wall_has_one_inner_layer() {
+        // A 2D floor of three layers under y = 0, x from 0 to 1 (dp = 0.1): its middle layer
+        // (y = −0.15) is inner except at the two ends of the row.
+        let dp = 0.1;
+        let mut solids = Vec::new();
+        for i in 0..10 {
+            for layer in 0..3 {
+                solids.push(Vector::from([
+                    (i as f64 + 0.5) * dp,
+                    -(layer as f64 + 0.5) * dp,
+                ]));
+            }
+        }
+        let guard = WallGuard::new(&solids, dp).unwrap();
+        assert_eq!(guard.inner_cells(), 8);
+        assert!(guard.penetrated(&Vector::from([0.45, -0.15])));
+        assert!(guard.penetrated(&Vector::from([0.41, -0.11])));
+        assert!(
+            !guard.penetrated(&Vector::from([0.45, -0.05])),
+            "first layer is not inner"
+        );
+        assert!(!guard.penetrated(&Vector::from([0.45, 0.05])), "fluid side");
+        assert!(
+            !guard.penetrated(&Vector::from([0.45, -0.25])),
+            "outer layer"
+        );
+        assert!(!guard.penetrated(&Vector::from([f64::NAN, 0.0])));
+        assert!(WallGuard::<f64, 2>::new(&[], dp).is_none());
+    }
+}
