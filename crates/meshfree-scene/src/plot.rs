@@ -12,7 +12,9 @@ pub struct Series<'a> {
     pub points: &'a [(f64, f64)],
 }
 
-fn register_font() {
+/// Registers the embedded DejaVu Sans as plotters' `sans-serif` font (once; later calls do
+/// nothing). [`line_plot`] calls it; call it before drawing text with plotters yourself.
+pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The embedded font is a valid TrueType file; a failure would only lose the labels.
