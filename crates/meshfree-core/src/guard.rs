@@ -85,7 +85,7 @@ impl<T: Real, const D: usize> WallGuard<T, D> {
         let mut stride = 1;
         for k in 0..D {
             let f = ((x[k] - self.origin[k]) * self.inverse_dp).to_f64();
-            if !(f >= 0.0) {
+            if f.is_nan() || f < 0.0 {
                 return None;
             }
             let i = f as usize;
