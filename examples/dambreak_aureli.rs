@@ -8,7 +8,7 @@
 //!
 //! ```text
 //! cargo run --release --example dambreak_aureli -- [--method sph|mps] [--dp 0.02]
-//!     [--t-end 3] [--out out/aureli] [--alpha 0.01]
+//!     [--t-end 3] [--out out/aureli] [--alpha 0.01] [--guards stop|warn]
 //! ```
 
 use meshfree::scene::{cases::AureliFlume, run, Method, RunOptions};
@@ -16,6 +16,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let mut method = Method::Sph;
+    let mut guards = meshfree::scene::Guards::Stop;
     let (mut dp, mut t_end, mut out, mut alpha) = (0.02, 3.0, None, None);
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -32,12 +33,13 @@ fn main() -> ExitCode {
             "--dp" => number(&value).map(|v| dp = v),
             "--t-end" => number(&value).map(|v| t_end = v),
             "--alpha" => number(&value).map(|v| alpha = Some(v)),
+            "--guards" => value.parse().map(|g| guards = g).map_err(|e: meshfree::scene::SceneError| e.to_string()),
             "--out" => {
                 out = Some(value.clone());
                 Ok(())
             }
             _ => Err(format!(
-                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --alpha)"
+                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --guards, --alpha)"
             )),
         };
         if let Err(message) = parsed {
@@ -49,6 +51,8 @@ fn main() -> ExitCode {
         .scene(method, dp, t_end)
         .and_then(|mut scene| {
             scene.output.dir = out;
+            scene.guards = guards;
+            scene.guards = guards;
             scene.sph.alpha = alpha;
             scene.validate().map(|_| scene)
         });

@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! cargo run --release --example dambreak_kleefsman -- [--method sph|mps] [--dp 0.05]
-//!     [--t-end 6] [--out out/kleefsman] [--alpha 0.01] [--snapshots 0.05]
+//!     [--t-end 6] [--out out/kleefsman] [--alpha 0.01] [--snapshots 0.05] [--guards stop|warn]
 //! ```
 
 use meshfree::scene::{cases, run, Method, RunOptions};
@@ -13,6 +13,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let mut method = Method::Sph;
+    let mut guards = meshfree::scene::Guards::Stop;
     let (mut dp, mut t_end, mut out) = (0.05, 6.0, None);
     let (mut alpha, mut snapshots) = (None, None);
     let mut args = std::env::args().skip(1);
@@ -31,12 +32,13 @@ fn main() -> ExitCode {
             "--t-end" => number(&value).map(|v| t_end = v),
             "--alpha" => number(&value).map(|v| alpha = Some(v)),
             "--snapshots" => number(&value).map(|v| snapshots = Some(v)),
+            "--guards" => value.parse().map(|g| guards = g).map_err(|e: meshfree::scene::SceneError| e.to_string()),
             "--out" => {
                 out = Some(value.clone());
                 Ok(())
             }
             _ => Err(format!(
-                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --alpha, --snapshots)"
+                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --guards, --alpha, --snapshots)"
             )),
         };
         if let Err(message) = parsed {
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
     }
     let scene = cases::kleefsman(method, dp, t_end).and_then(|mut scene| {
         scene.output.dir = out;
+        scene.guards = guards;
         scene.sph.alpha = alpha;
         scene.output.snapshot_interval = snapshots;
         scene.validate().map(|_| scene)

@@ -351,6 +351,15 @@ fn run_mps_case(c: &MpsChange, dam: bool, data: &[(f64, f64)]) -> Outcome {
     out
 }
 
+/// A parameter value as the tables print it: small numbers in exponent form.
+fn label(x: f64) -> String {
+    if x != 0.0 && x.abs() < 1e-2 {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
+}
+
 fn points(quick: bool) -> Vec<Point> {
     let mut v = Vec::new();
     let sph = |parameter: &'static str, value: String, c: SphChange| Point {
@@ -375,7 +384,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in cfls {
         v.push(sph(
             "CFL",
-            x.to_string(),
+            label(x),
             SphChange {
                 cfl: Some(x),
                 ..Default::default()
@@ -385,7 +394,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[0.0, 1e-4, 1e-3, 1e-2, 0.1, 0.5] {
         v.push(sph(
             "alpha",
-            x.to_string(),
+            label(x),
             SphChange {
                 alpha: Some(x),
                 ..Default::default()
@@ -395,7 +404,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[5.0, 10.0, 20.0, 40.0] {
         v.push(sph(
             "coef_sound",
-            x.to_string(),
+            label(x),
             SphChange {
                 coef_sound: Some(x),
                 ..Default::default()
@@ -405,7 +414,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[0.0, 0.05, 0.1, 0.3, 1.0] {
         v.push(sph(
             "delta",
-            x.to_string(),
+            label(x),
             SphChange {
                 delta: Some(x),
                 ..Default::default()
@@ -415,7 +424,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[0.1, 0.05, 0.025] {
         v.push(sph(
             "dp (dam; tank dp/2)",
-            x.to_string(),
+            label(x),
             SphChange {
                 dp: Some(x),
                 ..Default::default()
@@ -434,7 +443,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in cfls {
         v.push(mps(
             "CFL",
-            x.to_string(),
+            label(x),
             MpsChange {
                 cfl: Some(x),
                 ..Default::default()
@@ -444,7 +453,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[0.0, 1e-9, 1e-8, 1e-7, 1e-6] {
         v.push(mps(
             "alpha_c",
-            x.to_string(),
+            label(x),
             MpsChange {
                 compressibility: Some(x),
                 ..Default::default()
@@ -454,7 +463,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[0.001, 0.01, 0.1, 1.0] {
         v.push(mps(
             "gamma",
-            x.to_string(),
+            label(x),
             MpsChange {
                 relaxation: Some(x),
                 ..Default::default()
@@ -464,7 +473,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[1.5, 2.1, 3.0, 4.0] {
         v.push(mps(
             "r_e / l0",
-            x.to_string(),
+            label(x),
             MpsChange {
                 re: Some(x),
                 ..Default::default()
@@ -479,7 +488,7 @@ fn points(quick: bool) -> Vec<Point> {
         };
         v.push(mps(
             "NPCD beta",
-            beta.to_string(),
+            label(beta),
             MpsChange {
                 surface: Some(surface),
                 ..Default::default()
@@ -506,7 +515,7 @@ fn points(quick: bool) -> Vec<Point> {
     for &x in &[1e-3, 1e-5, 1e-8, 1e-10] {
         v.push(mps(
             "PPE tolerance",
-            x.to_string(),
+            label(x),
             MpsChange {
                 tolerance: Some(x),
                 ..Default::default()

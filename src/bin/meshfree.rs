@@ -1,7 +1,8 @@
 //! The `meshfree` command: runs a TOML scene.
 //!
 //! ```text
-//! meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR] [--quiet]
+//! meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR]
+//!     [--guards stop|warn] [--quiet]
 //! ```
 //!
 //! Writes `DIR/probes.csv`, `DIR/summary.json`, VTU snapshots and PNG plots as the scene asks
@@ -11,7 +12,7 @@ use meshfree::scene::{run, Method, RunOptions, Scene};
 use std::process::ExitCode;
 
 const USAGE: &str =
-    "usage: meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR] [--quiet]";
+    "usage: meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR] [--guards stop|warn] [--quiet]";
 
 fn parse() -> Result<(Scene, RunOptions), String> {
     let mut args = std::env::args().skip(1);
@@ -43,6 +44,11 @@ fn parse() -> Result<(Scene, RunOptions), String> {
             "--dp" => scene.dp = number()?,
             "--t-end" => scene.t_end = number()?,
             "--out" => scene.output.dir = Some(value.clone()),
+            "--guards" => {
+                scene.guards = value
+                    .parse()
+                    .map_err(|e: meshfree::scene::SceneError| e.to_string())?
+            }
             _ => return Err(format!("unknown argument {flag}\n{USAGE}")),
         }
     }

@@ -14,8 +14,11 @@ pub enum GuardAction {
 }
 
 /// Detects fluid particles that went through a wall: a grid of cells of size `dp` centred on
-/// the solid lattice, where a cell is *inner* when it and its 2·D face neighbours all hold
-/// solid particles (the layers behind a wall's first one). A fluid particle in an inner cell
+/// the solid lattice, where a cell is *inner* when it and all its 3^D − 1 neighbours hold
+/// solid particles (the layers behind a wall's first one). Edge and corner neighbours count
+/// too, so the cells of a floor under the edge of a box standing on it (whose diagonal
+/// neighbour is open fluid) are not inner: a particle squeezed into that corner has not gone
+/// through anything. A fluid particle in an inner cell
 /// has crossed the first layer. One bit per cell of the solids' bounding box; a lookup per
 /// fluid particle per step.
 #[derive(Clone, Debug)]
@@ -65,15 +68,23 @@ impl<T: Real, const D: usize> WallGuard<T, D> {
         for k in 1..D {
             stride[k] = stride[k - 1] * dims[k - 1];
         }
+        // Offsets of the 3^D − 1 neighbours (faces, edges and corners) in the flat index.
+        let mut offsets: Vec<isize> = vec![0];
+        for k in 0..D {
+            offsets = offsets
+                .iter()
+                .flat_map(|&o| [-1isize, 0, 1].map(|d| o + d * stride[k] as isize))
+                .collect();
+        }
         for (c, &occ) in occupied.iter().enumerate() {
             if !occ {
                 continue;
             }
-            let all_neighbours = (0..D).all(|k| {
+            let interior = (0..D).all(|k| {
                 let i = (c / stride[k]) % dims[k];
-                i > 0 && i + 1 < dims[k] && occupied[c - stride[k]] && occupied[c + stride[k]]
+                i > 0 && i + 1 < dims[k]
             });
-            if all_neighbours {
+            if interior && offsets.iter().all(|&o| occupied[(c as isize + o) as usize]) {
                 inner[c / 64] |= 1 << (c % 64);
             }
         }
@@ -144,5 +155,40 @@ mod tests {
         );
         assert!(!guard.penetrated(&Vector::from([f64::NAN, 0.0])));
         assert!(WallGuard::<f64, 2>::new(&[], dp).is_none());
+    }
+
+    #[test]
+    fn the_floor_under_a_box_edge_is_not_inner() {
+        // Floor as above, with a block of 3 × 2 cells standing on it at x ∈ [0.3, 0.6]: the
+        // floor's first layer under the block's middle column is enclosed (inner), under its
+        // edge columns the open fluid touches it diagonally (not inner).
+        let dp = 0.1;
+        let mut solids = Vec::new();
+        for i in 0..10 {
+            for layer in 0..3 {
+                solids.push(Vector::from([
+                    (i as f64 + 0.5) * dp,
+                    -(layer as f64 + 0.5) * dp,
+                ]));
+            }
+        }
+        for i in 3..6 {
+            for k in 0..2 {
+                solids.push(Vector::from([(i as f64 + 0.5) * dp, (k as f64 + 0.5) * dp]));
+            }
+        }
+        let guard = WallGuard::new(&solids, dp).unwrap();
+        assert!(
+            guard.penetrated(&Vector::from([0.45, -0.05])),
+            "under the middle of the block"
+        );
+        assert!(
+            !guard.penetrated(&Vector::from([0.59, -0.01])),
+            "under the block's edge"
+        );
+        assert!(
+            !guard.penetrated(&Vector::from([0.35, -0.05])),
+            "under the other edge"
+        );
     }
 }

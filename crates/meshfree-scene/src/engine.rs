@@ -71,7 +71,15 @@ impl Scene {
             EscapePolicy::Stop
         };
         p.dt_min = 1e-4 * p.smoothing_length() / p.sound_speed();
+        p.guard_action = self.guard_action();
         p
+    }
+
+    fn guard_action(&self) -> meshfree_core::guard::GuardAction {
+        match self.guards {
+            crate::spec::Guards::Stop => meshfree_core::guard::GuardAction::Stop,
+            crate::spec::Guards::Warn => meshfree_core::guard::GuardAction::Warn,
+        }
     }
 
     /// The MPS parameters of the scene: the library defaults, overridden by `[mps]`.
@@ -104,6 +112,7 @@ impl Scene {
             };
         }
         p.remove_escaped = true;
+        p.guard_action = self.guard_action();
         p
     }
 }
@@ -204,6 +213,14 @@ impl Engine {
         match self {
             Self::Sph(s) => s.escaped(),
             Self::Mps(s) => s.escaped(),
+        }
+    }
+
+    /// Warnings of guards that tripped under `guards = "warn"`.
+    pub fn warnings(&self) -> &[String] {
+        match self {
+            Self::Sph(s) => s.warnings(),
+            Self::Mps(s) => s.warnings(),
         }
     }
 

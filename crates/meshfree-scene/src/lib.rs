@@ -44,6 +44,7 @@ pub use output::{ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
 pub use run::{run, RunOptions, RunSummary};
 pub use spec::{
-    Comparison, Domain, Face, FluidBlock, FluidProperties, LinearMotionSpec, Method, MpsSettings,
-    OutputSettings, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid, SphSettings, Tank,
+    Comparison, Domain, Face, FluidBlock, FluidProperties, Guards, LinearMotionSpec, Method,
+    MpsSettings, OutputSettings, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid, SphSettings,
+    Tank,
 };

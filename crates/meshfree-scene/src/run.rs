@@ -58,6 +58,8 @@ pub struct RunSummary {
     pub wall_s_per_simulated_s: f64,
     /// rayon threads.
     pub threads: usize,
+    /// Guards that tripped under `guards = "warn"` (the first 100).
+    pub warnings: Vec<String>,
     /// The method's parameters as the solver runs them.
     pub parameters: String,
     /// The scene, as given.
@@ -201,6 +203,7 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
         particle_steps_per_s: particle_steps / wall.max(1e-9),
         wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
         threads: rayon::current_num_threads(),
+        warnings: engine.warnings().to_vec(),
         parameters: engine.parameters_description(),
         scene_definition: scene.clone(),
         files,

@@ -41,6 +41,36 @@ impl Method {
     }
 }
 
+/// What the solvers' run-time guards do when they trip (density runaway, a particle through a
+/// wall…): end the run with the error, or record a warning in the summary and go on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Guards {
+    /// End the run (default).
+    #[default]
+    Stop,
+    /// Warn and go on.
+    Warn,
+}
+
+impl std::str::FromStr for Guards {
+    type Err = SceneError;
+    fn from_str(s: &str) -> Result<Self, SceneError> {
+        match s {
+            "stop" => Ok(Self::Stop),
+            "warn" => Ok(Self::Warn),
+            _ => Err(SceneError::field(
+                "guards",
+                format!("`{s}` (expected stop or warn)"),
+            )),
+        }
+    }
+}
+
+fn is_default<T: Default + PartialEq>(value: &T) -> bool {
+    *value == T::default()
+}
+
 /// A scene: domain, fluid, solids, method, probes and outputs. Unknown TOML keys are errors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -53,6 +83,9 @@ pub struct Scene {
     pub dp: f64,
     /// Simulated time, s.
     pub t_end: f64,
+    /// What tripped run-time guards do (default: stop).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub guards: Guards,
     /// Fluid properties and gravity.
     #[serde(default)]
     pub fluid: FluidProperties,
@@ -475,6 +508,7 @@ impl Scene {
                 method,
                 dp,
                 t_end,
+                guards: Guards::Stop,
                 fluid: FluidProperties::default(),
                 sph: SphSettings::default(),
                 mps: MpsSettings::default(),
