@@ -70,10 +70,10 @@ impl<T: Real, const D: usize> WallGuard<T, D> {
         }
         // Offsets of the 3^D − 1 neighbours (faces, edges and corners) in the flat index.
         let mut offsets: Vec<isize> = vec![0];
-        for k in 0..D {
+        for &step in &stride {
             offsets = offsets
                 .iter()
-                .flat_map(|&o| [-1isize, 0, 1].map(|d| o + d * stride[k] as isize))
+                .flat_map(|&o| [-1isize, 0, 1].map(|d| o + d * step as isize))
                 .collect();
         }
         for (c, &occ) in occupied.iter().enumerate() {
