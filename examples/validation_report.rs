@@ -193,7 +193,7 @@ fn report(dirs: &[String], plots: Option<&Path>) -> Result<(), Box<dyn std::erro
                 "wall time (s, 1 thread)",
                 y_label,
                 &series,
-                true,
+                false,
             )?;
         }
     }
