@@ -122,6 +122,50 @@ impl<T: Real, const D: usize> WallGuard<T, D> {
     }
 }
 
+/// What one pass of a solver's guards found over its fluid particles: the largest error (and
+/// its particle) and the first particle through a wall. Reduced in parallel with
+/// [`merge`](Self::merge).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GuardScan<T> {
+    /// Largest error and the index of its particle (`usize::MAX` when none was seen).
+    pub worst: (T, usize),
+    /// Lowest index of a particle in an inner wall cell.
+    pub crossed: Option<usize>,
+}
+
+impl<T: Real> GuardScan<T> {
+    /// Nothing seen.
+    pub fn none() -> Self {
+        Self {
+            worst: (T::zero(), usize::MAX),
+            crossed: None,
+        }
+    }
+
+    /// Particle `i` with `error`, inside an inner wall cell or not.
+    pub fn of(i: usize, error: T, crossed: bool) -> Self {
+        Self {
+            worst: (error, i),
+            crossed: crossed.then_some(i),
+        }
+    }
+
+    /// The larger error and the lower crossing index of two scans.
+    pub fn merge(self, other: Self) -> Self {
+        Self {
+            worst: if other.worst.0 > self.worst.0 {
+                other.worst
+            } else {
+                self.worst
+            },
+            crossed: match (self.crossed, other.crossed) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            },
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,7 +5,8 @@ use crate::params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, TimeStep,
 };
 use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
-use meshfree_core::guard::{GuardAction, WallGuard};
+use meshfree_core::guard::{GuardAction, GuardScan, WallGuard};
+use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
     Reorder, Solver, StepReport, Vector,
@@ -48,9 +49,6 @@ struct Fields<const D: usize> {
     origin: Vec<Vector<f64, D>>,
     scratch_body: Vec<u32>,
 }
-
-/// `Fields::body` of a particle that follows no imposed motion.
-const NO_BODY: u32 = u32::MAX;
 
 impl<const D: usize> Reorder for Fields<D> {
     fn reorder(&mut self, perm: &Permutation) {
@@ -302,37 +300,20 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         ids: &[u32],
         motion: impl Motion<f64, D> + 'static,
     ) -> Result<usize, MpsError> {
-        let n = self.particles.len();
-        if self.fields.body.is_empty() {
-            self.fields.body = vec![NO_BODY; n];
-            self.fields.origin = vec![Vector::zeros(); n];
-        }
         let body = self.motions.len() as u32;
-        let index_of_id: std::collections::HashMap<u32, usize> = self
-            .particles
-            .ids()
-            .iter()
-            .enumerate()
-            .map(|(i, &id)| (id, i))
-            .collect();
         let displacement = motion.displacement(self.time);
-        for &id in ids {
-            let invalid = |reason: &str| MpsError::InvalidParticle {
-                particle: id,
-                reason: reason.to_string(),
-            };
-            let &i = index_of_id
-                .get(&id)
-                .ok_or_else(|| invalid("no particle has this id"))?;
-            if !self.particles.kinds()[i].is_solid() {
-                return Err(invalid("only solid particles can follow an imposed motion"));
-            }
-            if self.fields.body[i] != NO_BODY {
-                return Err(invalid("the particle already follows another motion"));
-            }
-            self.fields.body[i] = body;
-            self.fields.origin[i] = self.particles.positions()[i] - displacement;
-        }
+        assign_motion(
+            &self.particles,
+            ids,
+            body,
+            displacement,
+            &mut self.fields.body,
+            &mut self.fields.origin,
+        )
+        .map_err(|(particle, reason)| MpsError::InvalidParticle {
+            particle,
+            reason: reason.to_string(),
+        })?;
         self.motions.push(Box::new(motion));
         self.apply_motion(self.time);
         self.build_wall_guard();
@@ -370,7 +351,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         let p = &self.particles;
         let (density, surface) = (&self.fields.number_density, &self.fields.surface);
         let guard = self.wall_guard.as_ref();
-        let (worst, crossed) = (0..p.len())
+        let GuardScan { worst, crossed } = (0..p.len())
             .into_par_iter()
             .with_min_len(4096)
             .filter(|&i| p.kinds()[i].is_fluid())
@@ -380,22 +361,13 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
                 } else {
                     density[i] / n0 - 1.0
                 };
-                let crossed = guard
-                    .is_some_and(|g| g.penetrated(&p.positions()[i]))
-                    .then_some(i);
-                ((compression, i), crossed)
+                GuardScan::of(
+                    i,
+                    compression,
+                    guard.is_some_and(|g| g.penetrated(&p.positions()[i])),
+                )
             })
-            .reduce(
-                || ((0.0, usize::MAX), None),
-                |(a, ca), (b, cb)| {
-                    let worst = if b.0 > a.0 { b } else { a };
-                    let crossed = match (ca, cb) {
-                        (Some(x), Some(y)) => Some(x.min(y)),
-                        (x, y) => x.or(y),
-                    };
-                    (worst, crossed)
-                },
-            );
+            .reduce(GuardScan::none, GuardScan::merge);
         let (step, time) = (self.steps + 1, self.time);
         let tripped = if let Some(i) = crossed {
             Some(MpsError::WallPenetration {

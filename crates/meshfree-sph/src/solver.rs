@@ -1,7 +1,8 @@
 use crate::boundary::{DynamicBoundary, SphBoundary};
 use crate::error::SphError;
 use crate::params::{DensityDiffusion, EscapePolicy, Integrator, SphParameters, Viscosity};
-use meshfree_core::guard::{GuardAction, WallGuard};
+use meshfree_core::guard::{GuardAction, GuardScan, WallGuard};
+use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::{
     Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation, Real, Reorder,
     Solver, SphKernel, StepReport, Vector,
@@ -31,9 +32,6 @@ struct Fields<T: Real, const D: usize> {
     scratch_scalar: Vec<T>,
     scratch_body: Vec<u32>,
 }
-
-/// `Fields::body` of a particle that follows no imposed motion.
-const NO_BODY: u32 = u32::MAX;
 
 impl<T: Real, const D: usize> Fields<T, D> {
     fn new(n: usize, integrator: Integrator) -> Self {
@@ -693,37 +691,20 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         ids: &[u32],
         motion: impl Motion<T, D> + 'static,
     ) -> Result<usize, SphError> {
-        let n = self.particles.len();
-        if self.fields.body.is_empty() {
-            self.fields.body = vec![NO_BODY; n];
-            self.fields.origin = vec![Vector::zeros(); n];
-        }
         let body = self.motions.len() as u32;
-        let index_of_id: std::collections::HashMap<u32, usize> = self
-            .particles
-            .ids()
-            .iter()
-            .enumerate()
-            .map(|(i, &id)| (id, i))
-            .collect();
         let displacement = motion.displacement(self.time);
-        for &id in ids {
-            let invalid = |reason: &str| SphError::InvalidParticle {
-                particle: id,
-                reason: reason.to_string(),
-            };
-            let &i = index_of_id
-                .get(&id)
-                .ok_or_else(|| invalid("no particle has this id"))?;
-            if !self.particles.kinds()[i].is_solid() {
-                return Err(invalid("only solid particles can follow an imposed motion"));
-            }
-            if self.fields.body[i] != NO_BODY {
-                return Err(invalid("the particle already follows another motion"));
-            }
-            self.fields.body[i] = body;
-            self.fields.origin[i] = self.particles.positions()[i] - displacement;
-        }
+        assign_motion(
+            &self.particles,
+            ids,
+            body,
+            displacement,
+            &mut self.fields.body,
+            &mut self.fields.origin,
+        )
+        .map_err(|(particle, reason)| SphError::InvalidParticle {
+            particle,
+            reason: reason.to_string(),
+        })?;
         self.motions.push(Box::new(motion));
         self.apply_motion(self.time);
         self.fresh = true;
@@ -759,27 +740,18 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         let p = &self.particles;
         let solid = self.solid_count;
         let guard = self.wall_guard.as_ref();
-        let (worst, crossed) = (solid..p.len())
+        let GuardScan { worst, crossed } = (solid..p.len())
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
                 let error = (p.densities()[i] / rho0 - T::one()).abs();
-                let crossed = guard
-                    .is_some_and(|g| g.penetrated(&p.positions()[i]))
-                    .then_some(i);
-                ((error, i), crossed)
+                GuardScan::of(
+                    i,
+                    error,
+                    guard.is_some_and(|g| g.penetrated(&p.positions()[i])),
+                )
             })
-            .reduce(
-                || ((T::zero(), usize::MAX), None),
-                |(a, ca), (b, cb)| {
-                    let worst = if b.0 > a.0 { b } else { a };
-                    let crossed = match (ca, cb) {
-                        (Some(x), Some(y)) => Some(x.min(y)),
-                        (x, y) => x.or(y),
-                    };
-                    (worst, crossed)
-                },
-            );
+            .reduce(GuardScan::none, GuardScan::merge);
         let (step, time) = (self.steps + 1, self.time.to_f64());
         let tripped = if let Some(i) = crossed {
             Some(SphError::WallPenetration {
