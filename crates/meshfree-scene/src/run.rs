@@ -78,8 +78,12 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
     std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
     let (mut engine, generated) = Engine::build(scene)?;
     let probes = ProbeSet::new(scene, &generated, &engine)?;
-    let initial = &generated.particles;
-    let fluid = initial.count_of(meshfree_core::ParticleKind::Fluid);
+    let total = generated.particles.len();
+    let fluid = generated
+        .particles
+        .count_of(meshfree_core::ParticleKind::Fluid);
+    // The solver holds its own copy; the generation's is only needed to set up the probes.
+    drop(generated);
     let mut files = Vec::new();
 
     let mut csv = if probes.columns().is_empty() {
@@ -192,9 +196,9 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
         scene: scene.name.clone(),
         method: scene.method.name().into(),
         dp: scene.dp,
-        particles: initial.len(),
+        particles: total,
         fluid_particles: fluid,
-        solid_particles: initial.len() - fluid,
+        solid_particles: total - fluid,
         escaped: engine.escaped(),
         steps,
         simulated_time_s: time,
