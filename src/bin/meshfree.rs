@@ -9,7 +9,13 @@
 //! (see `meshfree_scene::run`), and prints what the run did.
 
 use meshfree::scene::{run, Method, RunOptions, Scene};
+use std::io::Write;
 use std::process::ExitCode;
+
+/// Prints a line; a closed standard output (`meshfree run … | head -1`) is not an error.
+fn say(line: String) {
+    let _ = writeln!(std::io::stdout(), "{line}");
+}
 
 const USAGE: &str =
     "usage: meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR] [--guards stop|warn] [--quiet]";
@@ -66,17 +72,23 @@ fn main() -> ExitCode {
     };
     match run(&scene, &options) {
         Ok(s) => {
-            println!(
+            say(format!(
                 "{} ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall: {:.3e} particle-steps/s on {} threads, {:.0} wall s per simulated s",
                 s.scene, s.method, s.dp, s.particles, s.fluid_particles, s.steps,
                 s.simulated_time_s, s.wall_time_s, s.particle_steps_per_s, s.threads,
                 s.wall_s_per_simulated_s
-            );
-            println!(
+            ));
+            if let Some(first) = s.warnings.first() {
+                say(format!(
+                    "{} guard warning(s), the first: {first}",
+                    s.warnings.len()
+                ));
+            }
+            say(format!(
                 "wrote {} in {}",
                 s.files.join(", "),
                 scene.output_dir().display()
-            );
+            ));
             ExitCode::SUCCESS
         }
         Err(e) => {
