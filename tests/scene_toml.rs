@@ -260,3 +260,22 @@ fn parry_shapes_fill_their_volume() {
         );
     }
 }
+
+#[test]
+fn the_scene_documented_in_docs_scenes_md_is_valid() {
+    let doc =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/scenes.md"))
+            .unwrap();
+    let start = doc
+        .find("```toml\n")
+        .expect("a TOML block in docs/scenes.md")
+        + 8;
+    let end = start + doc[start..].find("```").unwrap();
+    let scene = Scene::from_toml(&doc[start..end]).unwrap();
+    let generated = scene.generate(&[ParticleKind::Boundary; 3]).unwrap();
+    assert_eq!(
+        generated.particles.count_of(ParticleKind::Fluid),
+        5 * 10 * 10
+    );
+    assert_eq!(scene.probes.len(), 3);
+}
