@@ -4,8 +4,13 @@
 //! front at H2 and of the first P1 peak, with each run's cost. Prints a Markdown table and
 //! writes the speed-versus-accuracy plots.
 //!
+//! With `--aureli`, the run folders are Case 2 runs (`dambreak_aureli`): it prints the
+//! arrival and the peak of the force `Fx` and plots the series (no measured series is in
+//! `../shared/`).
+//!
 //! ```text
 //! cargo run --release --example validation_report -- --plots docs/img RUN_DIR...
+//! cargo run --release --example validation_report -- --aureli --plots docs/img RUN_DIR...
 //! ```
 
 use meshfree::scene::plot::{line_plot, read_csv_columns, Series};
@@ -85,7 +90,17 @@ fn main() -> ExitCode {
         plots = Some(PathBuf::from(args.remove(k + 1)));
         args.remove(k);
     }
-    match report(&args, plots.as_deref()) {
+    let aureli = args
+        .iter()
+        .position(|a| a == "--aureli")
+        .map(|k| args.remove(k))
+        .is_some();
+    let result = if aureli {
+        force_report(&args, plots.as_deref())
+    } else {
+        report(&args, plots.as_deref())
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
@@ -196,6 +211,66 @@ fn report(dirs: &[String], plots: Option<&Path>) -> Result<(), Box<dyn std::erro
                 false,
             )?;
         }
+    }
+    Ok(())
+}
+
+/// Case 2: arrival (first |Fx| > 0.1 N) and peak of the force on the block, and a plot.
+fn force_report(dirs: &[String], plots: Option<&Path>) -> Result<(), Box<dyn std::error::Error>> {
+    println!("| run | dp (m) | force arrival (s) | peak Fx (N) | at (s) | particles | steps | wall (s) | particle-steps/s | threads |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let mut all = Vec::new();
+    for dir in dirs {
+        let dir = Path::new(dir);
+        let fx = read_csv_columns(&dir.join("probes.csv"), "time_s", "Fx_N")?;
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
+        let label = format!(
+            "{} dp {}",
+            summary["method"].as_str().unwrap_or("?").to_uppercase(),
+            summary["dp"]
+        );
+        let arrival = fx
+            .iter()
+            .find(|p| p.1.abs() > 0.1)
+            .map_or(f64::NAN, |p| p.0);
+        let peak = fx.iter().fold((f64::NAN, f64::NEG_INFINITY), |b, p| {
+            if p.1 > b.1 {
+                *p
+            } else {
+                b
+            }
+        });
+        println!(
+            "| {label} | {} | {arrival:.3} | {:.2} | {:.3} | {} | {} | {:.0} | {:.2e} | {} |",
+            summary["dp"],
+            peak.1,
+            peak.0,
+            summary["particles"],
+            summary["steps"],
+            summary["wall_time_s"].as_f64().unwrap_or(f64::NAN),
+            summary["particle_steps_per_s"].as_f64().unwrap_or(f64::NAN),
+            summary["threads"]
+        );
+        all.push((label, fx));
+    }
+    if let Some(dir) = plots {
+        std::fs::create_dir_all(dir)?;
+        let series: Vec<Series> = all
+            .iter()
+            .map(|(l, p)| Series {
+                label: l,
+                points: p,
+            })
+            .collect();
+        line_plot(
+            &dir.join("aureli_force.png"),
+            "Aureli (reconstructed flume): force on the block's upstream face",
+            "time (s)",
+            "Fx (N)",
+            &series,
+            false,
+        )?;
     }
     Ok(())
 }
