@@ -13,6 +13,31 @@ pub enum GuardAction {
     Warn,
 }
 
+impl GuardAction {
+    /// Most warnings a solver keeps under [`GuardAction::Warn`].
+    pub const MAX_WARNINGS: usize = 100;
+
+    /// What a solver does with a guard's verdict: `Err` when it tripped under `Stop`; under
+    /// `Warn`, the message joins `warnings` (up to [`MAX_WARNINGS`](Self::MAX_WARNINGS)) and
+    /// the run goes on.
+    pub fn handle<E: std::fmt::Display>(
+        self,
+        tripped: Option<E>,
+        warnings: &mut Vec<String>,
+    ) -> Result<(), E> {
+        match (tripped, self) {
+            (None, _) => Ok(()),
+            (Some(e), GuardAction::Stop) => Err(e),
+            (Some(e), GuardAction::Warn) => {
+                if warnings.len() < Self::MAX_WARNINGS {
+                    warnings.push(e.to_string());
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// Detects fluid particles that went through a wall: a grid of cells of size `dp` centred on
 /// the solid lattice, where a cell is *inner* when it and all its 3^D − 1 neighbours hold
 /// solid particles (the layers behind a wall's first one). Edge and corner neighbours count

@@ -5,7 +5,7 @@ use crate::params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, TimeStep,
 };
 use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
-use meshfree_core::guard::{GuardAction, GuardScan, WallGuard};
+use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
@@ -336,7 +336,8 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         self.wall_guard = WallGuard::new(&fixed, self.params.l0);
     }
 
-    /// Warnings of guards that tripped under [`GuardAction::Warn`] (at most 100 are kept).
+    /// Warnings of guards that tripped under [`GuardAction::Warn`](meshfree_core::guard::GuardAction::Warn)
+    /// (at most 100 are kept).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
     }
@@ -388,16 +389,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
                 _ => None,
             }
         };
-        match (tripped, self.params.guard_action) {
-            (None, _) => Ok(()),
-            (Some(e), GuardAction::Stop) => Err(e),
-            (Some(e), GuardAction::Warn) => {
-                if self.warnings.len() < 100 {
-                    self.warnings.push(e.to_string());
-                }
-                Ok(())
-            }
-        }
+        self.params.guard_action.handle(tripped, &mut self.warnings)
     }
 
     /// Puts every moving solid where its motion says it is at time `t`.

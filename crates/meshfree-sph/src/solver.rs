@@ -1,7 +1,7 @@
 use crate::boundary::{DynamicBoundary, SphBoundary};
 use crate::error::SphError;
 use crate::params::{DensityDiffusion, EscapePolicy, Integrator, SphParameters, Viscosity};
-use meshfree_core::guard::{GuardAction, GuardScan, WallGuard};
+use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::{
     Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation, Real, Reorder,
@@ -725,7 +725,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         self.wall_guard = WallGuard::new(&fixed, self.params.dp);
     }
 
-    /// Warnings of guards that tripped under [`GuardAction::Warn`] (at most 100 are kept).
+    /// Warnings of guards that tripped under [`GuardAction::Warn`](meshfree_core::guard::GuardAction::Warn)
+    /// (at most 100 are kept).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
     }
@@ -772,16 +773,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                 _ => None,
             }
         };
-        match (tripped, self.params.guard_action) {
-            (None, _) => Ok(()),
-            (Some(e), GuardAction::Stop) => Err(e),
-            (Some(e), GuardAction::Warn) => {
-                if self.warnings.len() < 100 {
-                    self.warnings.push(e.to_string());
-                }
-                Ok(())
-            }
-        }
+        self.params.guard_action.handle(tripped, &mut self.warnings)
     }
 
     /// Puts every moving solid where its motion says it is at time `t`.
