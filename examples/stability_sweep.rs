@@ -15,7 +15,7 @@
 //! ```
 
 use meshfree::cases::DamBreak2d;
-use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, SphKernel, Vector};
+use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, Solver, SphKernel, Vector};
 use meshfree::kernels::{CubicSpline, WendlandC2};
 use meshfree::measure::fluid_front;
 use meshfree::mps::{FreeSurface, MpsParameters, MpsSolver, TimeStep, WallAndDummy};
@@ -162,6 +162,43 @@ fn sph_params(
     p
 }
 
+/// Steps `solver` to `t_end`, sampling the surge front every 0.01 s for the dam break (a
+/// fluid neighbour within 3 spacings); returns the outcome without the case's accuracy, and
+/// the front series.
+fn march<S: Solver<f64, 2>>(
+    solver: &mut S,
+    particles: fn(&S) -> &ParticleSet<f64, 2>,
+    steps: fn(&S) -> u64,
+    (t_end, dam, spacing): (f64, bool, f64),
+    started: Instant,
+) -> (Outcome, Vec<(f64, f64)>) {
+    let n = particles(solver).len();
+    let mut front = Vec::new();
+    let mut next = 0.0;
+    let mut failure = None;
+    while solver.time() < t_end {
+        if dam && solver.time() >= next {
+            if let Ok(Some(x)) = fluid_front(particles(solver), 3.0 * spacing, 0) {
+                front.push((solver.time(), x));
+            }
+            next += 0.01;
+        }
+        if let Err(e) = solver.step() {
+            failure = Some(e.to_string());
+            break;
+        }
+    }
+    let out = Outcome {
+        failure,
+        time: solver.time(),
+        wall: started.elapsed().as_secs_f64(),
+        particles: n,
+        steps: steps(solver),
+        ..Outcome::default()
+    };
+    (out, front)
+}
+
 fn run_sph_case<K: SphKernel<f64, 2>>(
     c: &SphChange,
     dam: bool,
@@ -199,7 +236,6 @@ fn run_sph_case<K: SphKernel<f64, 2>>(
         };
         particles.densities_mut()[i] = params.hydrostatic_density(depth);
     }
-    let n = particles.len();
     let h = params.smoothing_length();
     let started = Instant::now();
     let mut solver =
@@ -212,29 +248,13 @@ fn run_sph_case<K: SphKernel<f64, 2>>(
                 }
             }
         };
-    let mut front = Vec::new();
-    let mut next = 0.0;
-    let mut failure = None;
-    while solver.time() < t_end {
-        if dam && solver.time() >= next {
-            if let Ok(Some(x)) = fluid_front(solver.particles(), 3.0 * dp, 0) {
-                front.push((solver.time(), x));
-            }
-            next += 0.01;
-        }
-        if let Err(e) = solver.advance() {
-            failure = Some(e.to_string());
-            break;
-        }
-    }
-    let mut out = Outcome {
-        failure,
-        time: solver.time(),
-        wall: started.elapsed().as_secs_f64(),
-        particles: n,
-        steps: solver.steps(),
-        ..Outcome::default()
-    };
+    let (mut out, front) = march(
+        &mut solver,
+        |s: &SphSolver<f64, 2, K>| s.particles(),
+        |s: &SphSolver<f64, 2, K>| s.steps(),
+        (t_end, dam, dp),
+        started,
+    );
     if dam {
         out.error = front_error(&front, data);
     } else {
@@ -296,7 +316,6 @@ fn run_mps_case(c: &MpsChange, dam: bool, data: &[(f64, f64)]) -> Outcome {
         params.domain_max = Vector::from([TANK, 2.0 * TANK]) + margin;
         (tank_particles(l0, &layers), TANK_END)
     };
-    let n = particles.len();
     let started = Instant::now();
     let mut solver = match MpsSolver::new(particles, params) {
         Ok(s) => s,
@@ -307,29 +326,13 @@ fn run_mps_case(c: &MpsChange, dam: bool, data: &[(f64, f64)]) -> Outcome {
             }
         }
     };
-    let mut front = Vec::new();
-    let mut next = 0.0;
-    let mut failure = None;
-    while solver.time() < t_end {
-        if dam && solver.time() >= next {
-            if let Ok(Some(x)) = fluid_front(solver.particles(), 3.0 * l0, 0) {
-                front.push((solver.time(), x));
-            }
-            next += 0.01;
-        }
-        if let Err(e) = solver.advance() {
-            failure = Some(e.to_string());
-            break;
-        }
-    }
-    let mut out = Outcome {
-        failure,
-        time: solver.time(),
-        wall: started.elapsed().as_secs_f64(),
-        particles: n,
-        steps: solver.steps(),
-        ..Outcome::default()
-    };
+    let (mut out, front) = march(
+        &mut solver,
+        |s: &MpsSolver<2>| s.particles(),
+        |s: &MpsSolver<2>| s.steps(),
+        (t_end, dam, l0),
+        started,
+    );
     if dam {
         out.error = front_error(&front, data);
     } else {

@@ -195,11 +195,8 @@ impl<T: Real> GuardScan<T> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_three_layer_wall_has_one_inner_layer() {
-        // A 2D floor of three layers under y = 0, x from 0 to 1 (dp = 0.1): its middle layer
-        // (y = −0.15) is inner except at the two ends of the row.
-        let dp = 0.1;
+    /// A 2D floor of three layers under y = 0, ten cells from x = 0.
+    fn floor(dp: f64) -> Vec<Vector<f64, 2>> {
         let mut solids = Vec::new();
         for i in 0..10 {
             for layer in 0..3 {
@@ -209,6 +206,15 @@ mod tests {
                 ]));
             }
         }
+        solids
+    }
+
+    #[test]
+    fn a_three_layer_wall_has_one_inner_layer() {
+        // A 2D floor of three layers under y = 0, x from 0 to 1 (dp = 0.1): its middle layer
+        // (y = −0.15) is inner except at the two ends of the row.
+        let dp = 0.1;
+        let solids = floor(dp);
         let guard = WallGuard::new(&solids, dp).unwrap();
         assert_eq!(guard.inner_cells(), 8);
         assert!(guard.penetrated(&Vector::from([0.45, -0.15])));
@@ -232,15 +238,7 @@ mod tests {
         // floor's first layer under the block's middle column is enclosed (inner), under its
         // edge columns the open fluid touches it diagonally (not inner).
         let dp = 0.1;
-        let mut solids = Vec::new();
-        for i in 0..10 {
-            for layer in 0..3 {
-                solids.push(Vector::from([
-                    (i as f64 + 0.5) * dp,
-                    -(layer as f64 + 0.5) * dp,
-                ]));
-            }
-        }
+        let mut solids = floor(dp);
         for i in 3..6 {
             for k in 0..2 {
                 solids.push(Vector::from([(i as f64 + 0.5) * dp, (k as f64 + 0.5) * dp]));
