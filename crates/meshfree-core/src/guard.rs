@@ -141,6 +141,12 @@ impl<T: Real, const D: usize> WallGuard<T, D> {
             .is_some_and(|c| self.inner[c / 64] & (1 << (c % 64)) != 0)
     }
 
+    /// The grid as a backend uploads it: lower corner, `1/dp`, cells per axis, and the inner
+    /// bits (cell `c`, with x fastest, is bit `c % 64` of word `c / 64`).
+    pub fn raw_parts(&self) -> (&Vector<T, D>, T, &[usize; D], &[u64]) {
+        (&self.origin, self.inverse_dp, &self.dims, &self.inner)
+    }
+
     /// Number of inner cells.
     pub fn inner_cells(&self) -> usize {
         self.inner.iter().map(|w| w.count_ones() as usize).sum()

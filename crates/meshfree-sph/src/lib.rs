@@ -43,5 +43,5 @@ mod solver;
 pub use boundary::{DynamicBoundary, SphBoundary};
 pub use error::SphError;
 pub use meshfree_core::guard::GuardAction;
-pub use params::{DensityDiffusion, EscapePolicy, Integrator, SphParameters, Viscosity};
-pub use solver::{CpuBackend, SphSolver};
+pub use params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
+pub use solver::{force_on_solids, CpuBackend, SphSolver};

@@ -190,7 +190,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
 
     /// Pressure of density `rho` by the Tait equation, Eq. (7): `B [(ρ/ρ0)^γ − 1]`.
     pub fn pressure(&self, rho: T) -> T {
-        self.tait_stiffness() * ((rho / self.rho0).powf(self.gamma) - T::one())
+        self.tait_stiffness() * (Power::new(self.gamma).of(rho / self.rho0) - T::one())
     }
 
     /// Density whose Tait pressure is the hydrostatic `ρ0 |g| depth`:
@@ -288,4 +288,52 @@ fn invalid(name: &'static str, value: f64, expected: &'static str) -> SphError {
 
 fn non_negative<T: Real>(name: &'static str, v: T) -> Result<(), SphError> {
     Ok(ParameterError::check_non_negative(name, v.to_f64())?)
+}
+
+/// `x^e` as the equation of state evaluates it: by repeated squaring when `e` is an integer
+/// from 1 to 32 (`γ = 7` of water, and the sound-speed exponent `(γ − 1)/2 = 3`), by `powf`
+/// otherwise.
+///
+/// Squaring is the exact sequence of multiplications that the GPU backend's WGSL runs, so
+/// both backends round the Tait pressure alike in f32; `powf` there would differ by a few ulps,
+/// which `B [(ρ/ρ0)^γ − 1]` amplifies by `1 / (ρ/ρ0 − 1)` ≈ 100 near rest.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Power<T> {
+    exponent: T,
+    integer: Option<u32>,
+}
+
+impl<T: Real> Power<T> {
+    /// The power `x ↦ x^exponent`.
+    pub fn new(exponent: T) -> Self {
+        let e = exponent.to_f64();
+        let integer = (e.fract() == 0.0 && (1.0..=32.0).contains(&e)).then_some(e as u32);
+        Self { exponent, integer }
+    }
+
+    /// The exponent when it is an integer the power squares for.
+    pub fn integer(&self) -> Option<u32> {
+        self.integer
+    }
+
+    /// `x^exponent`.
+    #[inline(always)]
+    pub fn of(&self, x: T) -> T {
+        match self.integer {
+            Some(n) => {
+                let (mut result, mut base, mut n) = (T::one(), x, n);
+                while n > 0 {
+                    if n & 1 == 1 {
+                        result *= base;
+                    }
+                    n >>= 1;
+                    if n > 0 {
+                        base *= base;
+                    }
+                }
+                result
+            }
+            None => x.powf(self.exponent),
+        }
+    }
 }

@@ -1,6 +1,6 @@
 use crate::boundary::{DynamicBoundary, SphBoundary};
 use crate::error::SphError;
-use crate::params::{DensityDiffusion, EscapePolicy, Integrator, SphParameters, Viscosity};
+use crate::params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::{
@@ -185,6 +185,9 @@ struct Constants<T: Real, const D: usize> {
     eta2: T,
     rho0: T,
     gamma: T,
+    /// `(ρ/ρ0)^γ` of the Tait equation and `(ρ/ρ0)^((γ−1)/2)` of the sound speed.
+    tait_power: Power<T>,
+    sound_power: Power<T>,
     c0: T,
     tait_b: T,
     gravity: Vector<T, D>,
@@ -210,6 +213,64 @@ impl<T: Real, const D: usize> Constants<T, D> {
             Some([c1, c2, c3, c4]) => self.rho0 * x * (c1 + x * (c2 + x * (c3 + x * c4))),
             None => self.rho0 * ((T::one() + x).powf(T::one() / self.gamma) - T::one()),
         }
+    }
+}
+
+impl<T: Real, const D: usize> Constants<T, D> {
+    /// The constants of `params` with `kernel` (whose support is the interaction radius).
+    fn new<K: SphKernel<T, D>>(params: &SphParameters<T, D>, kernel: &K) -> Self {
+        let h = params.smoothing_length();
+        let c0 = params.sound_speed();
+        let support = kernel.support_radius();
+        let g = params.gravity.norm();
+        let diffusion = |delta: T, hydrostatic, off_near_boundary| {
+            Some(Diffusion {
+                coefficient: T::of(2.0) * delta * h * c0,
+                hydrostatic,
+                off_near_boundary,
+            })
+        };
+        let diffusion = match params.density_diffusion {
+            DensityDiffusion::None => None,
+            DensityDiffusion::MolteniColagrossi { delta } => diffusion(delta, false, true),
+            DensityDiffusion::Fourtakas { delta } => diffusion(delta, true, true),
+            DensityDiffusion::FourtakasFull { delta } => diffusion(delta, true, false),
+        };
+        let constants = Constants {
+            h,
+            support,
+            eta2: T::of(0.01) * h * h,
+            rho0: params.rho0,
+            gamma: params.gamma,
+            tait_power: Power::new(params.gamma),
+            sound_power: Power::new(T::of(0.5) * (params.gamma - T::one())),
+            c0,
+            tait_b: params.tait_stiffness(),
+            gravity: params.gravity,
+            up: -params.gravity / g,
+            viscosity: params.viscosity,
+            diffusion,
+            hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
+            hydrostatic_series: None,
+        };
+        // Four terms of the binomial series of (1 + x)^(1/γ) − 1 leave an error below
+        // 0.1 |x|⁵ ≤ 3e-10 (relative to ρ0) for |x| ≤ 0.02, far below f32 rounding; x reaches
+        // 0.02 only for a support of 0.6 m at coef_sound = 20 and H = 0.55 m. Beyond, `powf`.
+        let x_max = (constants.hydrostatic_gz * support).to_f64();
+        let constants = if x_max <= 0.02 {
+            let a = 1.0 / params.gamma.to_f64();
+            let c1 = a;
+            let c2 = c1 * (a - 1.0) / 2.0;
+            let c3 = c2 * (a - 2.0) / 3.0;
+            let c4 = c3 * (a - 3.0) / 4.0;
+            Constants {
+                hydrostatic_series: Some([T::of(c1), T::of(c2), T::of(c3), T::of(c4)]),
+                ..constants
+            }
+        } else {
+            constants
+        };
+        constants
     }
 }
 
@@ -299,6 +360,90 @@ fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
             sums.near_solid = true;
         }
     }
+}
+
+/// Force of the fluid on the solid particles for which `is_member(id)` holds, for a state held
+/// outside a solver (one downloaded from the GPU backend, say): the same sum as
+/// [`SphSolver::force_on_solids`]. `particles` holds the solids first (`solid_count` of them),
+/// then the fluid, and `fluid_search` must have been updated with the fluid positions.
+pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
+    params: &SphParameters<T, D>,
+    kernel: &K,
+    particles: &ParticleSet<T, D>,
+    solid_count: usize,
+    fluid_search: &CellList<T, D>,
+    is_member: &(dyn Fn(u32) -> bool + Sync),
+) -> Vector<T, D> {
+    let constants = Constants::new(params, kernel);
+    forces_on_solids(
+        &constants,
+        kernel,
+        particles,
+        solid_count,
+        fluid_search,
+        is_member,
+    )
+}
+
+fn forces_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &Constants<T, D>,
+    kernel: &K,
+    p: &ParticleSet<T, D>,
+    solid: usize,
+    fluid_search: &CellList<T, D>,
+    is_member: &(dyn Fn(u32) -> bool + Sync),
+) -> Vector<T, D> {
+    let c = *c;
+    let kernel = *kernel;
+
+    let (solid_pos, fluid_pos) = p.positions().split_at(solid);
+    let side = |i: usize| {
+        let rho = p.densities()[i];
+        let ratio = rho / c.rho0;
+        PairSide {
+            velocity: p.velocities()[i],
+            density: rho,
+            inverse_density: T::one() / rho,
+            pressure: c.tait_b * (c.tait_power.of(ratio) - T::one()),
+            sound_speed: c.c0 * c.sound_power.of(ratio),
+            mass: p.masses()[i],
+        }
+    };
+    (0..solid)
+        .into_par_iter()
+        .filter(|&b| is_member(p.ids()[b]))
+        .map(|b| {
+            let solid_side = side(b);
+            let mut force = Vector::<T, D>::zeros();
+            fluid_search.for_each_near_point(fluid_pos, &solid_pos[b], |nb| {
+                if nb.distance < c.support && nb.distance > T::zero() {
+                    let a = solid + nb.index;
+                    let fluid_side = side(a);
+                    let mut sums = FluidSums {
+                        acceleration: Vector::zeros(),
+                        density_rate: T::zero(),
+                        diffusion: T::zero(),
+                        near_solid: false,
+                        viscous_rate: T::zero(),
+                    };
+                    // The pair law seen from the fluid particle; Newton's third law
+                    // gives the solid the opposite force.
+                    fluid_pair(
+                        &c,
+                        &kernel,
+                        &fluid_side,
+                        &solid_side,
+                        &(-nb.offset),
+                        nb.distance,
+                        false,
+                        &mut sums,
+                    );
+                    force -= sums.acceleration * fluid_side.mass;
+                }
+            });
+            force
+        })
+        .reduce(Vector::zeros, |x, y| x + y)
 }
 
 /// Writes `order = [0, offset) followed by offset + local` into `out`, reusing its buffer.
@@ -430,54 +575,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             }
         }
 
-        let c0 = params.sound_speed();
+        let constants = Constants::new(&params, &kernel);
         let support = kernel.support_radius();
-        let g = params.gravity.norm();
-        let diffusion = |delta: T, hydrostatic, off_near_boundary| {
-            Some(Diffusion {
-                coefficient: T::of(2.0) * delta * h * c0,
-                hydrostatic,
-                off_near_boundary,
-            })
-        };
-        let diffusion = match params.density_diffusion {
-            DensityDiffusion::None => None,
-            DensityDiffusion::MolteniColagrossi { delta } => diffusion(delta, false, true),
-            DensityDiffusion::Fourtakas { delta } => diffusion(delta, true, true),
-            DensityDiffusion::FourtakasFull { delta } => diffusion(delta, true, false),
-        };
-        let constants = Constants {
-            h,
-            support,
-            eta2: T::of(0.01) * h * h,
-            rho0: params.rho0,
-            gamma: params.gamma,
-            c0,
-            tait_b: params.tait_stiffness(),
-            gravity: params.gravity,
-            up: -params.gravity / g,
-            viscosity: params.viscosity,
-            diffusion,
-            hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
-            hydrostatic_series: None,
-        };
-        // Four terms of the binomial series of (1 + x)^(1/γ) − 1 leave an error below
-        // 0.1 |x|⁵ ≤ 3e-10 (relative to ρ0) for |x| ≤ 0.02, far below f32 rounding; x reaches
-        // 0.02 only for a support of 0.6 m at coef_sound = 20 and H = 0.55 m. Beyond, `powf`.
-        let x_max = (constants.hydrostatic_gz * support).to_f64();
-        let constants = if x_max <= 0.02 {
-            let a = 1.0 / params.gamma.to_f64();
-            let c1 = a;
-            let c2 = c1 * (a - 1.0) / 2.0;
-            let c3 = c2 * (a - 2.0) / 3.0;
-            let c4 = c3 * (a - 3.0) / 4.0;
-            Constants {
-                hydrostatic_series: Some([T::of(c1), T::of(c2), T::of(c3), T::of(c4)]),
-                ..constants
-            }
-        } else {
-            constants
-        };
         let (lo, hi) = (params.domain_min, params.domain_max);
         let k = params.cells_per_support as usize;
         let fluid_search = CellList::with_subdivision(lo, hi, support + params.neighbour_skin, k)
@@ -625,59 +724,14 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// solver never moves solids by it. Pressures and sound speeds are taken from the current
     /// densities, so the force belongs to the state at [`time`](Self::time).
     pub fn force_on_solids(&self, is_member: &(dyn Fn(u32) -> bool + Sync)) -> Vector<T, D> {
-        let c = self.constants;
-        let kernel = self.kernel;
-        let p = &self.particles;
-        let solid = self.solid_count;
-        let (solid_pos, fluid_pos) = p.positions().split_at(solid);
-        let side = |i: usize| {
-            let rho = p.densities()[i];
-            let ratio = rho / c.rho0;
-            PairSide {
-                velocity: p.velocities()[i],
-                density: rho,
-                inverse_density: T::one() / rho,
-                pressure: c.tait_b * (ratio.powf(c.gamma) - T::one()),
-                sound_speed: c.c0 * ratio.powf(T::of(0.5) * (c.gamma - T::one())),
-                mass: p.masses()[i],
-            }
-        };
-        (0..solid)
-            .into_par_iter()
-            .filter(|&b| is_member(p.ids()[b]))
-            .map(|b| {
-                let solid_side = side(b);
-                let mut force = Vector::<T, D>::zeros();
-                self.fluid_search
-                    .for_each_near_point(fluid_pos, &solid_pos[b], |nb| {
-                        if nb.distance < c.support && nb.distance > T::zero() {
-                            let a = solid + nb.index;
-                            let fluid_side = side(a);
-                            let mut sums = FluidSums {
-                                acceleration: Vector::zeros(),
-                                density_rate: T::zero(),
-                                diffusion: T::zero(),
-                                near_solid: false,
-                                viscous_rate: T::zero(),
-                            };
-                            // The pair law seen from the fluid particle; Newton's third law
-                            // gives the solid the opposite force.
-                            fluid_pair(
-                                &c,
-                                &kernel,
-                                &fluid_side,
-                                &solid_side,
-                                &(-nb.offset),
-                                nb.distance,
-                                false,
-                                &mut sums,
-                            );
-                            force -= sums.acceleration * fluid_side.mass;
-                        }
-                    });
-                force
-            })
-            .reduce(Vector::zeros, |x, y| x + y)
+        forces_on_solids(
+            &self.constants,
+            &self.kernel,
+            &self.particles,
+            self.solid_count,
+            &self.fluid_search,
+            is_member,
+        )
     }
 
     /// Makes the solid particles with the given ids follow `motion` (a gate, a piston…): from
@@ -917,7 +971,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// particle.
     fn update_pressure(&mut self) {
         let c = self.constants;
-        let sound_exponent = T::of(0.5) * (c.gamma - T::one());
         let fields = self.particles.split_mut();
         fields
             .pressure
@@ -929,13 +982,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             .with_min_len(1024)
             .for_each(|((((p, side), &rho), &velocity), &mass)| {
                 let ratio = rho / c.rho0;
-                *p = c.tait_b * (ratio.powf(c.gamma) - T::one());
+                *p = c.tait_b * (c.tait_power.of(ratio) - T::one());
                 *side = PairSide {
                     velocity,
                     density: rho,
                     inverse_density: T::one() / rho,
                     pressure: *p,
-                    sound_speed: c.c0 * ratio.powf(sound_exponent),
+                    sound_speed: c.c0 * c.sound_power.of(ratio),
                     mass,
                 };
             });

@@ -1,0 +1,1053 @@
+use crate::context::GpuContext;
+use crate::error::GpuError;
+use crate::status::{self, Status};
+use bytemuck::{Pod, Zeroable};
+use meshfree_core::guard::{GuardAction, WallGuard};
+use meshfree_core::SphKernel;
+use meshfree_core::{ParticleKind, ParticleSet, Permutation, Reorder, Solver, StepReport, Vector};
+use meshfree_kernels::WendlandC2;
+use meshfree_sph::{
+    DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, Power, SphBoundary, SphError,
+    SphParameters, Viscosity,
+};
+use wgpu::util::DeviceExt;
+
+const SHADER: &str = include_str!("sph.wgsl");
+const WORKGROUP: u32 = 256;
+/// Counts scanned per workgroup (`CHUNK` in the shader).
+const SCAN_CHUNK: u32 = 1024;
+/// Blocks the single-workgroup block scan handles (256 threads × 64 blocks each).
+const MAX_SCAN_BLOCKS: u32 = 256 * 64;
+/// Storage buffers the step kernels bind at once.
+const STORAGE_BUFFERS: u32 = 12;
+/// The neighbour grid's cells are this much wider than the support, so that f32 rounding of a
+/// cell coordinate never puts a neighbour two cells away.
+const CELL_WIDENING: f32 = 1.0 + 1e-4;
+/// Steps recorded into one submission at most.
+const MAX_BATCH: u32 = 256;
+
+/// The uniform block of the shader (`Params` in `sph.wgsl`; the layouts match field by field).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct Params {
+    n: u32,
+    dims: [u32; 3],
+    cells: u32,
+    scan_len: u32,
+    scan_blocks: u32,
+    flags: u32,
+    grid_lo: [f32; 3],
+    inv_cell: f32,
+    domain_lo: [f32; 3],
+    diffusion_mode: u32,
+    domain_hi: [f32; 3],
+    support: f32,
+    gravity: [f32; 3],
+    h: f32,
+    up: [f32; 3],
+    eta2: f32,
+    series: [f32; 4],
+    guard_origin: [f32; 3],
+    guard_inv_dp: f32,
+    guard_dims: [u32; 3],
+    tait_int: u32,
+    rho0: f32,
+    gamma: f32,
+    sound_exponent: f32,
+    sound_int: u32,
+    c0: f32,
+    tait_b: f32,
+    viscosity: f32,
+    diffusion_coefficient: f32,
+    hydrostatic_gz: f32,
+    cfl: f32,
+    dt_min: f32,
+    rho_min: f32,
+    density_limit: f32,
+    kernel_alpha: f32,
+    inv_h: f32,
+    inv_gamma: f32,
+}
+
+const _: () = assert!(std::mem::size_of::<Params>() == 224);
+
+const LAMINAR: u32 = 1;
+const REMOVE_ESCAPED: u32 = 2;
+const DENSITY_GUARD: u32 = 4;
+const WALL_GUARD: u32 = 8;
+const GUARD_WARN: u32 = 16;
+const HYDROSTATIC_SERIES: u32 = 32;
+
+const FLUID: u32 = 0;
+const BOUNDARY: u32 = 1;
+const DEAD: u32 = 2;
+
+struct Pipelines {
+    begin_step: wgpu::ComputePipeline,
+    assign_cells: wgpu::ComputePipeline,
+    scan_reduce: wgpu::ComputePipeline,
+    scan_blocks: wgpu::ComputePipeline,
+    scan_apply: wgpu::ComputePipeline,
+    scatter: wgpu::ComputePipeline,
+    interact_predictor: wgpu::ComputePipeline,
+    interact_corrector: wgpu::ComputePipeline,
+    time_step: wgpu::ComputePipeline,
+    predictor: wgpu::ComputePipeline,
+    corrector: wgpu::ComputePipeline,
+    locate_density: wgpu::ComputePipeline,
+    end_step: wgpu::ComputePipeline,
+}
+
+struct Buffers {
+    status: wgpu::Buffer,
+    position_density: wgpu::Buffer,
+    velocity_mass: wgpu::Buffer,
+    info: wgpu::Buffer,
+    step_start: wgpu::Buffer,
+    cell_start: wgpu::Buffer,
+    scratch: wgpu::Buffer,
+    status_readback: wgpu::Buffer,
+}
+
+/// Weakly-compressible SPH on the GPU (wgpu compute shaders, f32): the physics of
+/// [`meshfree_sph::SphSolver`] with the Wendland C2 kernel of Eq. (5), dynamic boundaries and
+/// the symplectic integrator, i.e. momentum Eq. (3) with artificial viscosity Eq. (4) (or
+/// laminar), continuity with the density diffusion of Eq. (6) (Molteni–Colagrossi, Fourtakas,
+/// or none), the Tait equation Eq. (7), and the variable time step of DualSPHysics.
+///
+/// Every stage rebuilds the cell list on the GPU (cell index and an atomic histogram, an
+/// exclusive prefix scan, a scatter that sorts the particle state by cell) and then runs the
+/// interaction; a one-thread kernel reduces the time-step criteria. The state stays on the GPU:
+/// [`advance_until`](Self::advance_until) records many steps into one submission, the GPU itself
+/// stops at the target time or at the first error, and only a 256-byte status comes back per
+/// batch. [`read_state`](Solver::read_state) downloads the particles (for probes and snapshots).
+///
+/// Precision: f32 throughout; the clock is a two-float sum (t_hi + t_lo), so long runs keep
+/// their time to ~1e-7 s. Within a cell, particles are ordered by atomic rank, so sums run in an
+/// order that may change from run to run: results agree with the f32 CPU solver, and with
+/// themselves, to rounding (the tests bound it), not bit for bit.
+///
+/// Not supported (a clear [`GpuError::Unsupported`] at build): the Verlet integrator, other
+/// kernels or boundary models, and moving solids. `rebuild_interval`, `neighbour_skin` and
+/// `cells_per_support` are CPU tuning and are ignored: the GPU rebuilds before every pass.
+pub struct GpuSphSolver {
+    context: GpuContext,
+    params: SphParameters<f32, 3>,
+    uniform: Params,
+    pipelines: Pipelines,
+    bind_group: wgpu::BindGroup,
+    buffers: Buffers,
+    /// The particles as uploaded (their index is the GPU's `info.x`); `read_state` writes into it.
+    host: ParticleSet<f32, 3>,
+    status: Status,
+    time: f64,
+    steps: u64,
+    dt: f32,
+    warnings: Vec<String>,
+    neighbour_pipeline: Option<wgpu::ComputePipeline>,
+}
+
+impl GpuSphSolver {
+    /// A solver on the first adapter found ([`GpuContext::new`]).
+    pub fn new(
+        particles: ParticleSet<f32, 3>,
+        params: SphParameters<f32, 3>,
+    ) -> Result<Self, GpuError> {
+        Self::with_context(GpuContext::new()?, particles, params)
+    }
+
+    /// A solver on `context`. Particle densities must be set, as for the CPU solver.
+    pub fn with_context(
+        context: GpuContext,
+        particles: ParticleSet<f32, 3>,
+        params: SphParameters<f32, 3>,
+    ) -> Result<Self, GpuError> {
+        params.validate()?;
+        if let Integrator::Verlet { .. } = params.integrator {
+            return Err(GpuError::Unsupported {
+                feature: "the Verlet integrator",
+                instead: "use Integrator::Symplectic (the default) or the CPU backend",
+            });
+        }
+        check_particles(&particles)?;
+        let n = particles.len() as u32;
+        let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length())?;
+        let (uniform, wall_words) = uniform_block(&params, &kernel, &particles)?;
+        check_limits(&context, &uniform, wall_words.len())?;
+
+        let device = &context.device;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("meshfree sph"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let layout = bind_group_layout(device);
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("meshfree sph"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |entry: &str, constants: &[(&str, f64)]| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants,
+                    ..Default::default()
+                },
+                cache: None,
+            })
+        };
+        let pipelines = Pipelines {
+            begin_step: pipeline("begin_step", &[]),
+            assign_cells: pipeline("assign_cells", &[]),
+            scan_reduce: pipeline("scan_reduce", &[]),
+            scan_blocks: pipeline("scan_blocks", &[]),
+            scan_apply: pipeline("scan_apply", &[]),
+            scatter: pipeline("scatter", &[]),
+            interact_predictor: pipeline("interact", &[("PREDICTOR", 1.0)]),
+            interact_corrector: pipeline("interact", &[("PREDICTOR", 0.0)]),
+            time_step: pipeline("time_step", &[]),
+            predictor: pipeline("predictor", &[]),
+            corrector: pipeline("corrector", &[]),
+            locate_density: pipeline("locate_density", &[]),
+            end_step: pipeline("end_step", &[]),
+        };
+
+        let fluid = particles.count_of(ParticleKind::Fluid) as u32;
+        let vec4 =
+            |f: &dyn Fn(usize) -> [f32; 4]| -> Vec<[f32; 4]> { (0..n as usize).map(f).collect() };
+        let position_density = vec4(&|i| {
+            let x = particles.positions()[i];
+            [x.x, x.y, x.z, particles.densities()[i]]
+        });
+        let velocity_mass = vec4(&|i| {
+            let v = particles.velocities()[i];
+            [v.x, v.y, v.z, particles.masses()[i]]
+        });
+        let info: Vec<[u32; 4]> = (0..n)
+            .map(|i| {
+                let kind = if particles.kinds()[i as usize].is_fluid() {
+                    FLUID
+                } else {
+                    BOUNDARY
+                };
+                [i, kind, 0, 0]
+            })
+            .collect();
+        let status = Status::initial(fluid);
+        let storage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC;
+        let init = |label: &str, contents: &[u8]| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: storage,
+            })
+        };
+        let empty = |label: &str, size: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16),
+                usage: storage,
+                mapped_at_creation: false,
+            })
+        };
+        let vec4_bytes = 16 * n as u64;
+        let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::bytes_of(&uniform),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let buffers = Buffers {
+            status: init("status", bytemuck::cast_slice(status.slots())),
+            position_density: init("position_density", bytemuck::cast_slice(&position_density)),
+            velocity_mass: init("velocity_mass", bytemuck::cast_slice(&velocity_mass)),
+            info: init("info", bytemuck::cast_slice(&info)),
+            step_start: empty("step_start", 2 * vec4_bytes),
+            cell_start: empty("cell_start", 4 * uniform.scan_len as u64),
+            scratch: empty("scratch", 5 * vec4_bytes),
+            status_readback: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("status readback"),
+                size: status::BYTES,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+        };
+        let rates = empty("rates", vec4_bytes);
+        let pair_side = empty("pair_side", vec4_bytes);
+        let cell_rank = empty("cell_rank", 8 * n as u64);
+        let block_sums = empty("block_sums", 4 * uniform.scan_blocks as u64);
+        let wall_bits = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("wall_bits"),
+            contents: bytemuck::cast_slice(&wall_words),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let entries: Vec<(u32, &wgpu::Buffer)> = vec![
+            (0, &params_buffer),
+            (1, &buffers.status),
+            (2, &buffers.position_density),
+            (3, &buffers.velocity_mass),
+            (4, &buffers.info),
+            (5, &buffers.step_start),
+            (6, &rates),
+            (7, &pair_side),
+            (8, &cell_rank),
+            (9, &buffers.cell_start),
+            (10, &block_sums),
+            (11, &buffers.scratch),
+            (12, &wall_bits),
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> = entries
+            .into_iter()
+            .map(|(binding, buffer)| wgpu::BindGroupEntry {
+                binding,
+                resource: buffer.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("meshfree sph"),
+            layout: &layout,
+            entries: &entries,
+        });
+        Ok(Self {
+            context,
+            params,
+            uniform,
+            pipelines,
+            bind_group,
+            buffers,
+            host: particles,
+            status,
+            time: 0.0,
+            steps: 0,
+            dt: 0.0,
+            warnings: Vec::new(),
+            neighbour_pipeline: None,
+        })
+    }
+
+    /// The device the solver runs on.
+    pub fn context(&self) -> &GpuContext {
+        &self.context
+    }
+
+    /// The parameters the solver runs with.
+    pub fn parameters(&self) -> &SphParameters<f32, 3> {
+        &self.params
+    }
+
+    /// Simulated time (s), as the GPU's two-float clock holds it.
+    pub fn time_f64(&self) -> f64 {
+        self.time
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The last time step (s); 0 before the first step.
+    pub fn last_dt(&self) -> f32 {
+        self.dt
+    }
+
+    /// Particles removed because they left the domain (with [`EscapePolicy::Remove`]).
+    pub fn escaped(&self) -> usize {
+        self.status.get(status::ESCAPED) as usize
+    }
+
+    /// Particles still simulated (all minus the removed ones).
+    pub fn len(&self) -> usize {
+        self.host.len() - self.escaped()
+    }
+
+    /// Whether no particle is left.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Warnings of guards that tripped under [`GuardAction::Warn`] (the first of each batch,
+    /// with how many more the batch had; at most 100 are kept).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// Advances until the simulated time reaches `t_end` (or the first error), recording up to
+    /// 256 steps per submission and reading back only the status between submissions. Returns
+    /// the number of steps taken.
+    pub fn advance_until(&mut self, t_end: f64) -> Result<u64, GpuError> {
+        let first = self.steps;
+        while self.time < t_end {
+            let remaining = if self.dt > 0.0 {
+                ((t_end - self.time) / self.dt as f64).ceil() as u32 + 1
+            } else {
+                1
+            };
+            let done = self.run_batch(t_end, remaining.clamp(1, MAX_BATCH))?;
+            if done == 0 {
+                // The f32 clock already reads t_end.
+                break;
+            }
+        }
+        Ok(self.steps - first)
+    }
+
+    /// Runs at most `budget` steps, stopping on the GPU once the time reaches `target`.
+    fn run_batch(&mut self, target: f64, budget: u32) -> Result<u32, GpuError> {
+        let target_hi = target as f32;
+        let target_lo = (target - target_hi as f64) as f32;
+        self.status.start_batch(target_hi, target_lo, budget);
+        let queue = &self.context.queue;
+        queue.write_buffer(
+            &self.buffers.status,
+            0,
+            bytemuck::cast_slice(self.status.slots()),
+        );
+        let mut encoder =
+            self.context
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("steps"),
+                });
+        for _ in 0..budget {
+            self.encode_step(&mut encoder);
+        }
+        encoder.copy_buffer_to_buffer(
+            &self.buffers.status,
+            0,
+            &self.buffers.status_readback,
+            0,
+            status::BYTES,
+        );
+        queue.submit([encoder.finish()]);
+        let slots = self.read_buffer(&self.buffers.status_readback, status::BYTES)?;
+        self.status = Status::from_bytes(&slots);
+        let done = self.status.get(status::BATCH_STEPS);
+        self.steps = self.status.get(status::STEPS) as u64;
+        self.time =
+            self.status.f32(status::TIME_HI) as f64 + self.status.f32(status::TIME_LO) as f64;
+        if done > 0 {
+            self.dt = self.status.f32(status::DT);
+        }
+        self.collect_warnings();
+        if let Some(e) = self.status.error(&self.host, &self.params) {
+            return Err(GpuError::Sph(e));
+        }
+        if self.status.get(status::FLUID_ALIVE) == 0 {
+            return Err(GpuError::Sph(SphError::AllFluidEscaped {
+                step: self.steps,
+            }));
+        }
+        Ok(done)
+    }
+
+    fn collect_warnings(&mut self) {
+        let count = self.status.get(status::WARN_COUNT);
+        if count == 0 || self.warnings.len() >= GuardAction::MAX_WARNINGS {
+            return;
+        }
+        if let Some(e) = self.status.warning(&self.host, &self.params) {
+            let more = if count > 1 {
+                format!(" (and {} more in the same batch of steps)", count - 1)
+            } else {
+                String::new()
+            };
+            self.warnings.push(format!("{e}{more}"));
+        }
+    }
+
+    fn dispatch(pass: &mut wgpu::ComputePass<'_>, pipeline: &wgpu::ComputePipeline, groups: u32) {
+        pass.set_pipeline(pipeline);
+        pass.dispatch_workgroups(groups, 1, 1);
+    }
+
+    /// The cell-list build of one stage: histogram, scan, scatter into cell order, copy back.
+    fn encode_sort(&self, encoder: &mut wgpu::CommandEncoder) {
+        let u = &self.uniform;
+        let groups = u.n.div_ceil(WORKGROUP);
+        encoder.clear_buffer(&self.buffers.cell_start, 0, None);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("sort"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            let p = &self.pipelines;
+            Self::dispatch(&mut pass, &p.assign_cells, groups);
+            Self::dispatch(&mut pass, &p.scan_reduce, u.scan_blocks);
+            Self::dispatch(&mut pass, &p.scan_blocks, 1);
+            Self::dispatch(&mut pass, &p.scan_apply, u.scan_blocks);
+            Self::dispatch(&mut pass, &p.scatter, groups);
+        }
+        let block = 16 * u.n as u64;
+        let b = &self.buffers;
+        encoder.copy_buffer_to_buffer(&b.scratch, 0, &b.position_density, 0, block);
+        encoder.copy_buffer_to_buffer(&b.scratch, block, &b.velocity_mass, 0, block);
+        encoder.copy_buffer_to_buffer(&b.scratch, 2 * block, &b.info, 0, block);
+        encoder.copy_buffer_to_buffer(&b.scratch, 3 * block, &b.step_start, 0, 2 * block);
+    }
+
+    fn encode_step(&self, encoder: &mut wgpu::CommandEncoder) {
+        let groups = self.uniform.n.div_ceil(WORKGROUP);
+        let p = &self.pipelines;
+        let pass = |encoder: &mut wgpu::CommandEncoder,
+                    kernels: &[(&wgpu::ComputePipeline, u32)]| {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("step"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            for &(pipeline, g) in kernels {
+                Self::dispatch(&mut pass, pipeline, g);
+            }
+        };
+        pass(encoder, &[(&p.begin_step, 1)]);
+        self.encode_sort(encoder);
+        pass(
+            encoder,
+            &[
+                (&p.interact_predictor, groups),
+                (&p.time_step, 1),
+                (&p.predictor, groups),
+            ],
+        );
+        self.encode_sort(encoder);
+        let mut last: Vec<(&wgpu::ComputePipeline, u32)> =
+            vec![(&p.interact_corrector, groups), (&p.corrector, groups)];
+        if self.uniform.flags & DENSITY_GUARD != 0 {
+            last.push((&p.locate_density, groups));
+        }
+        last.push((&p.end_step, 1));
+        pass(encoder, &last);
+    }
+
+    /// Copies `size` bytes of a `MAP_READ` buffer to the host once the queue is done.
+    fn read_buffer(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
+        let slice = buffer.slice(0..size);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        self.context
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::Runtime(e.to_string()))?;
+        receiver
+            .recv()
+            .map_err(|e| GpuError::Runtime(e.to_string()))?
+            .map_err(|e| GpuError::Runtime(e.to_string()))?;
+        let bytes = slice
+            .get_mapped_range()
+            .map_err(|e| GpuError::Runtime(e.to_string()))?
+            .to_vec();
+        buffer.unmap();
+        Ok(bytes)
+    }
+
+    /// Downloads `sources` (whole buffers, in order) through one staging buffer.
+    fn download(&self, sources: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>, GpuError> {
+        let sizes: Vec<u64> = sources.iter().map(|b| b.size()).collect();
+        let total: u64 = sizes.iter().sum();
+        let staging = self.context.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("download"),
+            size: total,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder =
+            self.context
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("download"),
+                });
+        let mut offset = 0;
+        for (source, &size) in sources.iter().zip(&sizes) {
+            encoder.copy_buffer_to_buffer(source, 0, &staging, offset, size);
+            offset += size;
+        }
+        self.context.queue.submit([encoder.finish()]);
+        let bytes = self.read_buffer(&staging, total)?;
+        let mut out = Vec::with_capacity(sources.len());
+        let mut offset = 0usize;
+        for &size in &sizes {
+            out.push(bytes[offset..offset + size as usize].to_vec());
+            offset += size as usize;
+        }
+        Ok(out)
+    }
+
+    /// Downloads the state into the host copy; returns the host indices of removed particles.
+    fn sync_host(&mut self) -> Result<Vec<u32>, GpuError> {
+        let parts = self.download(&[
+            &self.buffers.position_density,
+            &self.buffers.velocity_mass,
+            &self.buffers.info,
+        ])?;
+        let n = self.uniform.n as usize;
+        let xr: &[[f32; 4]] = bytemuck::cast_slice(&parts[0][..16 * n]);
+        let vm: &[[f32; 4]] = bytemuck::cast_slice(&parts[1][..16 * n]);
+        let info: &[[u32; 4]] = bytemuck::cast_slice(&parts[2][..16 * n]);
+        let mut removed = Vec::new();
+        let power = Power::new(self.params.gamma);
+        let (rho0, b) = (self.params.rho0, self.params.tait_stiffness());
+        let p = self.host.split_mut();
+        for k in 0..n {
+            let i = info[k][0] as usize;
+            p.position[i] = Vector::from([xr[k][0], xr[k][1], xr[k][2]]);
+            p.velocity[i] = Vector::from([vm[k][0], vm[k][1], vm[k][2]]);
+            p.density[i] = xr[k][3];
+            p.pressure[i] = b * (power.of(xr[k][3] / rho0) - 1.0);
+            if info[k][1] == DEAD {
+                removed.push(i as u32);
+            }
+        }
+        Ok(removed)
+    }
+
+    /// The neighbour lists of the cell list that the GPU builds (ids of the particles within
+    /// the support, sorted, for each particle in the order of the initial set): what the
+    /// interaction pass visits. For tests and diagnostics; it builds its pipeline on first use.
+    pub fn neighbour_ids(&mut self, max_per_particle: u32) -> Result<Vec<Vec<u32>>, GpuError> {
+        let device = &self.context.device;
+        let n = self.uniform.n;
+        if self.neighbour_pipeline.is_none() {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("meshfree sph neighbours"),
+                source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            });
+            let main = bind_group_layout(device);
+            let out = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("neighbour out"),
+                entries: &[storage_entry(0, false)],
+            });
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("neighbours"),
+                bind_group_layouts: &[Some(&main), Some(&out)],
+                immediate_size: 0,
+            });
+            self.neighbour_pipeline = Some(device.create_compute_pipeline(
+                &wgpu::ComputePipelineDescriptor {
+                    label: Some("list_neighbours"),
+                    layout: Some(&layout),
+                    module: &module,
+                    entry_point: Some("list_neighbours"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[("MAX_NEIGHBOURS", max_per_particle as f64)],
+                        ..Default::default()
+                    },
+                    cache: None,
+                },
+            ));
+        }
+        let pipeline = self.neighbour_pipeline.as_ref().expect("built above");
+        let size = 4 * (n as u64 + n as u64 * max_per_particle as u64);
+        let out = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("neighbour out"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let out_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("neighbour out"),
+            layout: &pipeline.get_bind_group_layout(1),
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: out.as_entire_binding(),
+            }],
+        });
+        // A sort needs an active step flag; nothing else runs, so the state is only permuted.
+        let mut status = self.status.clone();
+        status.set(status::ACTIVE, 1);
+        self.context.queue.write_buffer(
+            &self.buffers.status,
+            0,
+            bytemuck::cast_slice(status.slots()),
+        );
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("neighbours"),
+        });
+        self.encode_sort(&mut encoder);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("neighbours"),
+                timestamp_writes: None,
+            });
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_bind_group(1, &out_group, &[]);
+            pass.set_pipeline(pipeline);
+            pass.dispatch_workgroups(n.div_ceil(WORKGROUP), 1, 1);
+        }
+        self.context.queue.submit([encoder.finish()]);
+        self.context.queue.write_buffer(
+            &self.buffers.status,
+            0,
+            bytemuck::cast_slice(self.status.slots()),
+        );
+        let parts = self.download(&[&out, &self.buffers.info])?;
+        let words: &[u32] = bytemuck::cast_slice(&parts[0]);
+        let info: &[[u32; 4]] = bytemuck::cast_slice(&parts[1][..16 * n as usize]);
+        let ids = self.host.ids();
+        let mut lists = vec![Vec::new(); n as usize];
+        for slot in 0..n as usize {
+            let count = words[slot];
+            if count > max_per_particle {
+                return Err(GpuError::TooLarge {
+                    what: "neighbour list of the diagnostic (max_per_particle)",
+                    needed: count as u64,
+                    limit: max_per_particle as u64,
+                });
+            }
+            let base = n as usize + slot * max_per_particle as usize;
+            let mut list: Vec<u32> = words[base..base + count as usize]
+                .iter()
+                .map(|&h| ids[h as usize])
+                .collect();
+            list.sort_unstable();
+            lists[info[slot][0] as usize] = list;
+        }
+        Ok(lists)
+    }
+}
+
+impl Solver<f32, 3> for GpuSphSolver {
+    type Error = GpuError;
+
+    fn name(&self) -> &str {
+        "SPH (GPU)"
+    }
+
+    fn time(&self) -> f32 {
+        self.time as f32
+    }
+
+    fn step(&mut self) -> Result<StepReport<f32>, GpuError> {
+        self.run_batch(f64::MAX, 1)?;
+        Ok(StepReport {
+            step: self.steps,
+            time: self.time as f32,
+            dt: self.dt,
+        })
+    }
+
+    fn read_state(&mut self, out: &mut ParticleSet<f32, 3>) -> Result<(), GpuError> {
+        let removed = self.sync_host()?;
+        out.clone_from(&self.host);
+        if !removed.is_empty() {
+            let mut is_removed = vec![false; out.len()];
+            for &i in &removed {
+                is_removed[i as usize] = true;
+            }
+            let (mut kept, gone): (Vec<u32>, Vec<u32>) =
+                (0..out.len() as u32).partition(|&i| !is_removed[i as usize]);
+            let n_kept = kept.len();
+            kept.extend(gone);
+            out.reorder(&Permutation::from_order(kept).expect("a partition is a permutation"));
+            out.truncate(n_kept);
+        }
+        Ok(())
+    }
+}
+
+/// The GPU backend of the SPH method: builds a [`GpuSphSolver`] from the same particles and
+/// [`SphParameters`] as [`meshfree_sph::CpuBackend`] (in f32, 3D).
+#[derive(Clone, Debug, Default)]
+pub struct GpuBackend {
+    context: Option<GpuContext>,
+}
+
+impl GpuBackend {
+    /// A backend on the first adapter found when a solver is built.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A backend on an existing device (several solvers can share it).
+    pub fn with_context(context: GpuContext) -> Self {
+        Self {
+            context: Some(context),
+        }
+    }
+}
+
+impl meshfree_core::Backend<f32, 3, SphParameters<f32, 3>> for GpuBackend {
+    type Solver = GpuSphSolver;
+    type Error = GpuError;
+
+    fn name(&self) -> &str {
+        "gpu"
+    }
+
+    fn build(
+        &self,
+        particles: ParticleSet<f32, 3>,
+        setup: &SphParameters<f32, 3>,
+    ) -> Result<GpuSphSolver, GpuError> {
+        let context = match &self.context {
+            Some(c) => c.clone(),
+            None => GpuContext::new()?,
+        };
+        GpuSphSolver::with_context(context, particles, setup.clone())
+    }
+}
+
+fn check_particles(particles: &ParticleSet<f32, 3>) -> Result<(), GpuError> {
+    if particles.count_of(ParticleKind::Fluid) == 0 {
+        return Err(SphError::NoFluid.into());
+    }
+    for i in 0..particles.len() {
+        let bad = |reason: String| {
+            Err(GpuError::Sph(SphError::InvalidParticle {
+                particle: particles.ids()[i],
+                reason,
+            }))
+        };
+        let kind = particles.kinds()[i];
+        if !(kind.is_fluid() || kind == ParticleKind::Boundary) {
+            return bad(format!(
+                "kind `{}` is not an SPH particle kind (fluid or boundary)",
+                kind.name()
+            ));
+        }
+        let m = particles.masses()[i];
+        if !(m.is_finite() && m > 0.0) {
+            return bad(format!("mass = {m}: expected a finite value > 0"));
+        }
+        let rho = particles.densities()[i];
+        if !(rho.is_finite() && rho > 0.0) {
+            return bad(format!(
+                "density = {rho}: expected a finite value > 0 (set it, e.g. to the hydrostatic density)"
+            ));
+        }
+        if !particles.positions()[i].iter().all(|c| c.is_finite())
+            || !particles.velocities()[i].iter().all(|c| c.is_finite())
+        {
+            return bad("non-finite position or velocity".into());
+        }
+    }
+    Ok(())
+}
+
+/// The shader's constants, computed in f32 exactly as the CPU solver computes its own, and the
+/// wall-guard bits.
+fn uniform_block(
+    params: &SphParameters<f32, 3>,
+    kernel: &WendlandC2<f32, 3>,
+    particles: &ParticleSet<f32, 3>,
+) -> Result<(Params, Vec<u32>), GpuError> {
+    let n = particles.len() as u32;
+    let h = params.smoothing_length();
+    let support = kernel.support_radius();
+    let cell = support * CELL_WIDENING;
+    let (lo, hi) = (params.domain_min, params.domain_max);
+    let mut dims = [0u32; 3];
+    let mut cells = 1u64;
+    for k in 0..3 {
+        let interior = (((hi[k] - lo[k]) / cell).ceil() as u64).max(1);
+        dims[k] = (interior + 2).min(u32::MAX as u64) as u32;
+        cells = cells.saturating_mul(interior + 2);
+    }
+    let scan_len = cells + 2;
+    let scan_blocks = scan_len.div_ceil(SCAN_CHUNK as u64);
+    if scan_blocks > MAX_SCAN_BLOCKS as u64 {
+        return Err(GpuError::TooLarge {
+            what: "cells of the neighbour grid over the domain (domain_min..domain_max)",
+            needed: cells,
+            limit: (MAX_SCAN_BLOCKS as u64) * SCAN_CHUNK as u64 - 2,
+        });
+    }
+    let c0 = params.sound_speed();
+    let g = params.gravity.norm();
+    let tait_b = params.tait_stiffness();
+    let mut flags = 0;
+    let viscosity = match params.viscosity {
+        Viscosity::Artificial { alpha } => alpha,
+        Viscosity::Laminar { nu } => {
+            flags |= LAMINAR;
+            nu
+        }
+    };
+    let (diffusion_mode, delta) = match params.density_diffusion {
+        DensityDiffusion::None => (0, 0.0),
+        DensityDiffusion::MolteniColagrossi { delta } => (1, delta),
+        DensityDiffusion::Fourtakas { delta } => (2, delta),
+        DensityDiffusion::FourtakasFull { delta } => (3, delta),
+    };
+    if params.escape == EscapePolicy::Remove {
+        flags |= REMOVE_ESCAPED;
+    }
+    let density_limit = match params.density_error_limit {
+        Some(limit) => {
+            flags |= DENSITY_GUARD;
+            limit
+        }
+        None => 0.0,
+    };
+    if params.guard_action == GuardAction::Warn {
+        flags |= GUARD_WARN;
+    }
+    let hydrostatic_gz = params.rho0 * g / tait_b;
+    // The binomial series of (1 + x)^(1/γ) − 1 where it is exact to rounding (as on the CPU).
+    let mut series = [0.0f32; 4];
+    if (hydrostatic_gz * support) as f64 <= 0.02 {
+        flags |= HYDROSTATIC_SERIES;
+        let a = 1.0 / params.gamma as f64;
+        let c1 = a;
+        let c2 = c1 * (a - 1.0) / 2.0;
+        let c3 = c2 * (a - 2.0) / 3.0;
+        let c4 = c3 * (a - 3.0) / 4.0;
+        series = [c1 as f32, c2 as f32, c3 as f32, c4 as f32];
+    }
+    let mut guard_origin = [0.0f32; 3];
+    let mut guard_inv_dp = 0.0;
+    let mut guard_dims = [0u32; 3];
+    let mut wall_words = vec![0u32];
+    if params.wall_guard {
+        let solids: Vec<Vector<f32, 3>> = (0..particles.len())
+            .filter(|&i| !particles.kinds()[i].is_fluid())
+            .map(|i| particles.positions()[i])
+            .collect();
+        if let Some(guard) = WallGuard::new(&solids, params.dp) {
+            let (origin, inverse_dp, gdims, bits) = guard.raw_parts();
+            flags |= WALL_GUARD;
+            guard_origin = [origin.x, origin.y, origin.z];
+            guard_inv_dp = inverse_dp;
+            guard_dims = [gdims[0] as u32, gdims[1] as u32, gdims[2] as u32];
+            wall_words = bits
+                .iter()
+                .flat_map(|&w| [w as u32, (w >> 32) as u32])
+                .collect();
+        }
+    }
+    let tait = Power::new(params.gamma);
+    let sound_exponent = 0.5 * (params.gamma - 1.0);
+    let sound = Power::new(sound_exponent);
+    let up = -params.gravity / g;
+    let cell_f = cell;
+    Ok((
+        Params {
+            n,
+            dims,
+            cells: cells as u32,
+            scan_len: scan_len as u32,
+            scan_blocks: scan_blocks as u32,
+            flags,
+            grid_lo: [lo.x - cell_f, lo.y - cell_f, lo.z - cell_f],
+            inv_cell: 1.0 / cell_f,
+            domain_lo: [lo.x, lo.y, lo.z],
+            diffusion_mode,
+            domain_hi: [hi.x, hi.y, hi.z],
+            support,
+            gravity: [params.gravity.x, params.gravity.y, params.gravity.z],
+            h,
+            up: [up.x, up.y, up.z],
+            eta2: 0.01 * h * h,
+            series,
+            guard_origin,
+            guard_inv_dp,
+            guard_dims,
+            tait_int: tait.integer().unwrap_or(0),
+            rho0: params.rho0,
+            gamma: params.gamma,
+            sound_exponent,
+            sound_int: sound.integer().unwrap_or(0),
+            c0,
+            tait_b,
+            viscosity,
+            diffusion_coefficient: 2.0 * delta * h * c0,
+            hydrostatic_gz,
+            cfl: params.cfl,
+            dt_min: params.dt_min,
+            rho_min: SphBoundary::<f32, 3>::min_density(&DynamicBoundary, params.rho0),
+            density_limit,
+            kernel_alpha: kernel.normalisation(),
+            inv_h: (1.0 / h as f64) as f32,
+            inv_gamma: 1.0 / params.gamma,
+        },
+        wall_words,
+    ))
+}
+
+fn check_limits(context: &GpuContext, u: &Params, wall_words: usize) -> Result<(), GpuError> {
+    let l = &context.limits;
+    let too_large = |what, needed: u64, limit: u64| {
+        if needed > limit {
+            Err(GpuError::TooLarge {
+                what,
+                needed,
+                limit,
+            })
+        } else {
+            Ok(())
+        }
+    };
+    too_large(
+        "storage buffers per shader stage",
+        STORAGE_BUFFERS as u64 + 1,
+        l.max_storage_buffers_per_shader_stage as u64,
+    )?;
+    too_large("bind groups", 2, l.max_bind_groups as u64)?;
+    too_large(
+        "invocations per workgroup",
+        WORKGROUP as u64,
+        l.max_compute_invocations_per_workgroup as u64,
+    )?;
+    too_large(
+        "workgroup size",
+        WORKGROUP as u64,
+        l.max_compute_workgroup_size_x as u64,
+    )?;
+    too_large(
+        "workgroups per dispatch (particles / 256)",
+        u.n.div_ceil(WORKGROUP).max(u.scan_blocks) as u64,
+        l.max_compute_workgroups_per_dimension as u64,
+    )?;
+    let largest = (80 * u.n as u64)
+        .max(4 * u.scan_len as u64)
+        .max(4 * wall_words as u64);
+    too_large(
+        "storage buffer binding size (bytes; 80 per particle)",
+        largest,
+        l.max_storage_buffer_binding_size,
+    )?;
+    too_large(
+        "buffer size (bytes; 80 per particle)",
+        largest,
+        l.max_buffer_size,
+    )?;
+    Ok(())
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let mut entries = vec![wgpu::BindGroupLayoutEntry {
+        binding: 0,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }];
+    entries.extend((1..=11).map(|b| storage_entry(b, false)));
+    entries.push(storage_entry(12, true));
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("meshfree sph"),
+        entries: &entries,
+    })
+}

@@ -1,0 +1,793 @@
+// Weakly-compressible SPH on the GPU, in f32: the same physics as meshfree-sph's CPU solver
+// (momentum Eq. (3) with Π_ab of Eq. (4) or laminar viscosity, continuity with the density
+// diffusion of Eq. (6), the Wendland kernel of Eq. (5), the Tait equation Eq. (7), dynamic
+// boundaries, symplectic integration and the variable time step). Equation numbers are those of
+// the reference paper.
+//
+// One step is a fixed sequence of dispatches that the host records once per batch:
+//   begin_step, [assign_cells, scan_reduce, scan_blocks, scan_apply, scatter, copies,
+//   interact] (predictor stage), time_step, predictor, [the same stage] (corrector), corrector,
+//   locate_density, end_step.
+// Whether a step runs is decided on the GPU (simulated time below the batch's target, no
+// error), so a batch of steps needs no read-back until it ends.
+
+struct Params {
+    n: u32,
+    dims_x: u32,
+    dims_y: u32,
+    dims_z: u32,
+    cells: u32,
+    scan_len: u32,
+    scan_blocks: u32,
+    flags: u32,
+    grid_lo: vec3<f32>,
+    inv_cell: f32,
+    domain_lo: vec3<f32>,
+    diffusion_mode: u32,
+    domain_hi: vec3<f32>,
+    support: f32,
+    gravity: vec3<f32>,
+    h: f32,
+    up: vec3<f32>,
+    eta2: f32,
+    series: vec4<f32>,
+    guard_origin: vec3<f32>,
+    guard_inv_dp: f32,
+    guard_dims: vec3<u32>,
+    tait_int: u32,
+    rho0: f32,
+    gamma: f32,
+    sound_exponent: f32,
+    sound_int: u32,
+    c0: f32,
+    tait_b: f32,
+    viscosity: f32,
+    diffusion_coefficient: f32,
+    hydrostatic_gz: f32,
+    cfl: f32,
+    dt_min: f32,
+    rho_min: f32,
+    density_limit: f32,
+    kernel_alpha: f32,
+    inv_h: f32,
+    inv_gamma: f32,
+}
+
+// Flags.
+const LAMINAR: u32 = 1u;
+const REMOVE_ESCAPED: u32 = 2u;
+const DENSITY_GUARD: u32 = 4u;
+const WALL_GUARD: u32 = 8u;
+const GUARD_WARN: u32 = 16u;
+const HYDROSTATIC_SERIES: u32 = 32u;
+
+// Diffusion modes.
+const DIFFUSION_NONE: u32 = 0u;
+const DIFFUSION_MOLTENI: u32 = 1u;
+const DIFFUSION_FOURTAKAS: u32 = 2u;
+const DIFFUSION_FOURTAKAS_FULL: u32 = 3u;
+
+// Particle kinds (info.y).
+const FLUID: u32 = 0u;
+const BOUNDARY: u32 = 1u;
+const DEAD: u32 = 2u;
+
+// Error codes.
+const E_NON_FINITE: u32 = 1u;
+const E_ESCAPED: u32 = 2u;
+const E_TIME_STEP: u32 = 3u;
+const E_DENSITY: u32 = 4u;
+const E_WALL: u32 = 5u;
+
+// Quantities of E_NON_FINITE.
+const Q_POSITION: u32 = 0u;
+const Q_VELOCITY: u32 = 1u;
+const Q_DENSITY: u32 = 2u;
+
+// Slots of the status buffer (mirrored in status.rs).
+const S_ACTIVE: u32 = 0u;
+const S_ERROR: u32 = 1u;
+const S_ERR_PARTICLE: u32 = 2u;
+const S_ERR_QUANTITY: u32 = 3u;
+const S_ERR_VALUE: u32 = 4u;
+const S_ERR_X: u32 = 5u;
+const S_ERR_COUNT: u32 = 8u;
+const S_ACC2: u32 = 9u;
+const S_VISC: u32 = 10u;
+const S_SOUND: u32 = 11u;
+const S_DENSITY_ERR: u32 = 12u;
+const S_DENSITY_AT: u32 = 13u;
+const S_WALL_AT: u32 = 14u;
+const S_DT: u32 = 15u;
+const S_TIME_HI: u32 = 16u;
+const S_TIME_LO: u32 = 17u;
+const S_STEPS: u32 = 18u;
+const S_TARGET_HI: u32 = 19u;
+const S_TARGET_LO: u32 = 20u;
+const S_BUDGET: u32 = 21u;
+const S_ESCAPED: u32 = 22u;
+const S_BATCH_STEPS: u32 = 23u;
+const S_WARN_COUNT: u32 = 24u;
+const S_WARN_CODE: u32 = 25u;
+const S_WARN_PARTICLE: u32 = 26u;
+const S_WARN_STEP: u32 = 27u;
+const S_WARN_VALUE: u32 = 28u;
+const S_WARN_TIME: u32 = 29u;
+const S_WARN_X: u32 = 30u;
+const S_ERR_STEP: u32 = 33u;
+const S_ERR_TIME: u32 = 34u;
+const S_FLUID_ALIVE: u32 = 35u;
+
+const NONE: u32 = 0xffffffffu;
+const WG: u32 = 256u;
+// Counts scanned per workgroup (WG threads × 4).
+const CHUNK: u32 = 1024u;
+
+// The predictor's interaction also reduces the time-step criteria.
+override PREDICTOR: bool = true;
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read_write> status: array<atomic<u32>>;
+// xyz: position, w: density.
+@group(0) @binding(2) var<storage, read_write> position_density: array<vec4<f32>>;
+// xyz: velocity, w: mass.
+@group(0) @binding(3) var<storage, read_write> velocity_mass: array<vec4<f32>>;
+// x: index in the host's particle set, y: kind.
+@group(0) @binding(4) var<storage, read_write> info: array<vec4<u32>>;
+// Symplectic start of step: [0, n) position and density, [n, 2n) velocity and mass.
+@group(0) @binding(5) var<storage, read_write> step_start: array<vec4<f32>>;
+// xyz: acceleration, w: density rate.
+@group(0) @binding(6) var<storage, read_write> rates: array<vec4<f32>>;
+// x: pressure, y: sound speed, z: 1/ρ, w: kind.
+@group(0) @binding(7) var<storage, read_write> pair_side: array<vec4<f32>>;
+// x: cell, y: rank of the particle among those of its cell.
+@group(0) @binding(8) var<storage, read_write> cell_rank: array<vec2<u32>>;
+// Counts per cell, then (after the scan) the first sorted index of each cell.
+@group(0) @binding(9) var<storage, read_write> cell_start: array<atomic<u32>>;
+@group(0) @binding(10) var<storage, read_write> block_sums: array<u32>;
+// Five blocks of n: the sorted copies of the four state buffers above (step_start is two).
+@group(0) @binding(11) var<storage, read_write> scratch: array<vec4<u32>>;
+// One bit per cell behind the first layer of a wall (meshfree_core::guard::WallGuard).
+@group(0) @binding(12) var<storage, read> wall_bits: array<u32>;
+
+var<workgroup> shared_sums: array<u32, WG>;
+
+fn load_f32(slot: u32) -> f32 {
+    return bitcast<f32>(atomicLoad(&status[slot]));
+}
+
+fn store_f32(slot: u32, value: f32) {
+    atomicStore(&status[slot], bitcast<u32>(value));
+}
+
+fn is_active() -> bool {
+    return atomicLoad(&status[S_ACTIVE]) != 0u;
+}
+
+// Finite test on the bits: compilers may assume that floats are never NaN.
+fn finite(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
+}
+
+fn finite3(x: vec3<f32>) -> bool {
+    return finite(x.x) && finite(x.y) && finite(x.z);
+}
+
+fn max_into(slot: u32, value: f32) {
+    // Non-negative floats order like their bits.
+    if (finite(value) && value > 0.0) {
+        atomicMax(&status[slot], bitcast<u32>(value));
+    }
+}
+
+// Records the first error of the batch and stops it.
+fn fail(code: u32, i: u32, quantity: u32, value: f32, x: vec3<f32>) {
+    loop {
+        let r = atomicCompareExchangeWeak(&status[S_ERROR], 0u, code);
+        if (r.exchanged) {
+            atomicStore(&status[S_ERR_PARTICLE], info[i].x);
+            atomicStore(&status[S_ERR_QUANTITY], quantity);
+            store_f32(S_ERR_VALUE, value);
+            store_f32(S_ERR_X, x.x);
+            store_f32(S_ERR_X + 1u, x.y);
+            store_f32(S_ERR_X + 2u, x.z);
+            atomicStore(&status[S_ERR_STEP], atomicLoad(&status[S_STEPS]) + 1u);
+            store_f32(S_ERR_TIME, load_f32(S_TIME_HI));
+            break;
+        }
+        if (r.old_value != 0u) {
+            break;
+        }
+    }
+    atomicStore(&status[S_ACTIVE], 0u);
+}
+
+// x^e as meshfree_sph::Power evaluates it: the same multiplications when e is an integer.
+fn power(x: f32, e: f32, integer: u32) -> f32 {
+    if (integer == 0u) {
+        return pow(x, e);
+    }
+    var result = 1.0;
+    var base = x;
+    var k = integer;
+    loop {
+        if (k == 0u) {
+            break;
+        }
+        if ((k & 1u) == 1u) {
+            result = result * base;
+        }
+        k = k >> 1u;
+        if (k > 0u) {
+            base = base * base;
+        }
+    }
+    return result;
+}
+
+fn cell_coords(x: vec3<f32>) -> vec3<u32> {
+    let f = floor((x - params.domain_lo) * params.inv_cell);
+    let hi = vec3<f32>(f32(params.dims_x - 3u), f32(params.dims_y - 3u), f32(params.dims_z - 3u));
+    let c = clamp(f, vec3<f32>(0.0), hi);
+    return vec3<u32>(c) + vec3<u32>(1u);
+}
+
+fn cell_index(c: vec3<u32>) -> u32 {
+    return c.x + params.dims_x * (c.y + params.dims_y * c.z);
+}
+
+fn outside_domain(x: vec3<f32>) -> bool {
+    return any(x < params.domain_lo) || any(x > params.domain_hi);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Step control.
+
+@compute @workgroup_size(1)
+fn begin_step() {
+    var running = 0u;
+    if (atomicLoad(&status[S_ERROR]) == 0u) {
+        // time < target, compared as the two-float sums they are.
+        let behind = (load_f32(S_TIME_HI) - load_f32(S_TARGET_HI))
+            + (load_f32(S_TIME_LO) - load_f32(S_TARGET_LO));
+        let budget = atomicLoad(&status[S_BUDGET]);
+        if (behind < 0.0 && budget > 0u) {
+            running = 1u;
+            atomicStore(&status[S_BUDGET], budget - 1u);
+        }
+    }
+    atomicStore(&status[S_ACTIVE], running);
+    atomicStore(&status[S_ACC2], 0u);
+    atomicStore(&status[S_VISC], 0u);
+    atomicStore(&status[S_SOUND], 0u);
+    atomicStore(&status[S_DENSITY_ERR], 0u);
+    atomicStore(&status[S_DENSITY_AT], NONE);
+    atomicStore(&status[S_WALL_AT], NONE);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Cell list: cell index and rank (atomic histogram), exclusive scan, scatter into cell order.
+
+@compute @workgroup_size(WG)
+fn assign_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= params.n || !is_active()) {
+        return;
+    }
+    var kind = info[i].y;
+    // Removed particles gather in the last bucket, after every cell.
+    var cell = params.cells;
+    if (kind != DEAD) {
+        let x = position_density[i].xyz;
+        if (!finite3(x)) {
+            fail(E_NON_FINITE, i, Q_POSITION, 0.0, x);
+            return;
+        }
+        if (outside_domain(x)) {
+            if ((params.flags & REMOVE_ESCAPED) != 0u) {
+                info[i].y = DEAD;
+                atomicAdd(&status[S_ESCAPED], 1u);
+                if (kind == FLUID) {
+                    atomicSub(&status[S_FLUID_ALIVE], 1u);
+                }
+            } else {
+                atomicAdd(&status[S_ERR_COUNT], 1u);
+                fail(E_ESCAPED, i, 0u, 0.0, x);
+                return;
+            }
+        } else {
+            cell = cell_index(cell_coords(x));
+        }
+    }
+    let rank = atomicAdd(&cell_start[cell], 1u);
+    cell_rank[i] = vec2<u32>(cell, rank);
+}
+
+// Exclusive scan of shared_sums in place; returns the total.
+fn scan_shared(t: u32) -> u32 {
+    var offset = 1u;
+    loop {
+        if (offset >= WG) {
+            break;
+        }
+        var add = 0u;
+        if (t >= offset) {
+            add = shared_sums[t - offset];
+        }
+        workgroupBarrier();
+        shared_sums[t] = shared_sums[t] + add;
+        workgroupBarrier();
+        offset = offset << 1u;
+    }
+    let total = shared_sums[WG - 1u];
+    workgroupBarrier();
+    return total;
+}
+
+fn load_count(k: u32) -> u32 {
+    if (k < params.scan_len) {
+        return atomicLoad(&cell_start[k]);
+    }
+    return 0u;
+}
+
+@compute @workgroup_size(WG)
+fn scan_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let t = lid.x;
+    let base = wid.x * CHUNK + t * 4u;
+    shared_sums[t] = load_count(base) + load_count(base + 1u) + load_count(base + 2u)
+        + load_count(base + 3u);
+    workgroupBarrier();
+    let total = scan_shared(t);
+    if (t == 0u) {
+        block_sums[wid.x] = total;
+    }
+}
+
+@compute @workgroup_size(WG)
+fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let t = lid.x;
+    let blocks = params.scan_blocks;
+    let per = (blocks + WG - 1u) / WG;
+    let first = t * per;
+    var sum = 0u;
+    for (var k = 0u; k < per; k = k + 1u) {
+        if (first + k < blocks) {
+            sum = sum + block_sums[first + k];
+        }
+    }
+    shared_sums[t] = sum;
+    workgroupBarrier();
+    scan_shared(t);
+    // shared_sums[t] is now inclusive; the exclusive prefix of this thread's run:
+    var running = shared_sums[t] - sum;
+    for (var k = 0u; k < per; k = k + 1u) {
+        if (first + k < blocks) {
+            let v = block_sums[first + k];
+            block_sums[first + k] = running;
+            running = running + v;
+        }
+    }
+}
+
+@compute @workgroup_size(WG)
+fn scan_apply(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let t = lid.x;
+    let base = wid.x * CHUNK + t * 4u;
+    let c0 = load_count(base);
+    let c1 = load_count(base + 1u);
+    let c2 = load_count(base + 2u);
+    let c3 = load_count(base + 3u);
+    let sum = c0 + c1 + c2 + c3;
+    shared_sums[t] = sum;
+    workgroupBarrier();
+    scan_shared(t);
+    let first = block_sums[wid.x] + shared_sums[t] - sum;
+    if (base < params.scan_len) {
+        atomicStore(&cell_start[base], first);
+    }
+    if (base + 1u < params.scan_len) {
+        atomicStore(&cell_start[base + 1u], first + c0);
+    }
+    if (base + 2u < params.scan_len) {
+        atomicStore(&cell_start[base + 2u], first + c0 + c1);
+    }
+    if (base + 3u < params.scan_len) {
+        atomicStore(&cell_start[base + 3u], first + c0 + c1 + c2);
+    }
+}
+
+// Moves every particle to its sorted slot (into scratch; the host copies it back) and evaluates
+// the equation of state, Eq. (7), and the sound speed c = c0 (ρ/ρ0)^((γ−1)/2) there. In a step
+// that does not run, every particle keeps its slot.
+@compute @workgroup_size(WG)
+fn scatter(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    let n = params.n;
+    if (i >= n) {
+        return;
+    }
+    var slot = i;
+    if (is_active()) {
+        let cr = cell_rank[i];
+        slot = atomicLoad(&cell_start[cr.x]) + cr.y;
+    }
+    let xr = position_density[i];
+    let kind = info[i].y;
+    scratch[slot] = bitcast<vec4<u32>>(xr);
+    scratch[n + slot] = bitcast<vec4<u32>>(velocity_mass[i]);
+    scratch[2u * n + slot] = info[i];
+    scratch[3u * n + slot] = bitcast<vec4<u32>>(step_start[i]);
+    scratch[4u * n + slot] = bitcast<vec4<u32>>(step_start[n + i]);
+    if (kind == DEAD) {
+        pair_side[slot] = vec4<f32>(0.0, 0.0, 0.0, f32(DEAD));
+        return;
+    }
+    let rho = xr.w;
+    let ratio = rho / params.rho0;
+    let pressure = params.tait_b * (power(ratio, params.gamma, params.tait_int) - 1.0);
+    let sound = params.c0 * power(ratio, params.sound_exponent, params.sound_int);
+    pair_side[slot] = vec4<f32>(pressure, sound, 1.0 / rho, f32(kind));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Interaction.
+
+// Wendland C2, Eq. (5): ∇W = r_ab · gradient_factor(r).
+fn gradient_factor(r: f32) -> f32 {
+    let q = r * params.inv_h;
+    if (q >= 2.0) {
+        return 0.0;
+    }
+    let t = 1.0 - 0.5 * q;
+    return params.kernel_alpha * params.inv_h * params.inv_h * (-5.0 * t * t * t);
+}
+
+// ρ0 [(1 + ρ0 |g| dz / B)^(1/γ) − 1], Fourtakas' hydrostatic density difference.
+fn hydrostatic_difference(dz: f32) -> f32 {
+    let x = params.hydrostatic_gz * dz;
+    if ((params.flags & HYDROSTATIC_SERIES) != 0u) {
+        let c = params.series;
+        return params.rho0 * x * (c.x + x * (c.y + x * (c.z + x * c.w)));
+    }
+    return params.rho0 * (pow(1.0 + x, params.inv_gamma) - 1.0);
+}
+
+// Accelerations (Eq. (3) with Eq. (4) or laminar viscosity, plus gravity) of fluid particles and
+// density rates (with Eq. (6) for fluid pairs) of fluid and boundary particles. A boundary
+// particle sees only fluid neighbours.
+@compute @workgroup_size(WG)
+fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let a = gid.x;
+    if (a >= params.n || !is_active()) {
+        return;
+    }
+    let side_a = pair_side[a];
+    let kind_a = u32(side_a.w);
+    if (kind_a == DEAD) {
+        rates[a] = vec4<f32>(0.0);
+        return;
+    }
+    let xa = position_density[a];
+    let va = velocity_mass[a].xyz;
+    let rho_a = xa.w;
+    let pa = side_a.x;
+    let ca = side_a.y;
+    let inv_rho_a = side_a.z;
+    let cell = cell_coords(xa.xyz);
+    let laminar = (params.flags & LAMINAR) != 0u;
+    let mode = params.diffusion_mode;
+    let hydrostatic = mode == DIFFUSION_FOURTAKAS || mode == DIFFUSION_FOURTAKAS_FULL;
+
+    var acc = vec3<f32>(0.0);
+    var drho = 0.0;
+    var diffusion = 0.0;
+    var near_solid = false;
+    var viscous_rate = 0.0;
+    for (var dz = 0u; dz < 3u; dz = dz + 1u) {
+        for (var dy = 0u; dy < 3u; dy = dy + 1u) {
+            let row = cell_index(vec3<u32>(cell.x - 1u, cell.y + dy - 1u, cell.z + dz - 1u));
+            let first = atomicLoad(&cell_start[row]);
+            let last = atomicLoad(&cell_start[row + 3u]);
+            for (var b = first; b < last; b = b + 1u) {
+                if (b == a) {
+                    continue;
+                }
+                let xb = position_density[b];
+                let offset = xa.xyz - xb.xyz;
+                let r = sqrt(dot(offset, offset));
+                if (r >= params.support) {
+                    continue;
+                }
+                let side_b = pair_side[b];
+                let kind_b = u32(side_b.w);
+                if (kind_a != FLUID && kind_b != FLUID) {
+                    continue;
+                }
+                let vb = velocity_mass[b];
+                let mb = vb.w;
+                let grad = offset * gradient_factor(r);
+                let vab = va - vb.xyz;
+                if (kind_a != FLUID) {
+                    viscous_rate = max(viscous_rate, dot(vab, offset) / (r * r + params.eta2));
+                    drho = drho + mb * dot(vab, grad);
+                    continue;
+                }
+                let inv_r2_eta2 = 1.0 / (r * r + params.eta2);
+                let v_dot_r = dot(vab, offset);
+                viscous_rate = max(viscous_rate, v_dot_r * inv_r2_eta2);
+                let rho_b = xb.w;
+                var coefficient = (pa + side_b.x) * inv_rho_a * side_b.z;
+                if (laminar) {
+                    let r_dot_grad = dot(offset, grad);
+                    acc = acc + vab * (mb * 4.0 * params.viscosity * r_dot_grad * inv_r2_eta2
+                        / (rho_a + rho_b));
+                } else if (v_dot_r < 0.0) {
+                    let mu = params.h * v_dot_r * inv_r2_eta2;
+                    coefficient = coefficient
+                        - params.viscosity * (ca + side_b.y) * mu / (rho_a + rho_b);
+                }
+                acc = acc - grad * (mb * coefficient);
+                drho = drho + mb * dot(vab, grad);
+                if (mode != DIFFUSION_NONE) {
+                    if (kind_b == FLUID) {
+                        var difference = rho_a - rho_b;
+                        if (hydrostatic) {
+                            difference = difference + hydrostatic_difference(dot(offset, params.up));
+                        }
+                        diffusion = diffusion
+                            + difference * dot(offset, grad) * mb * side_b.z * inv_r2_eta2;
+                    } else {
+                        near_solid = true;
+                    }
+                }
+            }
+        }
+    }
+    if (kind_a == FLUID) {
+        let off_near_boundary = mode == DIFFUSION_MOLTENI || mode == DIFFUSION_FOURTAKAS;
+        if (mode != DIFFUSION_NONE && !(near_solid && off_near_boundary)) {
+            drho = drho + params.diffusion_coefficient * diffusion;
+        }
+        acc = acc + params.gravity;
+    }
+    rates[a] = vec4<f32>(acc, drho);
+    if (PREDICTOR) {
+        if (kind_a == FLUID) {
+            max_into(S_ACC2, dot(acc, acc));
+        }
+        max_into(S_VISC, viscous_rate);
+        max_into(S_SOUND, ca);
+    }
+}
+
+// Δt = CFL · min(√(h/|a|max), h / (c_max + h · max v_ab·r_ab/(r²+η²))), and 0.125 h²/ν under
+// laminar viscosity (DualSPHysics' criteria).
+@compute @workgroup_size(1)
+fn time_step() {
+    if (!is_active()) {
+        return;
+    }
+    let h = params.h;
+    let acc2 = load_f32(S_ACC2);
+    var force = 3.0e38;
+    if (acc2 > 0.0) {
+        force = sqrt(h / sqrt(acc2));
+    }
+    let acoustic = h / (load_f32(S_SOUND) + h * load_f32(S_VISC));
+    var dt = params.cfl * min(force, acoustic);
+    if ((params.flags & LAMINAR) != 0u && params.viscosity > 0.0) {
+        dt = min(dt, 0.125 * h * h / params.viscosity);
+    }
+    if (!(finite(dt) && dt >= params.dt_min)) {
+        fail(E_TIME_STEP, 0u, 0u, dt, vec3<f32>(0.0));
+        return;
+    }
+    store_f32(S_DT, dt);
+}
+
+fn check_health(i: u32, x: vec3<f32>, v: vec3<f32>, rho: f32) -> bool {
+    if (!finite3(x)) {
+        fail(E_NON_FINITE, i, Q_POSITION, 0.0, x);
+        return false;
+    }
+    if (!finite3(v)) {
+        fail(E_NON_FINITE, i, Q_VELOCITY, 0.0, x);
+        return false;
+    }
+    if (!finite(rho)) {
+        fail(E_NON_FINITE, i, Q_DENSITY, 0.0, x);
+        return false;
+    }
+    return true;
+}
+
+// Symplectic predictor to n + ½ with the rates at n.
+@compute @workgroup_size(WG)
+fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    let n = params.n;
+    if (i >= n || !is_active()) {
+        return;
+    }
+    let kind = info[i].y;
+    if (kind == DEAD) {
+        return;
+    }
+    let xr = position_density[i];
+    let vm = velocity_mass[i];
+    step_start[i] = xr;
+    step_start[n + i] = vm;
+    let half = 0.5 * load_f32(S_DT);
+    let r = rates[i];
+    var x = xr.xyz;
+    var v = vm.xyz;
+    var rho = xr.w;
+    if (kind == FLUID) {
+        rho = rho + half * r.w;
+        x = x + v * half;
+        v = v + r.xyz * half;
+    } else {
+        rho = max(rho + half * r.w, params.rho_min);
+    }
+    if (check_health(i, x, v, rho)) {
+        position_density[i] = vec4<f32>(x, rho);
+        velocity_mass[i] = vec4<f32>(v, vm.w);
+    }
+}
+
+// Whether x lies in a cell behind the first layer of a wall.
+fn penetrated(x: vec3<f32>) -> bool {
+    let f = (x - params.guard_origin) * params.guard_inv_dp;
+    if (any(f < vec3<f32>(0.0))) {
+        return false;
+    }
+    let c = vec3<u32>(f);
+    if (any(c >= params.guard_dims)) {
+        return false;
+    }
+    let k = c.x + params.guard_dims.x * (c.y + params.guard_dims.y * c.z);
+    return (wall_bits[k / 32u] & (1u << (k % 32u))) != 0u;
+}
+
+// Symplectic corrector with the rates at n + ½: ρ^{n+1} = ρ^n (2 − ε)/(2 + ε), ε = −(Dρ/ρ) Δt.
+@compute @workgroup_size(WG)
+fn corrector(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    let n = params.n;
+    if (i >= n || !is_active()) {
+        return;
+    }
+    let kind = info[i].y;
+    if (kind == DEAD) {
+        return;
+    }
+    let dt = load_f32(S_DT);
+    let half = 0.5 * dt;
+    let xr = position_density[i];
+    let vm = velocity_mass[i];
+    let r = rates[i];
+    let epsilon = -r.w / xr.w * dt;
+    let updated = step_start[i].w * (2.0 - epsilon) / (2.0 + epsilon);
+    var x = xr.xyz;
+    var v = vm.xyz;
+    var rho = updated;
+    if (kind == FLUID) {
+        let v0 = step_start[n + i].xyz;
+        v = v0 + r.xyz * dt;
+        x = step_start[i].xyz + (v0 + v) * half;
+    } else {
+        rho = max(updated, params.rho_min);
+    }
+    if (!check_health(i, x, v, rho)) {
+        return;
+    }
+    position_density[i] = vec4<f32>(x, rho);
+    velocity_mass[i] = vec4<f32>(v, vm.w);
+    if (kind == FLUID) {
+        if ((params.flags & DENSITY_GUARD) != 0u) {
+            max_into(S_DENSITY_ERR, abs(rho / params.rho0 - 1.0));
+        }
+        if ((params.flags & WALL_GUARD) != 0u && penetrated(x)) {
+            atomicMin(&status[S_WALL_AT], i);
+        }
+    }
+}
+
+// Finds a particle with the largest density error (the guard reports it).
+@compute @workgroup_size(WG)
+fn locate_density(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= params.n || !is_active() || info[i].y != FLUID) {
+        return;
+    }
+    let worst = atomicLoad(&status[S_DENSITY_ERR]);
+    let error = abs(position_density[i].w / params.rho0 - 1.0);
+    if (error > params.density_limit && bitcast<u32>(error) == worst) {
+        atomicMin(&status[S_DENSITY_AT], i);
+    }
+}
+
+fn trip_guard(code: u32, i: u32, value: f32) {
+    let x = position_density[i].xyz;
+    if ((params.flags & GUARD_WARN) == 0u) {
+        fail(code, i, 0u, value, x);
+        return;
+    }
+    let k = atomicAdd(&status[S_WARN_COUNT], 1u);
+    if (k == 0u) {
+        atomicStore(&status[S_WARN_CODE], code);
+        atomicStore(&status[S_WARN_PARTICLE], info[i].x);
+        atomicStore(&status[S_WARN_STEP], atomicLoad(&status[S_STEPS]) + 1u);
+        store_f32(S_WARN_VALUE, value);
+        store_f32(S_WARN_TIME, load_f32(S_TIME_HI));
+        store_f32(S_WARN_X, x.x);
+        store_f32(S_WARN_X + 1u, x.y);
+        store_f32(S_WARN_X + 2u, x.z);
+    }
+}
+
+// Guards over the new state, then the clock: t += Δt, with the rounding error carried.
+@compute @workgroup_size(1)
+fn end_step() {
+    if (!is_active()) {
+        return;
+    }
+    let wall = atomicLoad(&status[S_WALL_AT]);
+    let worst = atomicLoad(&status[S_DENSITY_AT]);
+    if (wall != NONE) {
+        trip_guard(E_WALL, wall, 0.0);
+    } else if (worst != NONE) {
+        trip_guard(E_DENSITY, worst, position_density[worst].w / params.rho0 - 1.0);
+    }
+    if (!is_active()) {
+        return;
+    }
+    let dt = load_f32(S_DT);
+    let hi = load_f32(S_TIME_HI);
+    let y = dt + load_f32(S_TIME_LO);
+    let t = hi + y;
+    store_f32(S_TIME_LO, y - (t - hi));
+    store_f32(S_TIME_HI, t);
+    atomicAdd(&status[S_STEPS], 1u);
+    atomicAdd(&status[S_BATCH_STEPS], 1u);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Diagnostics: the neighbour lists of the current cell list (tests only).
+
+// [n] counts, then max_neighbours host indices per particle.
+@group(1) @binding(0) var<storage, read_write> neighbour_out: array<u32>;
+
+override MAX_NEIGHBOURS: u32 = 256u;
+
+@compute @workgroup_size(WG)
+fn list_neighbours(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let a = gid.x;
+    let n = params.n;
+    if (a >= n) {
+        return;
+    }
+    let xa = position_density[a];
+    var count = 0u;
+    if (info[a].y != DEAD) {
+        let cell = cell_coords(xa.xyz);
+        for (var dz = 0u; dz < 3u; dz = dz + 1u) {
+            for (var dy = 0u; dy < 3u; dy = dy + 1u) {
+                let row = cell_index(vec3<u32>(cell.x - 1u, cell.y + dy - 1u, cell.z + dz - 1u));
+                let first = atomicLoad(&cell_start[row]);
+                let last = atomicLoad(&cell_start[row + 3u]);
+                for (var b = first; b < last; b = b + 1u) {
+                    let offset = xa.xyz - position_density[b].xyz;
+                    if (b != a && sqrt(dot(offset, offset)) < params.support) {
+                        if (count < MAX_NEIGHBOURS) {
+                            neighbour_out[n + a * MAX_NEIGHBOURS + count] = info[b].x;
+                        }
+                        count = count + 1u;
+                    }
+                }
+            }
+        }
+    }
+    neighbour_out[a] = count;
+}
