@@ -397,6 +397,7 @@ impl GpuSphSolver {
 
     /// Runs at most `budget` steps, stopping on the GPU once the time reaches `target`.
     fn run_batch(&mut self, target: f64, budget: u32) -> Result<u32, GpuError> {
+        let target = target.min(f32::MAX as f64);
         let target_hi = target as f32;
         let target_lo = (target - target_hi as f64) as f32;
         self.status.start_batch(target_hi, target_lo, budget);
@@ -724,7 +725,7 @@ impl Solver<f32, 3> for GpuSphSolver {
     }
 
     fn step(&mut self) -> Result<StepReport<f32>, GpuError> {
-        self.run_batch(f64::MAX, 1)?;
+        self.run_batch(f64::INFINITY, 1)?;
         Ok(StepReport {
             step: self.steps,
             time: self.time as f32,

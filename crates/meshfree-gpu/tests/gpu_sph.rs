@@ -4,9 +4,9 @@
 use meshfree_core::{NeighbourSearch, ParticleKind, ParticleSet, Reorder, Solver, SphKernel, Vector};
 use meshfree_gpu::{GpuContext, GpuError, GpuSphSolver};
 use meshfree_kernels::WendlandC2;
-use meshfree_neighbours::CellList;
-use meshfree_probes::{shepard_pressure, WaveGauge};
-use meshfree_sph::{EscapePolicy, SphError, SphParameters, SphSolver};
+use meshfree_neighbours::{BruteForce, CellList};
+use meshfree_probes::{kernel_fraction, shepard_pressure, WaveGauge};
+use meshfree_sph::{SphParameters, SphSolver};
 use std::collections::HashMap;
 
 type V3 = Vector<f32, 3>;
@@ -64,17 +64,15 @@ fn by_id(p: &ParticleSet<f32, 3>) -> HashMap<u32, usize> {
 fn neighbour_sets_match_the_cpu_cell_list() {
     let Some(ctx) = context() else { return };
     let (mut particles, params) = dam_break(0.02);
-    // Jitter the fluid (±0.3 dp) so that no pair sits on the support radius by construction.
+    // Jitter every particle (±0.3 dp) so that no pair sits on the support radius by
+    // construction (lattice neighbours at 3 dp = 2h would).
     let mut state = 12345u64;
     let mut jitter = || {
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         ((state >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * 0.6 * 0.02
     };
-    for i in 0..particles.len() {
-        if particles.kinds()[i].is_fluid() {
-            let x = &mut particles.positions_mut()[i];
-            *x += V3::new(jitter(), jitter(), jitter());
-        }
+    for x in particles.positions_mut() {
+        *x += V3::new(jitter(), jitter(), jitter());
     }
     let support = WendlandC2::<f32, 3>::new(params.smoothing_length()).unwrap().support_radius();
     let mut gpu = GpuSphSolver::with_context(ctx, particles.clone(), params.clone()).unwrap();
@@ -113,4 +111,193 @@ fn neighbour_sets_match_the_cpu_cell_list() {
         particles.len()
     );
     assert!(pairs > 50 * particles.len());
+}
+
+/// The CPU solver in f32 after `steps` steps of the dam break, as a particle set.
+fn dam_break_state(dp: f32, steps: usize) -> (ParticleSet<f32, 3>, SphParameters<f32, 3>) {
+    let (particles, params) = dam_break(dp);
+    let mut cpu = SphSolver::new(particles, params.clone()).unwrap();
+    for _ in 0..steps {
+        cpu.advance().unwrap();
+    }
+    (cpu.particles().clone(), params)
+}
+
+/// Largest per-particle difference of `field` (GPU against CPU, matched by id), relative to
+/// the CPU value's magnitude floored at `floor`.
+fn worst_relative(
+    cpu: &ParticleSet<f32, 3>,
+    gpu: &ParticleSet<f32, 3>,
+    floor: f32,
+    field: impl Fn(&ParticleSet<f32, 3>, usize) -> V3,
+) -> (f32, u32) {
+    let gpu_index = by_id(gpu);
+    let mut worst = (0.0f32, 0);
+    for i in 0..cpu.len() {
+        let id = cpu.ids()[i];
+        let (a, b) = (field(cpu, i), field(gpu, gpu_index[&id]));
+        let e = (a - b).norm() / a.norm().max(floor);
+        if e > worst.0 {
+            worst = (e, id);
+        }
+    }
+    worst
+}
+
+#[test]
+fn one_step_matches_the_cpu_solver_in_f32() {
+    let Some(ctx) = context() else { return };
+    // A flowing state: 300 CPU steps (0.05 s) into the dam break.
+    let (state, params) = dam_break_state(0.02, 300);
+    let mut cpu = SphSolver::new(state.clone(), params.clone()).unwrap();
+    let mut gpu = GpuSphSolver::with_context(ctx, state, params).unwrap();
+    let cpu_dt = cpu.advance().unwrap().dt;
+    let gpu_dt = gpu.step().unwrap().dt;
+    let mut after = ParticleSet::new();
+    gpu.read_state(&mut after).unwrap();
+    let before = cpu.particles();
+    assert_eq!(after.len(), before.len());
+    let v_max = (0..before.len())
+        .map(|i| before.velocities()[i].norm())
+        .fold(0.0, f32::max);
+    // Positions and densities relative to their own size; velocities relative to their own size
+    // floored at 1 % of the fastest particle (a particle at rest has no relative scale).
+    let x = worst_relative(before, &after, 0.0, |p, i| p.positions()[i]);
+    let v = worst_relative(before, &after, 0.01 * v_max, |p, i| p.velocities()[i]);
+    let rho = worst_relative(before, &after, 0.0, |p, i| V3::new(p.densities()[i], 0.0, 0.0));
+    let dt = (cpu_dt - gpu_dt).abs() / cpu_dt;
+    println!(
+        "one step, {} particles: dt {cpu_dt:.6e} vs {gpu_dt:.6e} (rel {dt:.1e}); worst relative \
+         differences: position {:.1e} (id {}), velocity {:.1e} (id {}), density {:.1e} (id {})",
+        before.len(), x.0, x.1, v.0, v.1, rho.0, rho.1
+    );
+    // 1e-5: f32 rounding (6e-8) of sums over ~100 neighbours in a different order, a different
+    // cell-list order and GPU division/sqrt (≤ 2.5 ulp), with room to spare.
+    assert!(dt < 1e-5, "time step differs by {dt:e}");
+    assert!(x.0 < 1e-5 && v.0 < 1e-5 && rho.0 < 1e-5, "state differs: x {x:?} v {v:?} rho {rho:?}");
+}
+
+/// The probes of the small dam break on one state: a gauge at x = 0.1 m (in the column), the
+/// surge front (largest x of the fluid), the Shepard pressure on the floor under the column,
+/// and the kinetic energy of the fluid.
+fn dam_break_probes(state: &ParticleSet<f32, 3>, params: &SphParameters<f32, 3>) -> [f32; 4] {
+    let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length()).unwrap();
+    let fluid: Vec<usize> = (0..state.len()).filter(|&i| state.kinds()[i].is_fluid()).collect();
+    let positions: Vec<V3> = fluid.iter().map(|&i| state.positions()[i]).collect();
+    let search = BruteForce::new(kernel.support_radius()).unwrap();
+    let volume = |b: usize| state.masses()[fluid[b]] / state.densities()[fluid[b]];
+    let gauge = |x: f32| {
+        WaveGauge::new(V3::new(x, 0.1, 0.0), 0.45, 0.25 * params.dp)
+            .unwrap()
+            .height(|p| kernel_fraction(&kernel, &search, &positions, volume, p))
+    };
+    let floor = shepard_pressure(
+        &kernel,
+        &search,
+        &positions,
+        |b| Some(params.pressure(state.densities()[fluid[b]])),
+        &V3::new(0.1, 0.1, 0.5 * params.dp),
+    )
+    .unwrap_or(0.0);
+    let energy = fluid
+        .iter()
+        .map(|&i| 0.5 * state.masses()[i] * state.velocities()[i].norm_squared())
+        .sum();
+    let front = positions.iter().map(|x| x.x).fold(0.0, f32::max);
+    [gauge(0.1), front, floor, energy]
+}
+
+#[test]
+fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
+    let Some(ctx) = context() else { return };
+    let (particles, params) = dam_break(0.02);
+    let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
+    let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
+    let names = ["gauge x=0.10 (m)", "surge front (m)", "floor pressure (Pa)", "kinetic energy (J)"];
+    let mut series: Vec<([f32; 4], [f32; 4])> = Vec::new();
+    let mut state = ParticleSet::new();
+    for _ in 0..10 {
+        for _ in 0..20 {
+            cpu.advance().unwrap();
+            gpu.step().unwrap();
+        }
+        gpu.read_state(&mut state).unwrap();
+        series.push((
+            dam_break_probes(cpu.particles(), &params),
+            dam_break_probes(&state, &params),
+        ));
+    }
+    println!(
+        "200 steps: CPU t = {:.5} s, GPU t = {:.5} s",
+        cpu.time(),
+        gpu.time()
+    );
+    for (k, name) in names.iter().enumerate() {
+        let scale = series.iter().map(|s| s.0[k].abs()).fold(0.0, f32::max);
+        let worst = series
+            .iter()
+            .map(|s| (s.0[k] - s.1[k]).abs() / scale)
+            .fold(0.0, f32::max);
+        let (first, last) = (series[0], series[series.len() - 1]);
+        println!(
+            "  {name}: CPU {:.5} → {:.5}, GPU {:.5} → {:.5}; worst difference {:.2e} of the series' largest value",
+            first.0[k], last.0[k], first.1[k], last.1[k], worst
+        );
+        // 2 %: the series must agree as series; f32 rounding differences grow over 200
+        // chaotic steps but stay orders of magnitude below this.
+        assert!(scale > 0.0 && worst < 0.02, "{name} differs by {worst:e}");
+    }
+    assert_eq!(cpu.steps(), gpu.steps());
+}
+
+/// The 3D hydrostatic tank of the CPU tests (`tests/sph_hydrostatic.rs`) on the GPU: after 1 s
+/// the mean pressure of the lowest fluid layer is hydrostatic within 3 % of ρ0 g H, the column
+/// has stayed at rest and no fluid particle has crossed a wall.
+#[test]
+fn hydrostatic_tank_on_the_gpu() {
+    let Some(ctx) = context() else { return };
+    let (dp, width, depth) = (0.025f32, 0.2f32, 0.25f32);
+    let (particles, params) =
+        tank_scene(dp, V3::new(width, width, depth), V3::new(width, width, depth + 4.0 * dp));
+    let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
+    let speed_bound = 0.05 * (9.81 * depth).sqrt();
+    let mut state = ParticleSet::new();
+    let mut fastest = 0.0f32;
+    for k in 1..=10 {
+        gpu.advance_until(0.1 * k as f64).unwrap();
+        gpu.read_state(&mut state).unwrap();
+        let v = (0..state.len())
+            .filter(|&i| state.kinds()[i].is_fluid())
+            .map(|i| state.velocities()[i].norm())
+            .fold(0.0, f32::max);
+        fastest = fastest.max(v);
+    }
+    assert!(fastest < speed_bound, "fluid moved at {fastest} m/s (bound {speed_bound})");
+    let bottom: Vec<usize> = (0..state.len())
+        .filter(|&i| state.kinds()[i].is_fluid() && state.positions()[i].z < dp)
+        .collect();
+    let mean = |f: &dyn Fn(usize) -> f64| bottom.iter().map(|&i| f(i)).sum::<f64>() / bottom.len() as f64;
+    let mean_p = mean(&|i| state.pressures()[i] as f64);
+    let mean_z = mean(&|i| state.positions()[i].z as f64);
+    let rho_g = 1000.0 * 9.81;
+    let expected = rho_g * (depth as f64 - mean_z);
+    let error = (mean_p - expected) / (rho_g * depth as f64);
+    println!(
+        "GPU tank: {} particles, {} steps to t = {:.4} s, bottom p = {mean_p:.1} Pa vs {expected:.1} \
+         (error {:.2} % of ρ0 g H), fastest fluid particle {fastest:.4} m/s",
+        state.len(),
+        gpu.steps(),
+        gpu.time_f64(),
+        100.0 * error
+    );
+    assert!((gpu.time_f64() - 1.0).abs() < 1e-3, "stopped at {}", gpu.time_f64());
+    assert!(error.abs() < 0.03, "bottom pressure off by {:.2} %", 100.0 * error);
+    for i in (0..state.len()).filter(|&i| state.kinds()[i].is_fluid()) {
+        let x = state.positions()[i];
+        assert!(
+            x.x > 0.0 && x.y > 0.0 && x.z > 0.0 && x.x < width && x.y < width,
+            "particle {} crossed a wall: {x:?}",
+            state.ids()[i]
+        );
+    }
 }
