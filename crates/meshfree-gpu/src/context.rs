@@ -38,7 +38,17 @@ impl GpuContext {
     ///
     /// Without any adapter the error names the backends tried and how to fall back to the CPU.
     pub fn new() -> Result<Self, GpuError> {
-        let descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        Self::with_descriptor(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+    }
+
+    /// The first adapter on `backends` only (e.g. `wgpu::Backends::VULKAN`).
+    pub fn with_backends(backends: wgpu::Backends) -> Result<Self, GpuError> {
+        let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
+        descriptor.backends = backends;
+        Self::with_descriptor(descriptor)
+    }
+
+    fn with_descriptor(descriptor: wgpu::InstanceDescriptor) -> Result<Self, GpuError> {
         let tried = backend_names(descriptor.backends);
         let instance = wgpu::Instance::new(descriptor);
         let adapter = block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {

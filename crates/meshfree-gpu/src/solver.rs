@@ -1,4 +1,4 @@
-use crate::context::GpuContext;
+use crate::context::{block_on, GpuContext};
 use crate::error::GpuError;
 use crate::status::{self, Status};
 use bytemuck::{Pod, Zeroable};
@@ -176,6 +176,9 @@ impl GpuSphSolver {
         check_limits(&context, &uniform, wall_words.len())?;
 
         let device = &context.device;
+        // Errors of the set-up come back as values, not as wgpu's panicking default handler.
+        let out_of_memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("meshfree sph"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
@@ -312,6 +315,15 @@ impl GpuSphSolver {
             layout: &layout,
             entries: &entries,
         });
+        if let Some(e) = block_on(validation.pop()) {
+            return Err(GpuError::Runtime(format!("setting up the SPH kernels: {e}")));
+        }
+        if let Some(e) = block_on(out_of_memory.pop()) {
+            return Err(GpuError::Runtime(format!(
+                "out of GPU memory for {n} particles (about {} MB): {e}",
+                (300 * n as u64) >> 20
+            )));
+        }
         Ok(Self {
             context,
             params,
@@ -710,6 +722,17 @@ impl GpuSphSolver {
             lists[info[slot][0] as usize] = list;
         }
         Ok(lists)
+    }
+}
+
+impl std::fmt::Debug for GpuSphSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuSphSolver")
+            .field("adapter", &self.context.description())
+            .field("particles", &self.len())
+            .field("time", &self.time)
+            .field("steps", &self.steps)
+            .finish()
     }
 }
 

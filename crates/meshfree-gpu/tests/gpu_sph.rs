@@ -6,7 +6,7 @@ use meshfree_gpu::{GpuContext, GpuError, GpuSphSolver};
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::{BruteForce, CellList};
 use meshfree_probes::{kernel_fraction, shepard_pressure, WaveGauge};
-use meshfree_sph::{SphParameters, SphSolver};
+use meshfree_sph::{EscapePolicy, SphError, SphParameters, SphSolver};
 use std::collections::HashMap;
 
 type V3 = Vector<f32, 3>;
@@ -299,5 +299,91 @@ fn hydrostatic_tank_on_the_gpu() {
             "particle {} crossed a wall: {x:?}",
             state.ids()[i]
         );
+    }
+}
+
+#[test]
+fn no_adapter_is_a_clear_error_that_names_the_fallback() {
+    // No backend at all: what a machine without any GPU driver sees.
+    let e = GpuContext::with_backends(meshfree_gpu::wgpu::Backends::empty()).unwrap_err();
+    let message = e.to_string();
+    println!("{message}");
+    assert!(matches!(e, GpuError::NoAdapter { .. }), "{e:?}");
+    assert!(message.contains("--backend cpu") && message.contains("backends tried"), "{message}");
+}
+
+#[test]
+fn unsupported_settings_and_bad_particles_are_refused_with_their_names() {
+    let Some(ctx) = context() else { return };
+    let (particles, params) = dam_break(0.05);
+    let mut verlet = params.clone();
+    verlet.integrator = meshfree_sph::Integrator::Verlet { euler_interval: 40 };
+    let e = GpuSphSolver::with_context(ctx.clone(), particles.clone(), verlet).unwrap_err();
+    assert!(e.to_string().contains("Verlet"), "{e}");
+    let mut dry = particles.clone();
+    dry.densities_mut()[3] = 0.0;
+    let e = GpuSphSolver::with_context(ctx.clone(), dry, params.clone()).unwrap_err();
+    assert!(e.to_string().contains("density = 0"), "{e}");
+    let mut bad = params.clone();
+    bad.cfl = 2.0;
+    let e = GpuSphSolver::with_context(ctx.clone(), particles.clone(), bad).unwrap_err();
+    assert!(e.to_string().contains("cfl"), "{e}");
+    // A domain of 1 km³ at dp 5 cm: more grid cells than the scan handles.
+    let mut huge = params;
+    huge.domain_max = Vector::repeat(1000.0);
+    let e = GpuSphSolver::with_context(ctx, particles, huge).unwrap_err();
+    assert!(matches!(e, GpuError::TooLarge { .. }), "{e}");
+    println!("{e}");
+}
+
+#[test]
+fn run_failures_name_step_time_and_particle() {
+    let Some(ctx) = context() else { return };
+    // A particle thrown out of the domain: Escaped at step 1 (stop policy), its id named.
+    let (mut particles, mut params) = dam_break(0.04);
+    params.escape = EscapePolicy::Stop;
+    let victim = (0..particles.len()).find(|&i| particles.kinds()[i].is_fluid()).unwrap();
+    particles.positions_mut()[victim] = params.domain_max + V3::repeat(0.01);
+    let id = particles.ids()[victim];
+    let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
+    match gpu.step() {
+        Err(GpuError::Sph(SphError::Escaped { step: 1, particle, count: 1, .. })) => {
+            assert_eq!(particle, id)
+        }
+        other => panic!("expected Escaped at step 1, got {other:?}"),
+    }
+    // The same with the remove policy: the particle is dropped and counted, the run goes on.
+    params.escape = EscapePolicy::Remove;
+    let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
+    gpu.advance_until(0.01).unwrap();
+    let mut state = ParticleSet::new();
+    gpu.read_state(&mut state).unwrap();
+    assert_eq!((gpu.escaped(), state.len()), (1, particles.len() - 1));
+    assert!(!state.ids().contains(&id));
+
+    // A non-finite velocity: NonFinite at the step it appears, with the particle.
+    let (mut particles, params) = dam_break(0.04);
+    particles.velocities_mut()[victim].x = f32::MAX;
+    let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles, params.clone()).unwrap();
+    let e = gpu.advance_until(0.01).unwrap_err();
+    println!("{e}");
+    assert!(
+        matches!(e, GpuError::Sph(SphError::NonFinite { .. }) | GpuError::Sph(SphError::TimeStepCollapsed { .. })),
+        "{e:?}"
+    );
+
+    // Far too soft a fluid (coef_sound 2): the density guard stops the run, as on the CPU.
+    let (particles, mut soft) = dam_break(0.04);
+    soft.coef_sound = 2.0;
+    soft.dt_min = 1e-4 * soft.smoothing_length() / soft.sound_speed();
+    let mut gpu = GpuSphSolver::with_context(ctx, particles, soft).unwrap();
+    let e = gpu.advance_until(1.0).unwrap_err();
+    println!("{e}");
+    match e {
+        GpuError::Sph(SphError::DensityRunaway { step, error, limit, .. }) => {
+            assert!(step > 1 && error.abs() > limit, "{step} {error} {limit}")
+        }
+        GpuError::Sph(SphError::WallPenetration { step, .. }) => assert!(step > 1),
+        other => panic!("expected a guard to trip, got {other:?}"),
     }
 }
