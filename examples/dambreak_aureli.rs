@@ -9,6 +9,7 @@
 //! ```text
 //! cargo run --release --example dambreak_aureli -- [--method sph|mps] [--dp 0.02]
 //!     [--t-end 3] [--out out/aureli] [--alpha 0.01] [--guards stop|warn]
+//!     [--backend cpu|gpu]
 //! ```
 
 use meshfree::scene::{cases::AureliFlume, run, Method, RunOptions};
@@ -18,6 +19,7 @@ fn main() -> ExitCode {
     let mut method = Method::Sph;
     let mut guards = meshfree::scene::Guards::Stop;
     let (mut dp, mut t_end, mut out, mut alpha) = (0.02, 3.0, None, None);
+    let mut options = RunOptions::default();
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
         let Some(value) = args.next() else {
@@ -34,12 +36,16 @@ fn main() -> ExitCode {
             "--t-end" => number(&value).map(|v| t_end = v),
             "--alpha" => number(&value).map(|v| alpha = Some(v)),
             "--guards" => value.parse().map(|g| guards = g).map_err(|e: meshfree::scene::SceneError| e.to_string()),
+            "--backend" => value
+                .parse()
+                .map(|b| options.backend = b)
+                .map_err(|e: meshfree::scene::SceneError| e.to_string()),
             "--out" => {
                 out = Some(value.clone());
                 Ok(())
             }
             _ => Err(format!(
-                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --guards, --alpha)"
+                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --guards, --backend, --alpha)"
             )),
         };
         if let Err(message) = parsed {
@@ -63,7 +69,7 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match run(&scene, &RunOptions::default()) {
+    match run(&scene, &options) {
         Ok(s) => {
             println!(
                 "Aureli dam break ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall, {:.3e} particle-steps/s on {} threads; outputs in {}",

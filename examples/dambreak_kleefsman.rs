@@ -6,6 +6,7 @@
 //! ```text
 //! cargo run --release --example dambreak_kleefsman -- [--method sph|mps] [--dp 0.05]
 //!     [--t-end 6] [--out out/kleefsman] [--alpha 0.01] [--snapshots 0.05] [--guards stop|warn]
+//!     [--backend cpu|gpu]
 //! ```
 
 use meshfree::scene::{cases, run, Method, RunOptions};
@@ -16,6 +17,7 @@ fn main() -> ExitCode {
     let mut guards = meshfree::scene::Guards::Stop;
     let (mut dp, mut t_end, mut out) = (0.05, 6.0, None);
     let (mut alpha, mut snapshots) = (None, None);
+    let mut options = RunOptions::default();
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
         let Some(value) = args.next() else {
@@ -33,12 +35,16 @@ fn main() -> ExitCode {
             "--alpha" => number(&value).map(|v| alpha = Some(v)),
             "--snapshots" => number(&value).map(|v| snapshots = Some(v)),
             "--guards" => value.parse().map(|g| guards = g).map_err(|e: meshfree::scene::SceneError| e.to_string()),
+            "--backend" => value
+                .parse()
+                .map(|b| options.backend = b)
+                .map_err(|e: meshfree::scene::SceneError| e.to_string()),
             "--out" => {
                 out = Some(value.clone());
                 Ok(())
             }
             _ => Err(format!(
-                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --guards, --alpha, --snapshots)"
+                "unknown argument {flag} (expected --method, --dp, --t-end, --out, --guards, --backend, --alpha, --snapshots)"
             )),
         };
         if let Err(message) = parsed {
@@ -60,16 +66,17 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match run(&scene, &RunOptions::default()) {
+    match run(&scene, &options) {
         Ok(s) => {
             println!(
                 "Kleefsman dam break ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s, {} escaped",
                 s.method, s.dp, s.particles, s.fluid_particles, s.steps, s.simulated_time_s, s.escaped
             );
             println!(
-                "wall time {:.1} s, {:.3e} particle-steps/s on {} threads; outputs in {}",
+                "wall time {:.1} s, {:.3e} particle-steps/s on {} ({} threads); outputs in {}",
                 s.wall_time_s,
                 s.particle_steps_per_s,
+                s.backend,
                 s.threads,
                 scene.output_dir().display()
             );

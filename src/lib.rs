@@ -29,6 +29,8 @@ pub mod cases;
 #[cfg(feature = "neighbours")]
 pub mod measure;
 pub use meshfree_core as core;
+#[cfg(feature = "gpu")]
+pub use meshfree_gpu as gpu;
 #[cfg(feature = "kernels")]
 pub use meshfree_kernels as kernels;
 #[cfg(feature = "mps")]

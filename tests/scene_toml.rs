@@ -165,7 +165,14 @@ fn a_run_writes_probes_summary_and_snapshots() {
     let mut scene = cases::kleefsman(Method::Sph, 0.1, 0.004).unwrap();
     scene.output.dir = Some(dir.display().to_string());
     scene.output.snapshot_interval = Some(0.002);
-    let summary = run(&scene, &RunOptions { progress: false }).unwrap();
+    let summary = run(
+        &scene,
+        &RunOptions {
+            progress: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
     assert_eq!(
         csv.lines().next().unwrap(),

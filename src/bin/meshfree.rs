@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR]
-//!     [--guards stop|warn] [--quiet]
+//!     [--guards stop|warn] [--backend cpu|gpu] [--quiet]
 //! ```
 //!
 //! Writes `DIR/probes.csv`, `DIR/summary.json`, VTU snapshots and PNG plots as the scene asks
@@ -18,7 +18,7 @@ fn say(line: String) {
 }
 
 const USAGE: &str =
-    "usage: meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR] [--guards stop|warn] [--quiet]";
+    "usage: meshfree run SCENE.toml [--method sph|mps] [--dp D] [--t-end T] [--out DIR] [--guards stop|warn] [--backend cpu|gpu] [--quiet]";
 
 fn parse() -> Result<(Scene, RunOptions), String> {
     let mut args = std::env::args().skip(1);
@@ -50,6 +50,11 @@ fn parse() -> Result<(Scene, RunOptions), String> {
             "--dp" => scene.dp = number()?,
             "--t-end" => scene.t_end = number()?,
             "--out" => scene.output.dir = Some(value.clone()),
+            "--backend" => {
+                options.backend = value
+                    .parse()
+                    .map_err(|e: meshfree::scene::SceneError| e.to_string())?
+            }
             "--guards" => {
                 scene.guards = value
                     .parse()
@@ -73,9 +78,9 @@ fn main() -> ExitCode {
     match run(&scene, &options) {
         Ok(s) => {
             say(format!(
-                "{} ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall: {:.3e} particle-steps/s on {} threads, {:.0} wall s per simulated s",
+                "{} ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall: {:.3e} particle-steps/s on {} ({} threads), {:.0} wall s per simulated s",
                 s.scene, s.method, s.dp, s.particles, s.fluid_particles, s.steps,
-                s.simulated_time_s, s.wall_time_s, s.particle_steps_per_s, s.threads,
+                s.simulated_time_s, s.wall_time_s, s.particle_steps_per_s, s.backend, s.threads,
                 s.wall_s_per_simulated_s
             ));
             if let Some(first) = s.warnings.first() {

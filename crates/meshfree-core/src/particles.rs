@@ -188,6 +188,30 @@ impl<T: Real, const D: usize> ParticleSet<T, D> {
         &self.id
     }
 
+    /// Replaces the identifiers (a set rebuilt from another solver's state keeps that
+    /// solver's ids this way). Errors unless there is one id per particle and no id repeats.
+    pub fn set_ids(&mut self, ids: Vec<u32>) -> Result<(), crate::ParameterError> {
+        if ids.len() != self.len() {
+            return Err(crate::ParameterError::Invalid {
+                name: "ids",
+                value: ids.len() as f64,
+                expected: "one id per particle",
+            });
+        }
+        let mut seen = vec![false; ids.iter().map(|&i| i as usize + 1).max().unwrap_or(0)];
+        for &id in &ids {
+            if std::mem::replace(&mut seen[id as usize], true) {
+                return Err(crate::ParameterError::Invalid {
+                    name: "ids",
+                    value: id as f64,
+                    expected: "distinct ids",
+                });
+            }
+        }
+        self.id = ids;
+        Ok(())
+    }
+
     /// Every field at once, the state ones mutable: lets a solver update several fields in
     /// one parallel pass without fighting the borrow checker.
     pub fn split_mut(&mut self) -> ParticleFieldsMut<'_, T, D> {

@@ -38,7 +38,7 @@ mod solver;
 mod status;
 
 pub use context::GpuContext;
-/// The wgpu this backend is built on (for [`GpuContext::with_backends`]).
-pub use wgpu;
 pub use error::GpuError;
 pub use solver::{GpuBackend, GpuSphSolver};
+/// The wgpu this backend is built on (for [`GpuContext::with_backends`]).
+pub use wgpu;

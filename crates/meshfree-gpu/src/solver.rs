@@ -316,7 +316,9 @@ impl GpuSphSolver {
             entries: &entries,
         });
         if let Some(e) = block_on(validation.pop()) {
-            return Err(GpuError::Runtime(format!("setting up the SPH kernels: {e}")));
+            return Err(GpuError::Runtime(format!(
+                "setting up the SPH kernels: {e}"
+            )));
         }
         if let Some(e) = block_on(out_of_memory.pop()) {
             return Err(GpuError::Runtime(format!(

@@ -1,7 +1,9 @@
 //! The GPU backend against the CPU solver, on the first adapter wgpu finds (Mesa's lavapipe in
 //! CI). Every test skips, and says so loudly, only when no adapter exists at all.
 
-use meshfree_core::{NeighbourSearch, ParticleKind, ParticleSet, Reorder, Solver, SphKernel, Vector};
+use meshfree_core::{
+    NeighbourSearch, ParticleKind, ParticleSet, Reorder, Solver, SphKernel, Vector,
+};
 use meshfree_gpu::{GpuContext, GpuError, GpuSphSolver};
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::{BruteForce, CellList};
@@ -34,7 +36,9 @@ fn tank_scene(dp: f32, fluid_hi: V3, tank_hi: V3) -> (ParticleSet<f32, 3>, SphPa
     let lo = V3::zeros();
     let depth = fluid_hi.z;
     let mut particles = ParticleSet::new();
-    particles.fill_box(ParticleKind::Fluid, lo, fluid_hi, dp, 1000.0).unwrap();
+    particles
+        .fill_box(ParticleKind::Fluid, lo, fluid_hi, dp, 1000.0)
+        .unwrap();
     particles
         .fill_tank_walls(&[ParticleKind::Boundary; 3], lo, tank_hi, dp, true, 1000.0)
         .unwrap();
@@ -68,13 +72,17 @@ fn neighbour_sets_match_the_cpu_cell_list() {
     // construction (lattice neighbours at 3 dp = 2h would).
     let mut state = 12345u64;
     let mut jitter = || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((state >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * 0.6 * 0.02
     };
     for x in particles.positions_mut() {
         *x += V3::new(jitter(), jitter(), jitter());
     }
-    let support = WendlandC2::<f32, 3>::new(params.smoothing_length()).unwrap().support_radius();
+    let support = WendlandC2::<f32, 3>::new(params.smoothing_length())
+        .unwrap()
+        .support_radius();
     let mut gpu = GpuSphSolver::with_context(ctx, particles.clone(), params.clone()).unwrap();
     let lists = gpu.neighbour_ids(256).unwrap();
 
@@ -164,17 +172,28 @@ fn one_step_matches_the_cpu_solver_in_f32() {
     // floored at 1 % of the fastest particle (a particle at rest has no relative scale).
     let x = worst_relative(before, &after, 0.0, |p, i| p.positions()[i]);
     let v = worst_relative(before, &after, 0.01 * v_max, |p, i| p.velocities()[i]);
-    let rho = worst_relative(before, &after, 0.0, |p, i| V3::new(p.densities()[i], 0.0, 0.0));
+    let rho = worst_relative(before, &after, 0.0, |p, i| {
+        V3::new(p.densities()[i], 0.0, 0.0)
+    });
     let dt = (cpu_dt - gpu_dt).abs() / cpu_dt;
     println!(
         "one step, {} particles: dt {cpu_dt:.6e} vs {gpu_dt:.6e} (rel {dt:.1e}); worst relative \
          differences: position {:.1e} (id {}), velocity {:.1e} (id {}), density {:.1e} (id {})",
-        before.len(), x.0, x.1, v.0, v.1, rho.0, rho.1
+        before.len(),
+        x.0,
+        x.1,
+        v.0,
+        v.1,
+        rho.0,
+        rho.1
     );
     // 1e-5: f32 rounding (6e-8) of sums over ~100 neighbours in a different order, a different
     // cell-list order and GPU division/sqrt (≤ 2.5 ulp), with room to spare.
     assert!(dt < 1e-5, "time step differs by {dt:e}");
-    assert!(x.0 < 1e-5 && v.0 < 1e-5 && rho.0 < 1e-5, "state differs: x {x:?} v {v:?} rho {rho:?}");
+    assert!(
+        x.0 < 1e-5 && v.0 < 1e-5 && rho.0 < 1e-5,
+        "state differs: x {x:?} v {v:?} rho {rho:?}"
+    );
 }
 
 /// The probes of the small dam break on one state: a gauge at x = 0.1 m (in the column), the
@@ -182,7 +201,9 @@ fn one_step_matches_the_cpu_solver_in_f32() {
 /// and the kinetic energy of the fluid.
 fn dam_break_probes(state: &ParticleSet<f32, 3>, params: &SphParameters<f32, 3>) -> [f32; 4] {
     let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length()).unwrap();
-    let fluid: Vec<usize> = (0..state.len()).filter(|&i| state.kinds()[i].is_fluid()).collect();
+    let fluid: Vec<usize> = (0..state.len())
+        .filter(|&i| state.kinds()[i].is_fluid())
+        .collect();
     let positions: Vec<V3> = fluid.iter().map(|&i| state.positions()[i]).collect();
     let search = BruteForce::new(kernel.support_radius()).unwrap();
     let volume = |b: usize| state.masses()[fluid[b]] / state.densities()[fluid[b]];
@@ -213,7 +234,12 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
     let (particles, params) = dam_break(0.02);
     let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
     let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
-    let names = ["gauge x=0.10 (m)", "surge front (m)", "floor pressure (Pa)", "kinetic energy (J)"];
+    let names = [
+        "gauge x=0.10 (m)",
+        "surge front (m)",
+        "floor pressure (Pa)",
+        "kinetic energy (J)",
+    ];
     let mut series: Vec<([f32; 4], [f32; 4])> = Vec::new();
     let mut state = ParticleSet::new();
     for _ in 0..10 {
@@ -257,8 +283,11 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
 fn hydrostatic_tank_on_the_gpu() {
     let Some(ctx) = context() else { return };
     let (dp, width, depth) = (0.025f32, 0.2f32, 0.25f32);
-    let (particles, params) =
-        tank_scene(dp, V3::new(width, width, depth), V3::new(width, width, depth + 4.0 * dp));
+    let (particles, params) = tank_scene(
+        dp,
+        V3::new(width, width, depth),
+        V3::new(width, width, depth + 4.0 * dp),
+    );
     let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
     let speed_bound = 0.05 * (9.81 * depth).sqrt();
     let mut state = ParticleSet::new();
@@ -272,11 +301,15 @@ fn hydrostatic_tank_on_the_gpu() {
             .fold(0.0, f32::max);
         fastest = fastest.max(v);
     }
-    assert!(fastest < speed_bound, "fluid moved at {fastest} m/s (bound {speed_bound})");
+    assert!(
+        fastest < speed_bound,
+        "fluid moved at {fastest} m/s (bound {speed_bound})"
+    );
     let bottom: Vec<usize> = (0..state.len())
         .filter(|&i| state.kinds()[i].is_fluid() && state.positions()[i].z < dp)
         .collect();
-    let mean = |f: &dyn Fn(usize) -> f64| bottom.iter().map(|&i| f(i)).sum::<f64>() / bottom.len() as f64;
+    let mean =
+        |f: &dyn Fn(usize) -> f64| bottom.iter().map(|&i| f(i)).sum::<f64>() / bottom.len() as f64;
     let mean_p = mean(&|i| state.pressures()[i] as f64);
     let mean_z = mean(&|i| state.positions()[i].z as f64);
     let rho_g = 1000.0 * 9.81;
@@ -290,8 +323,16 @@ fn hydrostatic_tank_on_the_gpu() {
         gpu.time_f64(),
         100.0 * error
     );
-    assert!((gpu.time_f64() - 1.0).abs() < 1e-3, "stopped at {}", gpu.time_f64());
-    assert!(error.abs() < 0.03, "bottom pressure off by {:.2} %", 100.0 * error);
+    assert!(
+        (gpu.time_f64() - 1.0).abs() < 1e-3,
+        "stopped at {}",
+        gpu.time_f64()
+    );
+    assert!(
+        error.abs() < 0.03,
+        "bottom pressure off by {:.2} %",
+        100.0 * error
+    );
     for i in (0..state.len()).filter(|&i| state.kinds()[i].is_fluid()) {
         let x = state.positions()[i];
         assert!(
@@ -309,7 +350,10 @@ fn no_adapter_is_a_clear_error_that_names_the_fallback() {
     let message = e.to_string();
     println!("{message}");
     assert!(matches!(e, GpuError::NoAdapter { .. }), "{e:?}");
-    assert!(message.contains("--backend cpu") && message.contains("backends tried"), "{message}");
+    assert!(
+        message.contains("--backend cpu") && message.contains("backends tried"),
+        "{message}"
+    );
 }
 
 #[test]
@@ -342,19 +386,28 @@ fn run_failures_name_step_time_and_particle() {
     // A particle thrown out of the domain: Escaped at step 1 (stop policy), its id named.
     let (mut particles, mut params) = dam_break(0.04);
     params.escape = EscapePolicy::Stop;
-    let victim = (0..particles.len()).find(|&i| particles.kinds()[i].is_fluid()).unwrap();
+    let victim = (0..particles.len())
+        .find(|&i| particles.kinds()[i].is_fluid())
+        .unwrap();
     particles.positions_mut()[victim] = params.domain_max + V3::repeat(0.01);
     let id = particles.ids()[victim];
-    let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
+    let mut gpu =
+        GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
     match gpu.step() {
-        Err(GpuError::Sph(SphError::Escaped { step: 1, particle, count: 1, .. })) => {
+        Err(GpuError::Sph(SphError::Escaped {
+            step: 1,
+            particle,
+            count: 1,
+            ..
+        })) => {
             assert_eq!(particle, id)
         }
         other => panic!("expected Escaped at step 1, got {other:?}"),
     }
     // The same with the remove policy: the particle is dropped and counted, the run goes on.
     params.escape = EscapePolicy::Remove;
-    let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
+    let mut gpu =
+        GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
     gpu.advance_until(0.01).unwrap();
     let mut state = ParticleSet::new();
     gpu.read_state(&mut state).unwrap();
@@ -368,7 +421,11 @@ fn run_failures_name_step_time_and_particle() {
     let e = gpu.advance_until(0.01).unwrap_err();
     println!("{e}");
     assert!(
-        matches!(e, GpuError::Sph(SphError::NonFinite { .. }) | GpuError::Sph(SphError::TimeStepCollapsed { .. })),
+        matches!(
+            e,
+            GpuError::Sph(SphError::NonFinite { .. })
+                | GpuError::Sph(SphError::TimeStepCollapsed { .. })
+        ),
         "{e:?}"
     );
 
@@ -380,7 +437,9 @@ fn run_failures_name_step_time_and_particle() {
     let e = gpu.advance_until(1.0).unwrap_err();
     println!("{e}");
     match e {
-        GpuError::Sph(SphError::DensityRunaway { step, error, limit, .. }) => {
+        GpuError::Sph(SphError::DensityRunaway {
+            step, error, limit, ..
+        }) => {
             assert!(step > 1 && error.abs() > limit, "{step} {error} {limit}")
         }
         GpuError::Sph(SphError::WallPenetration { step, .. }) => assert!(step > 1),

@@ -16,6 +16,33 @@ pub enum Engine {
     Sph(Box<SphSolver<f64, 3>>),
     /// MPS.
     Mps(Box<MpsSolver<3>>),
+    /// SPH on the GPU backend (f32), with the f64 view its probes read.
+    #[cfg(feature = "gpu")]
+    SphGpu(Box<crate::gpu_engine::GpuEngine>),
+}
+
+/// Where a scene's solver runs (`--backend cpu|gpu`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ComputeBackend {
+    /// The CPU solvers (f64, rayon): both methods.
+    #[default]
+    Cpu,
+    /// The wgpu backend (f32): SPH only; needs the `gpu` feature and an adapter.
+    Gpu,
+}
+
+impl std::str::FromStr for ComputeBackend {
+    type Err = SceneError;
+    fn from_str(s: &str) -> Result<Self, SceneError> {
+        match s {
+            "cpu" => Ok(Self::Cpu),
+            "gpu" => Ok(Self::Gpu),
+            other => Err(SceneError::field(
+                "backend",
+                format!("`{other}` is not a backend: expected `cpu` or `gpu`"),
+            )),
+        }
+    }
 }
 
 fn vector(p: [f64; 3]) -> Vector<f64, 3> {
@@ -121,7 +148,39 @@ impl Engine {
     /// Generates the scene's particles for its method, sets the initial state (hydrostatic
     /// densities for SPH), builds the solver and starts the imposed motions.
     pub fn build(scene: &Scene) -> Result<(Self, SceneParticles), SceneError> {
+        Self::build_on(scene, ComputeBackend::Cpu)
+    }
+
+    /// The solver of `scene` on `backend`. The GPU backend runs SPH only, without moving
+    /// solids; anything else is a [`SceneError::Backend`] that says what to use instead.
+    pub fn build_on(
+        scene: &Scene,
+        backend: ComputeBackend,
+    ) -> Result<(Self, SceneParticles), SceneError> {
         scene.validate()?;
+        if backend == ComputeBackend::Gpu {
+            if scene.method == Method::Mps {
+                return Err(SceneError::Backend(
+                    "MPS has no GPU backend (its pressure Poisson equation is solved on the CPU); \
+                     run it with `--backend cpu`"
+                        .into(),
+                ));
+            }
+            if !cfg!(feature = "gpu") {
+                return Err(SceneError::Backend(
+                    "this build has no GPU backend: rebuild with `--features gpu`, or run with \
+                     `--backend cpu`"
+                        .into(),
+                ));
+            }
+            if scene.solids.iter().any(|s| s.motion.is_some()) {
+                return Err(SceneError::Backend(
+                    "the GPU backend does not move solids yet (this scene has a moving solid); \
+                     run it with `--backend cpu`"
+                        .into(),
+                ));
+            }
+        }
         match scene.method {
             Method::Sph => {
                 let params = scene.sph_parameters();
@@ -138,6 +197,11 @@ impl Engine {
                     .collect();
                 for (i, depth) in depths.into_iter().enumerate() {
                     generated.particles.densities_mut()[i] = params.hydrostatic_density(depth);
+                }
+                #[cfg(feature = "gpu")]
+                if backend == ComputeBackend::Gpu {
+                    let engine = crate::gpu_engine::GpuEngine::new(&generated.particles, params)?;
+                    return Ok((Self::SphGpu(Box::new(engine)), generated));
                 }
                 let mut solver = SphSolver::new(generated.particles.clone(), params)?;
                 for (s, solid) in scene.solids.iter().enumerate() {
@@ -173,6 +237,46 @@ impl Engine {
         match self {
             Self::Sph(s) => s.advance().map(|_| ()).map_err(SceneError::Sph),
             Self::Mps(s) => s.advance().map(|_| ()).map_err(SceneError::Mps),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => {
+                use meshfree_core::Solver;
+                g.solver
+                    .step()
+                    .map(|_| ())
+                    .map_err(crate::gpu_engine::gpu_error)
+            }
+        }
+    }
+
+    /// Advances towards `target` (s): one step on the CPU, as many as reach it in one batch
+    /// on the GPU (which needs no read-back in between). Returns the steps taken.
+    pub fn advance_toward(&mut self, target: f64) -> Result<u64, SceneError> {
+        match self {
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g
+                .solver
+                .advance_until(target)
+                .map_err(crate::gpu_engine::gpu_error),
+            _ => self.advance().map(|()| 1),
+        }
+    }
+
+    /// Brings [`particles`](Self::particles) up to date (the GPU backend downloads its state
+    /// here; the CPU solvers always are).
+    pub fn sync(&mut self) -> Result<(), SceneError> {
+        match self {
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.sync(),
+            _ => Ok(()),
+        }
+    }
+
+    /// The backend and device, e.g. "cpu" or "gpu: NVIDIA H100 (DiscreteGpu, Vulkan)".
+    pub fn backend_description(&self) -> String {
+        match self {
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => format!("gpu: {}", g.solver.context().description()),
+            _ => "cpu".into(),
         }
     }
 
@@ -181,6 +285,8 @@ impl Engine {
         match self {
             Self::Sph(s) => s.time(),
             Self::Mps(s) => s.time(),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.solver.time_f64(),
         }
     }
 
@@ -189,6 +295,8 @@ impl Engine {
         match self {
             Self::Sph(s) => s.steps(),
             Self::Mps(s) => s.steps(),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.solver.steps(),
         }
     }
 
@@ -197,6 +305,8 @@ impl Engine {
         match self {
             Self::Sph(s) => s.last_dt(),
             Self::Mps(s) => s.last_dt(),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.solver.last_dt() as f64,
         }
     }
 
@@ -205,6 +315,8 @@ impl Engine {
         match self {
             Self::Sph(s) => s.particles(),
             Self::Mps(s) => s.particles(),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => &g.state,
         }
     }
 
@@ -213,6 +325,8 @@ impl Engine {
         match self {
             Self::Sph(s) => s.escaped(),
             Self::Mps(s) => s.escaped(),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.solver.escaped(),
         }
     }
 
@@ -221,6 +335,8 @@ impl Engine {
         match self {
             Self::Sph(s) => s.warnings(),
             Self::Mps(s) => s.warnings(),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.solver.warnings(),
         }
     }
 
@@ -229,6 +345,8 @@ impl Engine {
         match self {
             Self::Sph(s) => format!("{:?}", s.parameters()),
             Self::Mps(s) => format!("{:?}", s.parameters()),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => format!("{:?}", g.solver.parameters()),
         }
     }
 }

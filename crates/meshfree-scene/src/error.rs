@@ -32,6 +32,9 @@ pub enum SceneError {
     Sph(SphError),
     /// The MPS solver failed (the message has the step, time and particle).
     Mps(MpsError),
+    /// The compute backend is not available for this scene (no GPU adapter, a build without
+    /// the `gpu` feature, a method or setting the backend does not implement).
+    Backend(String),
 }
 
 impl SceneError {
@@ -60,6 +63,7 @@ impl std::fmt::Display for SceneError {
             Self::Parameter(e) => write!(f, "{e}"),
             Self::Sph(e) => write!(f, "SPH run: {e}"),
             Self::Mps(e) => write!(f, "MPS run: {e}"),
+            Self::Backend(message) => write!(f, "backend: {message}"),
         }
     }
 }

@@ -30,6 +30,8 @@ pub mod cases;
 mod engine;
 mod error;
 mod generate;
+#[cfg(feature = "gpu")]
+mod gpu_engine;
 mod output;
 pub mod plot;
 mod probes;
@@ -37,7 +39,7 @@ mod run;
 mod spec;
 mod validate;
 
-pub use engine::Engine;
+pub use engine::{ComputeBackend, Engine};
 pub use error::SceneError;
 pub use generate::{Owner, SceneParticles};
 pub use output::{ProbeCsv, Snapshots};

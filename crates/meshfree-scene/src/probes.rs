@@ -144,7 +144,7 @@ impl ProbeSet {
         }
         let mps_kernel = match engine {
             Engine::Mps(s) => Some(WendlandC2::new(0.5 * s.parameters().effective_radius())?),
-            Engine::Sph(_) => None,
+            _ => None,
         };
         Ok(Self {
             probes,
@@ -162,22 +162,51 @@ impl ProbeSet {
     pub fn sample(&self, engine: &Engine, out: &mut [f64]) {
         for (probe, value) in self.probes.iter().zip(out.iter_mut()) {
             *value = match engine {
-                Engine::Sph(s) => sample_sph(probe, s),
+                Engine::Sph(s) => sample_sph(
+                    probe,
+                    &SphView {
+                        particles: s.particles(),
+                        solid_count: s.solid_count(),
+                        search: s.fluid_search(),
+                        kernel: s.kernel(),
+                        params: s.parameters(),
+                    },
+                ),
+                #[cfg(feature = "gpu")]
+                Engine::SphGpu(g) => sample_sph(
+                    probe,
+                    &SphView {
+                        particles: &g.state,
+                        solid_count: g.solid_count,
+                        search: &g.fluid_search,
+                        kernel: &g.kernel,
+                        params: &g.params,
+                    },
+                ),
                 Engine::Mps(s) => sample_mps(probe, s, self.mps_kernel.as_ref().expect("MPS")),
             };
         }
     }
 }
 
-fn sample_sph(probe: &Kind, s: &meshfree_sph::SphSolver<f64, 3>) -> f64 {
-    let p = s.particles();
-    let solid = s.solid_count();
-    let fluid = s.fluid_positions();
-    let search = s.fluid_search();
+/// What the SPH probes read: a state with its solids first and its fluid sorted for `search`.
+struct SphView<'a> {
+    particles: &'a meshfree_core::ParticleSet<f64, 3>,
+    solid_count: usize,
+    search: &'a meshfree_neighbours::CellList<f64, 3>,
+    kernel: &'a WendlandC2<f64, 3>,
+    params: &'a meshfree_sph::SphParameters<f64, 3>,
+}
+
+fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
+    let p = s.particles;
+    let solid = s.solid_count;
+    let fluid = &p.positions()[solid..];
+    let search = s.search;
     match probe {
         Kind::Gauge(gauge) => gauge.height(|x| {
             kernel_fraction(
-                s.kernel(),
+                s.kernel,
                 search,
                 fluid,
                 |b| p.masses()[solid + b] / p.densities()[solid + b],
@@ -185,16 +214,18 @@ fn sample_sph(probe: &Kind, s: &meshfree_sph::SphSolver<f64, 3>) -> f64 {
             )
         }),
         Kind::Pressure { shepard_point, .. } => shepard_pressure(
-            s.kernel(),
+            s.kernel,
             search,
             fluid,
-            |b| Some(s.parameters().pressure(p.densities()[solid + b])),
+            |b| Some(s.params.pressure(p.densities()[solid + b])),
             shepard_point,
         )
         .unwrap_or(0.0),
         Kind::Force {
             members, component, ..
-        } => s.force_on_solids(&|id| members[id as usize])[*component],
+        } => meshfree_sph::force_on_solids(s.params, s.kernel, p, solid, search, &|id| {
+            members[id as usize]
+        })[*component],
     }
 }
 

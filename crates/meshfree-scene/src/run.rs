@@ -1,7 +1,7 @@
 //! The run loop: step the engine, sample probes and snapshots at their intervals, report
 //! progress, and write the summary and plots at the end (or the summary at a failure).
 
-use crate::engine::Engine;
+use crate::engine::{ComputeBackend, Engine};
 use crate::error::SceneError;
 use crate::output::{ProbeCsv, Snapshots};
 use crate::plot::{line_plot, read_csv_columns, Series};
@@ -17,11 +17,16 @@ pub struct RunOptions {
     /// Show a progress bar (simulated time, Δt, ETA, particles) on standard error; it stays
     /// hidden anyway when standard error is not a terminal.
     pub progress: bool,
+    /// Where the solver runs (`cpu` by default; `gpu` for SPH with the `gpu` feature).
+    pub backend: ComputeBackend,
 }
 
 impl Default for RunOptions {
     fn default() -> Self {
-        Self { progress: true }
+        Self {
+            progress: true,
+            backend: ComputeBackend::Cpu,
+        }
     }
 }
 
@@ -56,8 +61,10 @@ pub struct RunSummary {
     pub particle_steps_per_s: f64,
     /// Wall seconds per simulated second.
     pub wall_s_per_simulated_s: f64,
-    /// rayon threads.
+    /// rayon threads (of the CPU solver, or of the host side of the GPU backend).
     pub threads: usize,
+    /// The backend and its device, e.g. "cpu" or "gpu: NVIDIA H100 (DiscreteGpu, Vulkan)".
+    pub backend: String,
     /// Guards that tripped under `guards = "warn"` (the first 100).
     pub warnings: Vec<String>,
     /// The method's parameters as the solver runs them.
@@ -76,7 +83,7 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
     scene.validate()?;
     let dir = scene.output_dir();
     std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
-    let (mut engine, generated) = Engine::build(scene)?;
+    let (mut engine, generated) = Engine::build_on(scene, options.backend)?;
     let probes = ProbeSet::new(scene, &generated, &engine)?;
     let total = generated.particles.len();
     let fluid = generated
@@ -146,6 +153,15 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
 
     let mut failure = None;
     loop {
+        let t = engine.time();
+        let sample_due = csv.is_some() && t >= next_sample - 1e-12;
+        let snapshot_due = snapshots.is_some() && t >= next_snapshot - 1e-12;
+        if sample_due || snapshot_due {
+            if let Err(e) = engine.sync() {
+                failure = Some(e);
+                break;
+            }
+        }
         if let Err(e) = sample(
             &engine,
             &mut csv,
@@ -160,11 +176,21 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
             break;
         }
         let n = engine.particles().len();
-        if let Err(e) = engine.advance() {
-            failure = Some(e);
-            break;
+        // The next time anything is read: a probe row, a snapshot, or the end.
+        let mut target = scene.t_end;
+        if csv.is_some() {
+            target = target.min(next_sample);
         }
-        particle_steps += n as f64;
+        if snapshots.is_some() {
+            target = target.min(next_snapshot);
+        }
+        match engine.advance_toward(target) {
+            Ok(steps) => particle_steps += (n as u64 * steps) as f64,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
         if engine.steps() % 20 == 0 {
             if let Some(bar) = &bar {
                 bar.set_position((engine.time() * 1000.0) as u64);
@@ -207,6 +233,7 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
         particle_steps_per_s: particle_steps / wall.max(1e-9),
         wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
         threads: rayon::current_num_threads(),
+        backend: engine.backend_description(),
         warnings: engine.warnings().to_vec(),
         parameters: engine.parameters_description(),
         scene_definition: scene.clone(),

@@ -1,0 +1,153 @@
+//! The SPH method on the GPU backend, as a scene runs it: the solver on the device and, for
+//! probes and snapshots, an f64 copy of its state downloaded when they are due.
+
+use crate::error::SceneError;
+use meshfree_core::{NeighbourSearch, ParticleSet, Permutation, Reorder, Solver};
+use meshfree_gpu::{GpuError, GpuSphSolver};
+use meshfree_kernels::WendlandC2;
+use meshfree_neighbours::CellList;
+use meshfree_sph::SphParameters;
+
+/// The GPU solver with the f64 view the probes read.
+pub struct GpuEngine {
+    pub(crate) solver: GpuSphSolver,
+    /// The CPU solver's parameters (the GPU runs their f32 copy).
+    pub(crate) params: SphParameters<f64, 3>,
+    pub(crate) kernel: WendlandC2<f64, 3>,
+    /// The last downloaded state: solids first, then the fluid in the order of `fluid_search`.
+    pub(crate) state: ParticleSet<f64, 3>,
+    pub(crate) solid_count: usize,
+    pub(crate) fluid_search: CellList<f64, 3>,
+    download: ParticleSet<f32, 3>,
+    synced_steps: Option<u64>,
+}
+
+pub(crate) fn gpu_error(e: GpuError) -> SceneError {
+    match e {
+        GpuError::Sph(e) => SceneError::Sph(e),
+        e => SceneError::Backend(e.to_string()),
+    }
+}
+
+impl GpuEngine {
+    pub(crate) fn new(
+        particles: &ParticleSet<f64, 3>,
+        params: SphParameters<f64, 3>,
+    ) -> Result<Self, SceneError> {
+        let mut single = ParticleSet::<f32, 3>::with_capacity(particles.len());
+        for i in 0..particles.len() {
+            let x = particles.positions()[i].map(|c| c as f32);
+            single.push(particles.kinds()[i], x, particles.masses()[i] as f32);
+        }
+        for i in 0..particles.len() {
+            single.velocities_mut()[i] = particles.velocities()[i].map(|c| c as f32);
+            single.densities_mut()[i] = particles.densities()[i] as f32;
+        }
+        let solver = GpuSphSolver::new(single, single_precision(&params)).map_err(gpu_error)?;
+        let kernel = WendlandC2::new(params.smoothing_length())?;
+        let fluid_search = CellList::new(
+            params.domain_min,
+            params.domain_max,
+            2.0 * params.smoothing_length(),
+        )
+        .map_err(|e| SceneError::Backend(e.to_string()))?;
+        let mut engine = Self {
+            solver,
+            params,
+            kernel,
+            state: ParticleSet::new(),
+            solid_count: 0,
+            fluid_search,
+            download: ParticleSet::new(),
+            synced_steps: None,
+        };
+        engine.sync()?;
+        Ok(engine)
+    }
+
+    /// Downloads the state (once per step count) and sorts it for the probes.
+    pub(crate) fn sync(&mut self) -> Result<(), SceneError> {
+        if self.synced_steps == Some(self.solver.steps()) {
+            return Ok(());
+        }
+        self.solver
+            .read_state(&mut self.download)
+            .map_err(gpu_error)?;
+        let d = &self.download;
+        let mut state = ParticleSet::with_capacity(d.len());
+        let (solids, fluid): (Vec<usize>, Vec<usize>) =
+            (0..d.len()).partition(|&i| !d.kinds()[i].is_fluid());
+        for &i in solids.iter().chain(&fluid) {
+            state.push(
+                d.kinds()[i],
+                d.positions()[i].map(f64::from),
+                f64::from(d.masses()[i]),
+            );
+        }
+        for (k, &i) in solids.iter().chain(&fluid).enumerate() {
+            state.velocities_mut()[k] = d.velocities()[i].map(f64::from);
+            state.densities_mut()[k] = f64::from(d.densities()[i]);
+            state.pressures_mut()[k] = self.params.pressure(f64::from(d.densities()[i]));
+        }
+        // Keep the solver's ids (probe members are ids).
+        let ids: Vec<u32> = solids.iter().chain(&fluid).map(|&i| d.ids()[i]).collect();
+        state
+            .set_ids(ids)
+            .map_err(|e| SceneError::Backend(e.to_string()))?;
+        let solid_count = solids.len();
+        let local = self
+            .fluid_search
+            .update(&state.positions()[solid_count..])
+            .map_err(|e| SceneError::Backend(format!("probe search over the GPU state: {e}")))?;
+        let mut order: Vec<u32> = (0..solid_count as u32).collect();
+        order.extend(local.order().iter().map(|&o| o + solid_count as u32));
+        state.reorder(&Permutation::from_order(order).expect("a permutation"));
+        self.state = state;
+        self.solid_count = solid_count;
+        self.synced_steps = Some(self.solver.steps());
+        Ok(())
+    }
+}
+
+/// The f32 copy of the CPU parameters.
+fn single_precision(p: &SphParameters<f64, 3>) -> SphParameters<f32, 3> {
+    use meshfree_sph::{DensityDiffusion as D, Viscosity as V};
+    let v = |x: &meshfree_core::Vector<f64, 3>| x.map(|c| c as f32);
+    let mut q = SphParameters::new(
+        p.dp as f32,
+        p.reference_height as f32,
+        v(&p.domain_min),
+        v(&p.domain_max),
+    );
+    q.h_over_dp = p.h_over_dp as f32;
+    q.rho0 = p.rho0 as f32;
+    q.gravity = v(&p.gravity);
+    q.coef_sound = p.coef_sound as f32;
+    q.gamma = p.gamma as f32;
+    q.viscosity = match p.viscosity {
+        V::Artificial { alpha } => V::Artificial {
+            alpha: alpha as f32,
+        },
+        V::Laminar { nu } => V::Laminar { nu: nu as f32 },
+    };
+    q.density_diffusion = match p.density_diffusion {
+        D::None => D::None,
+        D::MolteniColagrossi { delta } => D::MolteniColagrossi {
+            delta: delta as f32,
+        },
+        D::Fourtakas { delta } => D::Fourtakas {
+            delta: delta as f32,
+        },
+        D::FourtakasFull { delta } => D::FourtakasFull {
+            delta: delta as f32,
+        },
+    };
+    q.cfl = p.cfl as f32;
+    q.integrator = p.integrator;
+    q.dt_min = p.dt_min as f32;
+    q.escape = p.escape;
+    q.density_error_limit = p.density_error_limit.map(|x| x as f32);
+    q.wall_guard = p.wall_guard;
+    q.guard_action = p.guard_action;
+    q
+}
