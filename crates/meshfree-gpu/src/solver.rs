@@ -409,6 +409,19 @@ impl GpuSphSolver {
         Ok(self.steps - first)
     }
 
+    /// Takes `steps` steps (in submissions of up to 256, reading back only the status between
+    /// them). Returns the steps taken.
+    pub fn advance_steps(&mut self, steps: u64) -> Result<u64, GpuError> {
+        let first = self.steps;
+        let mut left = steps;
+        while left > 0 {
+            let batch = left.min(MAX_BATCH as u64) as u32;
+            self.run_batch(f64::INFINITY, batch)?;
+            left -= batch as u64;
+        }
+        Ok(self.steps - first)
+    }
+
     /// Runs at most `budget` steps, stopping on the GPU once the time reaches `target`.
     fn run_batch(&mut self, target: f64, budget: u32) -> Result<u32, GpuError> {
         let target = target.min(f32::MAX as f64);

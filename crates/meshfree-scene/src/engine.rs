@@ -261,6 +261,23 @@ impl Engine {
         }
     }
 
+    /// Takes `steps` steps (batched on the GPU). Returns the steps taken.
+    pub fn advance_steps(&mut self, steps: u64) -> Result<u64, SceneError> {
+        match self {
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g
+                .solver
+                .advance_steps(steps)
+                .map_err(crate::gpu_engine::gpu_error),
+            _ => {
+                for _ in 0..steps {
+                    self.advance()?;
+                }
+                Ok(steps)
+            }
+        }
+    }
+
     /// Brings [`particles`](Self::particles) up to date (the GPU backend downloads its state
     /// here; the CPU solvers always are).
     pub fn sync(&mut self) -> Result<(), SceneError> {

@@ -257,7 +257,7 @@ impl<T: Real, const D: usize> Constants<T, D> {
         // 0.1 |x|⁵ ≤ 3e-10 (relative to ρ0) for |x| ≤ 0.02, far below f32 rounding; x reaches
         // 0.02 only for a support of 0.6 m at coef_sound = 20 and H = 0.55 m. Beyond, `powf`.
         let x_max = (constants.hydrostatic_gz * support).to_f64();
-        let constants = if x_max <= 0.02 {
+        if x_max <= 0.02 {
             let a = 1.0 / params.gamma.to_f64();
             let c1 = a;
             let c2 = c1 * (a - 1.0) / 2.0;
@@ -269,8 +269,7 @@ impl<T: Real, const D: usize> Constants<T, D> {
             }
         } else {
             constants
-        };
-        constants
+        }
     }
 }
 

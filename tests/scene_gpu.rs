@@ -1,0 +1,125 @@
+//! `--backend gpu` through the scene layer: the Kleefsman dam break's probes on the GPU follow
+//! the CPU's, and scenes the GPU backend cannot run are refused with what to do instead.
+//! Skips (loudly) only where no GPU adapter exists at all.
+
+use meshfree::gpu::{GpuContext, GpuError};
+use meshfree::scene::{cases, run, ComputeBackend, Engine, Method, RunOptions, SceneError};
+
+fn adapter_exists() -> bool {
+    match GpuContext::new() {
+        Ok(c) => {
+            println!("adapter: {}", c.description());
+            true
+        }
+        Err(GpuError::NoAdapter { tried, reason }) => {
+            eprintln!(
+                "\n*** SKIPPED: no GPU adapter at all (backends tried: {tried}; {reason}) ***\n"
+            );
+            false
+        }
+        Err(e) => panic!("GPU context failed: {e}"),
+    }
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("meshfree-scene-gpu-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn column(csv: &str, name: &str) -> Vec<f64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header.iter().position(|&h| h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn kleefsman_probes_on_the_gpu_follow_the_cpu() {
+    if !adapter_exists() {
+        return;
+    }
+    // dp 0.1 m: 4,029 particles; 0.05 s is ~90 steps, 51 probe rows.
+    let mut rows = Vec::new();
+    for backend in [ComputeBackend::Cpu, ComputeBackend::Gpu] {
+        let dir = temp_dir(&format!("{backend:?}"));
+        let mut scene = cases::kleefsman(Method::Sph, 0.1, 0.05).unwrap();
+        scene.output.dir = Some(dir.display().to_string());
+        let options = RunOptions {
+            progress: false,
+            backend,
+        };
+        let summary = run(&scene, &options).unwrap();
+        println!(
+            "{}: {} particles, {} steps, {:.2} s wall",
+            summary.backend, summary.particles, summary.steps, summary.wall_time_s
+        );
+        assert!(summary
+            .backend
+            .starts_with(if backend == ComputeBackend::Gpu {
+                "gpu"
+            } else {
+                "cpu"
+            }));
+        rows.push((
+            summary.steps,
+            std::fs::read_to_string(dir.join("probes.csv")).unwrap(),
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let (cpu, gpu) = (&rows[0], &rows[1]);
+    assert_eq!(cpu.1.lines().count(), gpu.1.lines().count(), "probe rows");
+    // The GPU runs f32, the CPU f64: same steps up to rounding of Δt, probes within 2 % of
+    // their series' largest value (H4 and P-sensors at the column's foot are wet from t = 0).
+    assert!(
+        (cpu.0 as i64 - gpu.0 as i64).abs() <= 1,
+        "steps {} vs {}",
+        cpu.0,
+        gpu.0
+    );
+    for name in ["H4_m", "time_s"] {
+        let (a, b) = (column(&cpu.1, name), column(&gpu.1, name));
+        let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+            / scale;
+        println!("{name}: worst difference {worst:.2e} of the series' largest value {scale:.4}");
+        assert!(scale > 0.0 && worst < 0.02, "{name}: {worst}");
+    }
+}
+
+#[test]
+fn what_the_gpu_backend_cannot_run_is_refused_with_the_alternative() {
+    // MPS: no GPU backend at all (no adapter needed to say so).
+    let scene = cases::kleefsman(Method::Mps, 0.1, 0.01).unwrap();
+    let e = Engine::build_on(&scene, ComputeBackend::Gpu)
+        .err()
+        .expect("refused");
+    assert!(
+        matches!(&e, SceneError::Backend(m) if m.contains("--backend cpu")),
+        "{e}"
+    );
+    // A moving gate.
+    let scene = cases::AureliFlume::default()
+        .scene(Method::Sph, 0.04, 0.01)
+        .unwrap();
+    let e = Engine::build_on(&scene, ComputeBackend::Gpu)
+        .err()
+        .expect("refused");
+    assert!(
+        matches!(&e, SceneError::Backend(m) if m.contains("moving solid")),
+        "{e}"
+    );
+    assert_eq!(
+        "gpu".parse::<ComputeBackend>().unwrap(),
+        ComputeBackend::Gpu
+    );
+    let e = "cuda".parse::<ComputeBackend>().unwrap_err();
+    assert!(e.to_string().contains("cuda"), "{e}");
+}
