@@ -1,5 +1,6 @@
 //! `--backend gpu` through the scene layer: the Kleefsman dam break's probes on the GPU follow
-//! the CPU's, and scenes the GPU backend cannot run are refused with what to do instead.
+//! the CPU's, the Aureli flume's gate rises on the GPU, and scenes the GPU backend cannot run
+//! are refused with what to do instead.
 //! Skips (loudly) only where no GPU adapter exists at all.
 
 use meshfree::gpu::{GpuContext, GpuError};
@@ -105,21 +106,44 @@ fn what_the_gpu_backend_cannot_run_is_refused_with_the_alternative() {
         matches!(&e, SceneError::Backend(m) if m.contains("--backend cpu")),
         "{e}"
     );
-    // A moving gate.
-    let scene = cases::AureliFlume::default()
-        .scene(Method::Sph, 0.04, 0.01)
-        .unwrap();
-    let e = Engine::build_on(&scene, ComputeBackend::Gpu)
-        .err()
-        .expect("refused");
-    assert!(
-        matches!(&e, SceneError::Backend(m) if m.contains("moving solid")),
-        "{e}"
-    );
     assert_eq!(
         "gpu".parse::<ComputeBackend>().unwrap(),
         ComputeBackend::Gpu
     );
     let e = "cuda".parse::<ComputeBackend>().unwrap_err();
     assert!(e.to_string().contains("cuda"), "{e}");
+}
+
+#[test]
+fn the_aureli_gate_rises_on_the_gpu() {
+    if !adapter_exists() {
+        return;
+    }
+    let scene = cases::AureliFlume::default()
+        .scene(Method::Sph, 0.04, 0.02)
+        .unwrap();
+    let (mut engine, generated) = Engine::build_on(&scene, ComputeBackend::Gpu).unwrap();
+    let gate = generated.solid_ids(0);
+    while engine.time() < scene.t_end {
+        engine.advance_toward(scene.t_end).unwrap();
+    }
+    engine.sync().unwrap();
+    let p = engine.particles();
+    let index: std::collections::HashMap<u32, usize> =
+        (0..p.len()).map(|i| (p.ids()[i], i)).collect();
+    let lift = 1.25 * engine.time().min(0.24);
+    for &id in &gate {
+        let z0 = generated.particles.positions()[id as usize].z;
+        let z = p.positions()[index[&id]].z;
+        // f32 positions of a gate ~1 m from the origin: 1e-5 m.
+        assert!(
+            (z - z0 - lift).abs() < 1e-5,
+            "gate particle {id}: z {z} from {z0}, lift {lift}"
+        );
+    }
+    println!(
+        "{} gate particles lifted {lift:.4} m on {}",
+        gate.len(),
+        engine.backend_description()
+    );
 }

@@ -3,6 +3,8 @@ use crate::error::GpuError;
 use crate::status::{self, Status};
 use bytemuck::{Pod, Zeroable};
 use meshfree_core::guard::{GuardAction, WallGuard};
+use meshfree_core::motion::LinearMotion;
+use meshfree_core::Motion;
 use meshfree_core::SphKernel;
 use meshfree_core::{ParticleKind, ParticleSet, Permutation, Reorder, Solver, StepReport, Vector};
 use meshfree_kernels::WendlandC2;
@@ -67,9 +69,15 @@ struct Params {
     kernel_alpha: f32,
     inv_h: f32,
     inv_gamma: f32,
+    /// Imposed linear motions: `[2k]` velocity and start, `[2k + 1][0]` stop.
+    bodies: [[f32; 4]; 2 * MAX_BODIES],
 }
 
-const _: () = assert!(std::mem::size_of::<Params>() == 224);
+const _: () = assert!(std::mem::size_of::<Params>() == 224 + 32 * MAX_BODIES);
+
+/// Moving solids the uniform block has room for.
+const MAX_BODIES: usize = 8;
+const NO_BODY: u32 = u32::MAX;
 
 const LAMINAR: u32 = 1;
 const REMOVE_ESCAPED: u32 = 2;
@@ -99,6 +107,12 @@ struct Pipelines {
 }
 
 struct Buffers {
+    params: wgpu::Buffer,
+    rates: wgpu::Buffer,
+    pair_side: wgpu::Buffer,
+    cell_rank: wgpu::Buffer,
+    block_sums: wgpu::Buffer,
+    wall_bits: wgpu::Buffer,
     status: wgpu::Buffer,
     position_density: wgpu::Buffer,
     velocity_mass: wgpu::Buffer,
@@ -127,16 +141,23 @@ struct Buffers {
 /// order that may change from run to run: results agree with the f32 CPU solver, and with
 /// themselves, to rounding (the tests bound it), not bit for bit.
 ///
-/// Not supported (a clear [`GpuError::Unsupported`] at build): the Verlet integrator, other
-/// kernels or boundary models, and moving solids. `rebuild_interval`, `neighbour_skin` and
+/// Moving solids follow [`LinearMotion`]s evaluated on the GPU ([`set_motion`](Self::set_motion)).
+/// Not supported (a clear [`GpuError::Unsupported`] at build): the Verlet integrator and other
+/// kernels or boundary models. `rebuild_interval`, `neighbour_skin` and
 /// `cells_per_support` are CPU tuning and are ignored: the GPU rebuilds before every pass.
 pub struct GpuSphSolver {
     context: GpuContext,
     params: SphParameters<f32, 3>,
     uniform: Params,
     pipelines: Pipelines,
+    layout: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
     buffers: Buffers,
+    /// Imposed motions (evaluated on the GPU), the body of each host particle (empty when
+    /// nothing moves) and the host particles' positions at t = 0.
+    motions: Vec<LinearMotion<f32, 3>>,
+    body_of: Vec<u32>,
+    origin: Vec<Vector<f32, 3>>,
     /// The particles as uploaded (their index is the GPU's `info.x`); `read_state` writes into it.
     host: ParticleSet<f32, 3>,
     status: Status,
@@ -172,7 +193,7 @@ impl GpuSphSolver {
         check_particles(&particles)?;
         let n = particles.len() as u32;
         let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length())?;
-        let (uniform, wall_words) = uniform_block(&params, &kernel, &particles)?;
+        let (uniform, wall_words) = uniform_block(&params, &kernel, &particles, &[])?;
         check_limits(&context, &uniform, wall_words.len())?;
 
         let device = &context.device;
@@ -236,7 +257,7 @@ impl GpuSphSolver {
                 } else {
                     BOUNDARY
                 };
-                [i, kind, 0, 0]
+                [i, kind, NO_BODY, 0]
             })
             .collect();
         let status = Status::initial(fluid);
@@ -259,12 +280,17 @@ impl GpuSphSolver {
             })
         };
         let vec4_bytes = 16 * n as u64;
-        let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("params"),
-            contents: bytemuck::bytes_of(&uniform),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
         let buffers = Buffers {
+            params: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("params"),
+                contents: bytemuck::bytes_of(&uniform),
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            }),
+            rates: empty("rates", vec4_bytes),
+            pair_side: empty("pair_side", vec4_bytes),
+            cell_rank: empty("cell_rank", 8 * n as u64),
+            block_sums: empty("block_sums", 4 * uniform.scan_blocks as u64),
+            wall_bits: wall_buffer(device, &wall_words),
             status: init("status", bytemuck::cast_slice(status.slots())),
             position_density: init("position_density", bytemuck::cast_slice(&position_density)),
             velocity_mass: init("velocity_mass", bytemuck::cast_slice(&velocity_mass)),
@@ -279,42 +305,7 @@ impl GpuSphSolver {
                 mapped_at_creation: false,
             }),
         };
-        let rates = empty("rates", vec4_bytes);
-        let pair_side = empty("pair_side", vec4_bytes);
-        let cell_rank = empty("cell_rank", 8 * n as u64);
-        let block_sums = empty("block_sums", 4 * uniform.scan_blocks as u64);
-        let wall_bits = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("wall_bits"),
-            contents: bytemuck::cast_slice(&wall_words),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let entries: Vec<(u32, &wgpu::Buffer)> = vec![
-            (0, &params_buffer),
-            (1, &buffers.status),
-            (2, &buffers.position_density),
-            (3, &buffers.velocity_mass),
-            (4, &buffers.info),
-            (5, &buffers.step_start),
-            (6, &rates),
-            (7, &pair_side),
-            (8, &cell_rank),
-            (9, &buffers.cell_start),
-            (10, &block_sums),
-            (11, &buffers.scratch),
-            (12, &wall_bits),
-        ];
-        let entries: Vec<wgpu::BindGroupEntry> = entries
-            .into_iter()
-            .map(|(binding, buffer)| wgpu::BindGroupEntry {
-                binding,
-                resource: buffer.as_entire_binding(),
-            })
-            .collect();
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("meshfree sph"),
-            layout: &layout,
-            entries: &entries,
-        });
+        let bind_group = bind_group(device, &layout, &buffers);
         if let Some(e) = block_on(validation.pop()) {
             return Err(GpuError::Runtime(format!(
                 "setting up the SPH kernels: {e}"
@@ -331,8 +322,12 @@ impl GpuSphSolver {
             params,
             uniform,
             pipelines,
+            layout,
             bind_group,
             buffers,
+            motions: Vec::new(),
+            body_of: Vec::new(),
+            origin: Vec::new(),
             host: particles,
             status,
             time: 0.0,
@@ -407,6 +402,111 @@ impl GpuSphSolver {
             }
         }
         Ok(self.steps - first)
+    }
+
+    /// Makes the solid particles with the given ids follow `motion` (a gate, a piston): from
+    /// then on their position is `x(0) + motion.displacement(t)` and their velocity
+    /// `motion.velocity(t)`, evaluated on the GPU at every stage, as
+    /// [`meshfree_sph::SphSolver::set_motion`] does. Up to 8 bodies; set them before the first
+    /// step. Returns how many particles move.
+    pub fn set_motion(
+        &mut self,
+        ids: &[u32],
+        motion: LinearMotion<f32, 3>,
+    ) -> Result<usize, GpuError> {
+        if self.steps > 0 {
+            return Err(GpuError::Unsupported {
+                feature: "set_motion after the first step",
+                instead: "set every motion before the first step",
+            });
+        }
+        if self.motions.len() >= MAX_BODIES {
+            return Err(GpuError::TooLarge {
+                what: "moving solids (bodies of set_motion)",
+                needed: self.motions.len() as u64 + 1,
+                limit: MAX_BODIES as u64,
+            });
+        }
+        // The GPU may have permuted the state (neighbour_ids sorts it): bring the host copy up.
+        self.sync_host()?;
+        let t = self.time as f32;
+        let body = self.motions.len() as u32;
+        meshfree_core::motion::assign_motion(
+            &self.host,
+            ids,
+            body,
+            motion.displacement(t),
+            &mut self.body_of,
+            &mut self.origin,
+        )
+        .map_err(|(particle, reason)| SphError::InvalidParticle {
+            particle,
+            reason: reason.to_string(),
+        })?;
+        self.motions.push(motion);
+        let p = self.host.split_mut();
+        for i in 0..self.body_of.len() {
+            if self.body_of[i] == body {
+                p.position[i] = self.origin[i] + motion.displacement(t);
+                p.velocity[i] = motion.velocity(t);
+            }
+        }
+        let kernel = WendlandC2::<f32, 3>::new(self.params.smoothing_length())?;
+        let (mut uniform, wall_words) =
+            uniform_block(&self.params, &kernel, &self.host, &self.body_of)?;
+        for (k, m) in self.motions.iter().enumerate() {
+            uniform.bodies[2 * k] = [m.velocity.x, m.velocity.y, m.velocity.z, m.start];
+            uniform.bodies[2 * k + 1] = [m.stop, 0.0, 0.0, 0.0];
+        }
+        self.uniform = uniform;
+        let device = &self.context.device;
+        self.buffers.wall_bits = wall_buffer(device, &wall_words);
+        self.bind_group = bind_group(device, &self.layout, &self.buffers);
+        self.upload_state();
+        Ok(ids.len())
+    }
+
+    /// Writes the uniform block and the host copy of the state (in host order) to the GPU.
+    fn upload_state(&self) {
+        let h = &self.host;
+        let n = h.len();
+        let queue = &self.context.queue;
+        let body = |i: usize| self.body_of.get(i).copied().unwrap_or(NO_BODY);
+        let xr: Vec<[f32; 4]> = (0..n)
+            .map(|i| {
+                let x = h.positions()[i];
+                [x.x, x.y, x.z, h.densities()[i]]
+            })
+            .collect();
+        let vm: Vec<[f32; 4]> = (0..n)
+            .map(|i| {
+                let v = h.velocities()[i];
+                [v.x, v.y, v.z, h.masses()[i]]
+            })
+            .collect();
+        let info: Vec<[u32; 4]> = (0..n)
+            .map(|i| {
+                let kind = if h.kinds()[i].is_fluid() {
+                    FLUID
+                } else {
+                    BOUNDARY
+                };
+                [i as u32, kind, body(i), 0]
+            })
+            .collect();
+        // The second block of step_start holds the t = 0 position of moving solids.
+        let mut start = vec![[0.0f32; 4]; 2 * n];
+        for i in 0..n {
+            if body(i) != NO_BODY {
+                let o = self.origin[i];
+                start[n + i] = [o.x, o.y, o.z, 0.0];
+            }
+        }
+        queue.write_buffer(&self.buffers.params, 0, bytemuck::bytes_of(&self.uniform));
+        queue.write_buffer(&self.buffers.position_density, 0, bytemuck::cast_slice(&xr));
+        queue.write_buffer(&self.buffers.velocity_mass, 0, bytemuck::cast_slice(&vm));
+        queue.write_buffer(&self.buffers.info, 0, bytemuck::cast_slice(&info));
+        queue.write_buffer(&self.buffers.step_start, 0, bytemuck::cast_slice(&start));
     }
 
     /// Takes `steps` steps (in submissions of up to 256, reading back only the status between
@@ -875,6 +975,7 @@ fn uniform_block(
     params: &SphParameters<f32, 3>,
     kernel: &WendlandC2<f32, 3>,
     particles: &ParticleSet<f32, 3>,
+    body_of: &[u32],
 ) -> Result<(Params, Vec<u32>), GpuError> {
     let n = particles.len() as u32;
     let h = params.smoothing_length();
@@ -945,7 +1046,10 @@ fn uniform_block(
     let mut wall_words = vec![0u32];
     if params.wall_guard {
         let solids: Vec<Vector<f32, 3>> = (0..particles.len())
-            .filter(|&i| !particles.kinds()[i].is_fluid())
+            // Moving solids are left out, as on the CPU: their cells move.
+            .filter(|&i| {
+                !particles.kinds()[i].is_fluid() && body_of.get(i).is_none_or(|&b| b == NO_BODY)
+            })
             .map(|i| particles.positions()[i])
             .collect();
         if let Some(guard) = WallGuard::new(&solids, params.dp) {
@@ -1004,6 +1108,7 @@ fn uniform_block(
             kernel_alpha: kernel.normalisation(),
             inv_h: (1.0 / h as f64) as f32,
             inv_gamma: 1.0 / params.gamma,
+            bodies: [[0.0; 4]; 2 * MAX_BODIES],
         },
         wall_words,
     ))
@@ -1057,6 +1162,49 @@ fn check_limits(context: &GpuContext, u: &Params, wall_words: usize) -> Result<(
         l.max_buffer_size,
     )?;
     Ok(())
+}
+
+fn wall_buffer(device: &wgpu::Device, words: &[u32]) -> wgpu::Buffer {
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("wall_bits"),
+        contents: bytemuck::cast_slice(words),
+        usage: wgpu::BufferUsages::STORAGE,
+    })
+}
+
+fn bind_group(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    b: &Buffers,
+) -> wgpu::BindGroup {
+    let buffers = [
+        &b.params,
+        &b.status,
+        &b.position_density,
+        &b.velocity_mass,
+        &b.info,
+        &b.step_start,
+        &b.rates,
+        &b.pair_side,
+        &b.cell_rank,
+        &b.cell_start,
+        &b.block_sums,
+        &b.scratch,
+        &b.wall_bits,
+    ];
+    let entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .enumerate()
+        .map(|(binding, buffer)| wgpu::BindGroupEntry {
+            binding: binding as u32,
+            resource: buffer.as_entire_binding(),
+        })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("meshfree sph"),
+        layout,
+        entries: &entries,
+    })
 }
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {

@@ -51,7 +51,11 @@ struct Params {
     kernel_alpha: f32,
     inv_h: f32,
     inv_gamma: f32,
+    // Imposed linear motions of solids: [2k] velocity and start, [2k + 1].x stop.
+    bodies: array<vec4<f32>, 16>,
 }
+
+const NO_BODY: u32 = 0xffffffffu;
 
 // Flags.
 const LAMINAR: u32 = 1u;
@@ -132,9 +136,10 @@ override PREDICTOR: bool = true;
 @group(0) @binding(2) var<storage, read_write> position_density: array<vec4<f32>>;
 // xyz: velocity, w: mass.
 @group(0) @binding(3) var<storage, read_write> velocity_mass: array<vec4<f32>>;
-// x: index in the host's particle set, y: kind.
+// x: index in the host's particle set, y: kind, z: body of an imposed motion (or NO_BODY).
 @group(0) @binding(4) var<storage, read_write> info: array<vec4<u32>>;
-// Symplectic start of step: [0, n) position and density, [n, 2n) velocity and mass.
+// Symplectic start of step: [0, n) position and density, [n, 2n) velocity and mass; for a
+// solid particle that moves, [n, 2n) holds its position at t = 0 instead.
 @group(0) @binding(5) var<storage, read_write> step_start: array<vec4<f32>>;
 // xyz: acceleration, w: density rate.
 @group(0) @binding(6) var<storage, read_write> rates: array<vec4<f32>>;
@@ -602,6 +607,21 @@ fn check_health(i: u32, x: vec3<f32>, v: vec3<f32>, rho: f32) -> bool {
     return true;
 }
 
+// meshfree_core::motion::LinearMotion: at `velocity` from `start` to `stop`, at rest otherwise.
+fn displacement(body: u32, t: f32) -> vec3<f32> {
+    let a = params.bodies[2u * body];
+    let stop = params.bodies[2u * body + 1u].x;
+    return a.xyz * max(min(t, stop) - a.w, 0.0);
+}
+
+fn body_velocity(body: u32, t: f32) -> vec3<f32> {
+    let a = params.bodies[2u * body];
+    if (t >= a.w && t < params.bodies[2u * body + 1u].x) {
+        return a.xyz;
+    }
+    return vec3<f32>(0.0);
+}
+
 // Symplectic predictor to n + ½ with the rates at n.
 @compute @workgroup_size(WG)
 fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -617,7 +637,9 @@ fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
     let xr = position_density[i];
     let vm = velocity_mass[i];
     step_start[i] = xr;
-    step_start[n + i] = vm;
+    if (kind == FLUID) {
+        step_start[n + i] = vm;
+    }
     let half = 0.5 * load_f32(S_DT);
     let r = rates[i];
     var x = xr.xyz;
@@ -629,6 +651,12 @@ fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
         v = v + r.xyz * half;
     } else {
         rho = max(rho + half * r.w, params.rho_min);
+        let body = info[i].z;
+        if (body != NO_BODY) {
+            let t = load_f32(S_TIME_HI) + (load_f32(S_TIME_LO) + half);
+            x = step_start[n + i].xyz + displacement(body, t);
+            v = body_velocity(body, t);
+        }
     }
     if (check_health(i, x, v, rho)) {
         position_density[i] = vec4<f32>(x, rho);
@@ -678,6 +706,12 @@ fn corrector(@builtin(global_invocation_id) gid: vec3<u32>) {
         x = step_start[i].xyz + (v0 + v) * half;
     } else {
         rho = max(updated, params.rho_min);
+        let body = info[i].z;
+        if (body != NO_BODY) {
+            let t = load_f32(S_TIME_HI) + (load_f32(S_TIME_LO) + dt);
+            x = step_start[n + i].xyz + displacement(body, t);
+            v = body_velocity(body, t);
+        }
     }
     if (!check_health(i, x, v, rho)) {
         return;

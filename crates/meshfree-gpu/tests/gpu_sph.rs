@@ -1,6 +1,7 @@
 //! The GPU backend against the CPU solver, on the first adapter wgpu finds (Mesa's lavapipe in
 //! CI). Every test skips, and says so loudly, only when no adapter exists at all.
 
+use meshfree_core::motion::LinearMotion;
 use meshfree_core::{
     NeighbourSearch, ParticleKind, ParticleSet, Reorder, Solver, SphKernel, Vector,
 };
@@ -445,4 +446,80 @@ fn run_failures_name_step_time_and_particle() {
         GpuError::Sph(SphError::WallPenetration { step, .. }) => assert!(step > 1),
         other => panic!("expected a guard to trip, got {other:?}"),
     }
+}
+
+/// A gate (three layers of boundary particles in front of the column) lifted at 1.25 m/s, as
+/// in Case 2 of the reference paper: on the GPU it rises exactly as its motion says, and the
+/// flow under it follows the CPU solver's (surge front and kinetic energy within 2 %).
+#[test]
+fn a_moving_gate_follows_its_motion_and_the_flow_follows_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let dp = 0.02f32;
+    let (mut particles, params) = dam_break(dp);
+    let mut gate = Vec::new();
+    for i in 0..3 {
+        for j in 0..10 {
+            for k in 0..20 {
+                let x = V3::new(
+                    0.2 + (i as f32 + 0.5) * dp,
+                    (j as f32 + 0.5) * dp,
+                    (k as f32 + 0.5) * dp,
+                );
+                gate.push(particles.push(ParticleKind::Boundary, x, 1000.0 * dp * dp * dp));
+            }
+        }
+    }
+    for &id in &gate {
+        particles.densities_mut()[id as usize] = 1000.0;
+    }
+    let motion = LinearMotion::new(V3::new(0.0, 0.0, 1.25), 0.0, 0.02);
+    let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
+    cpu.set_motion(&gate, motion).unwrap();
+    let mut gpu = GpuSphSolver::with_context(ctx, particles.clone(), params.clone()).unwrap();
+    assert_eq!(gpu.set_motion(&gate, motion).unwrap(), gate.len());
+    let mut state = ParticleSet::new();
+    let mut worst = [0.0f32; 2];
+    let mut scale = [0.0f32; 2];
+    for _ in 0..10 {
+        for _ in 0..20 {
+            cpu.advance().unwrap();
+            gpu.step().unwrap();
+        }
+        gpu.read_state(&mut state).unwrap();
+        let index = by_id(&state);
+        let lift = 1.25 * gpu.time().min(0.02);
+        for &id in &gate {
+            let (x, x0) = (
+                state.positions()[index[&id]],
+                particles.positions()[id as usize],
+            );
+            assert!(
+                (x - x0 - V3::new(0.0, 0.0, lift)).norm() < 1e-5,
+                "gate particle {id} at {x:?}"
+            );
+        }
+        let (a, b) = (
+            dam_break_probes(cpu.particles(), &params),
+            dam_break_probes(&state, &params),
+        );
+        for (k, p) in [1usize, 3].into_iter().enumerate() {
+            scale[k] = scale[k].max(a[p].abs());
+            worst[k] = worst[k].max((a[p] - b[p]).abs());
+        }
+    }
+    println!(
+        "gate lifted {:.4} m by t = {:.4} s; front differs by {:.2e} m (of {:.3}), KE by {:.2e} J (of {:.3e})",
+        1.25 * gpu.time().min(0.02),
+        gpu.time(),
+        worst[0],
+        scale[0],
+        worst[1],
+        scale[1]
+    );
+    assert!(
+        worst[0] < 0.02 * scale[0] && worst[1] < 0.02 * scale[1],
+        "{worst:?} of {scale:?}"
+    );
+    // Motions are set before stepping.
+    assert!(gpu.set_motion(&gate[..1], motion).is_err());
 }

@@ -173,13 +173,6 @@ impl Engine {
                         .into(),
                 ));
             }
-            if scene.solids.iter().any(|s| s.motion.is_some()) {
-                return Err(SceneError::Backend(
-                    "the GPU backend does not move solids yet (this scene has a moving solid); \
-                     run it with `--backend cpu`"
-                        .into(),
-                ));
-            }
         }
         match scene.method {
             Method::Sph => {
@@ -200,7 +193,18 @@ impl Engine {
                 }
                 #[cfg(feature = "gpu")]
                 if backend == ComputeBackend::Gpu {
-                    let engine = crate::gpu_engine::GpuEngine::new(&generated.particles, params)?;
+                    let mut engine =
+                        crate::gpu_engine::GpuEngine::new(&generated.particles, params)?;
+                    for (s, solid) in scene.solids.iter().enumerate() {
+                        if let Some(m) = &solid.motion {
+                            let motion = LinearMotion::new(
+                                Vector::from(m.velocity.map(|c| c as f32)),
+                                m.start as f32,
+                                m.stop.map_or(f32::MAX, |t| t as f32),
+                            );
+                            engine.set_motion(&generated.solid_ids(s), motion)?;
+                        }
+                    }
                     return Ok((Self::SphGpu(Box::new(engine)), generated));
                 }
                 let mut solver = SphSolver::new(generated.particles.clone(), params)?;

@@ -65,6 +65,17 @@ impl GpuEngine {
         Ok(engine)
     }
 
+    /// Makes the solid particles `ids` follow `motion` (before the first step).
+    pub(crate) fn set_motion(
+        &mut self,
+        ids: &[u32],
+        motion: meshfree_core::motion::LinearMotion<f32, 3>,
+    ) -> Result<(), SceneError> {
+        self.solver.set_motion(ids, motion).map_err(gpu_error)?;
+        self.synced_steps = None;
+        self.sync()
+    }
+
     /// Downloads the state (once per step count) and sorts it for the probes.
     pub(crate) fn sync(&mut self) -> Result<(), SceneError> {
         if self.synced_steps == Some(self.solver.steps()) {
