@@ -397,7 +397,10 @@ impl GpuSphSolver {
             };
             let done = self.run_batch(t_end, remaining.clamp(1, MAX_BATCH))?;
             if done == 0 {
-                // The f32 clock already reads t_end.
+                // The two-float clock reads t_end to within the f32 rounding of the target
+                // (< 1e-15 s): the host clock takes t_end, so callers looping on
+                // `time() < t_end` stop.
+                self.time = self.time.max(t_end);
                 break;
             }
         }

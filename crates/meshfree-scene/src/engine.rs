@@ -261,6 +261,7 @@ impl Engine {
                 .solver
                 .advance_until(target)
                 .map_err(crate::gpu_engine::gpu_error),
+            _ if self.time() >= target => Ok(0),
             _ => self.advance().map(|()| 1),
         }
     }
