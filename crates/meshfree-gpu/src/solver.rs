@@ -166,6 +166,8 @@ pub struct GpuSphSolver {
     dt: f32,
     warnings: Vec<String>,
     neighbour_pipeline: Option<wgpu::ComputePipeline>,
+    /// Staging buffer of `read_state`, kept between calls.
+    state_staging: Option<wgpu::Buffer>,
 }
 
 impl GpuSphSolver {
@@ -314,7 +316,7 @@ impl GpuSphSolver {
         if let Some(e) = block_on(out_of_memory.pop()) {
             return Err(GpuError::Runtime(format!(
                 "out of GPU memory for {n} particles (about {} MB): {e}",
-                (300 * n as u64) >> 20
+                (200 * n as u64) >> 20
             )));
         }
         Ok(Self {
@@ -335,6 +337,7 @@ impl GpuSphSolver {
             dt: 0.0,
             warnings: Vec::new(),
             neighbour_pipeline: None,
+            state_staging: None,
         })
     }
 
@@ -554,8 +557,11 @@ impl GpuSphSolver {
             status::BYTES,
         );
         queue.submit([encoder.finish()]);
-        let slots = self.read_buffer(&self.buffers.status_readback, status::BYTES)?;
-        self.status = Status::from_bytes(&slots);
+        self.status = self.map_read(
+            &self.buffers.status_readback,
+            status::BYTES,
+            Status::from_bytes,
+        )?;
         let done = self.status.get(status::BATCH_STEPS);
         self.steps = self.status.get(status::STEPS) as u64;
         self.time =
@@ -655,8 +661,14 @@ impl GpuSphSolver {
         pass(encoder, &last);
     }
 
-    /// Copies `size` bytes of a `MAP_READ` buffer to the host once the queue is done.
-    fn read_buffer(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
+    /// Maps the first `size` bytes of a `MAP_READ` buffer once the queue is done and hands them
+    /// to `read`.
+    fn map_read<R>(
+        &self,
+        buffer: &wgpu::Buffer,
+        size: u64,
+        read: impl FnOnce(&[u8]) -> R,
+    ) -> Result<R, GpuError> {
         let slice = buffer.slice(0..size);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -670,72 +682,91 @@ impl GpuSphSolver {
             .recv()
             .map_err(|e| GpuError::Runtime(e.to_string()))?
             .map_err(|e| GpuError::Runtime(e.to_string()))?;
-        let bytes = slice
-            .get_mapped_range()
-            .map_err(|e| GpuError::Runtime(e.to_string()))?
-            .to_vec();
+        let result = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| GpuError::Runtime(e.to_string()))?;
+            read(&view)
+        };
         buffer.unmap();
-        Ok(bytes)
+        Ok(result)
     }
 
-    /// Downloads `sources` (whole buffers, in order) through one staging buffer.
-    fn download(&self, sources: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>, GpuError> {
-        let sizes: Vec<u64> = sources.iter().map(|b| b.size()).collect();
-        let total: u64 = sizes.iter().sum();
-        let staging = self.context.device.create_buffer(&wgpu::BufferDescriptor {
+    /// A `MAP_READ` buffer of `size` bytes.
+    fn staging_buffer(&self, size: u64) -> wgpu::Buffer {
+        self.context.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("download"),
-            size: total,
+            size,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
-        });
+        })
+    }
+
+    /// Copies `sources` (whole buffers, in order) into `staging` and hands their bytes to
+    /// `read`, one slice per source.
+    fn download<R>(
+        &self,
+        sources: &[&wgpu::Buffer],
+        staging: &wgpu::Buffer,
+        read: impl FnOnce(&[&[u8]]) -> R,
+    ) -> Result<R, GpuError> {
         let mut encoder =
             self.context
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("download"),
                 });
+        let mut offsets = Vec::with_capacity(sources.len() + 1);
         let mut offset = 0;
-        for (source, &size) in sources.iter().zip(&sizes) {
-            encoder.copy_buffer_to_buffer(source, 0, &staging, offset, size);
-            offset += size;
+        for source in sources {
+            offsets.push(offset as usize);
+            encoder.copy_buffer_to_buffer(source, 0, staging, offset, source.size());
+            offset += source.size();
         }
+        offsets.push(offset as usize);
         self.context.queue.submit([encoder.finish()]);
-        let bytes = self.read_buffer(&staging, total)?;
-        let mut out = Vec::with_capacity(sources.len());
-        let mut offset = 0usize;
-        for &size in &sizes {
-            out.push(bytes[offset..offset + size as usize].to_vec());
-            offset += size as usize;
-        }
-        Ok(out)
+        self.map_read(staging, offset, |bytes| {
+            let parts: Vec<&[u8]> = offsets.windows(2).map(|w| &bytes[w[0]..w[1]]).collect();
+            read(&parts)
+        })
     }
 
     /// Downloads the state into the host copy; returns the host indices of removed particles.
     fn sync_host(&mut self) -> Result<Vec<u32>, GpuError> {
-        let parts = self.download(&[
+        let n = self.uniform.n as usize;
+        let staging = match self.state_staging.take() {
+            Some(b) => b,
+            None => self.staging_buffer(48 * n as u64),
+        };
+        let mut host = std::mem::take(&mut self.host);
+        let power = Power::new(self.params.gamma);
+        let (rho0, b) = (self.params.rho0, self.params.tait_stiffness());
+        let sources = [
             &self.buffers.position_density,
             &self.buffers.velocity_mass,
             &self.buffers.info,
-        ])?;
-        let n = self.uniform.n as usize;
-        let xr: &[[f32; 4]] = bytemuck::cast_slice(&parts[0][..16 * n]);
-        let vm: &[[f32; 4]] = bytemuck::cast_slice(&parts[1][..16 * n]);
-        let info: &[[u32; 4]] = bytemuck::cast_slice(&parts[2][..16 * n]);
-        let mut removed = Vec::new();
-        let power = Power::new(self.params.gamma);
-        let (rho0, b) = (self.params.rho0, self.params.tait_stiffness());
-        let p = self.host.split_mut();
-        for k in 0..n {
-            let i = info[k][0] as usize;
-            p.position[i] = Vector::from([xr[k][0], xr[k][1], xr[k][2]]);
-            p.velocity[i] = Vector::from([vm[k][0], vm[k][1], vm[k][2]]);
-            p.density[i] = xr[k][3];
-            p.pressure[i] = b * (power.of(xr[k][3] / rho0) - 1.0);
-            if info[k][1] == DEAD {
-                removed.push(i as u32);
+        ];
+        let removed = self.download(&sources, &staging, |parts| {
+            let xr: &[[f32; 4]] = bytemuck::cast_slice(&parts[0][..16 * n]);
+            let vm: &[[f32; 4]] = bytemuck::cast_slice(&parts[1][..16 * n]);
+            let info: &[[u32; 4]] = bytemuck::cast_slice(&parts[2][..16 * n]);
+            let mut removed = Vec::new();
+            let p = host.split_mut();
+            for k in 0..n {
+                let i = info[k][0] as usize;
+                p.position[i] = Vector::from([xr[k][0], xr[k][1], xr[k][2]]);
+                p.velocity[i] = Vector::from([vm[k][0], vm[k][1], vm[k][2]]);
+                p.density[i] = xr[k][3];
+                p.pressure[i] = b * (power.of(xr[k][3] / rho0) - 1.0);
+                if info[k][1] == DEAD {
+                    removed.push(i as u32);
+                }
             }
-        }
-        Ok(removed)
+            removed
+        });
+        self.host = host;
+        self.state_staging = Some(staging);
+        removed
     }
 
     /// The neighbour lists of the cell list that the GPU builds (ids of the particles within
@@ -817,28 +848,31 @@ impl GpuSphSolver {
             0,
             bytemuck::cast_slice(self.status.slots()),
         );
-        let parts = self.download(&[&out, &self.buffers.info])?;
-        let words: &[u32] = bytemuck::cast_slice(&parts[0]);
-        let info: &[[u32; 4]] = bytemuck::cast_slice(&parts[1][..16 * n as usize]);
+        let staging = self.staging_buffer(out.size() + self.buffers.info.size());
         let ids = self.host.ids();
-        let mut lists = vec![Vec::new(); n as usize];
-        for slot in 0..n as usize {
-            let count = words[slot];
-            if count > max_per_particle {
-                return Err(GpuError::TooLarge {
-                    what: "neighbour list of the diagnostic (max_per_particle)",
-                    needed: count as u64,
-                    limit: max_per_particle as u64,
-                });
+        let lists = self.download(&[&out, &self.buffers.info], &staging, |parts| {
+            let words: &[u32] = bytemuck::cast_slice(parts[0]);
+            let info: &[[u32; 4]] = bytemuck::cast_slice(&parts[1][..16 * n as usize]);
+            let mut lists = vec![Vec::new(); n as usize];
+            for slot in 0..n as usize {
+                let count = words[slot];
+                if count > max_per_particle {
+                    return Err(GpuError::TooLarge {
+                        what: "neighbour list of the diagnostic (max_per_particle)",
+                        needed: count as u64,
+                        limit: max_per_particle as u64,
+                    });
+                }
+                let base = n as usize + slot * max_per_particle as usize;
+                let mut list: Vec<u32> = words[base..base + count as usize]
+                    .iter()
+                    .map(|&h| ids[h as usize])
+                    .collect();
+                list.sort_unstable();
+                lists[info[slot][0] as usize] = list;
             }
-            let base = n as usize + slot * max_per_particle as usize;
-            let mut list: Vec<u32> = words[base..base + count as usize]
-                .iter()
-                .map(|&h| ids[h as usize])
-                .collect();
-            list.sort_unstable();
-            lists[info[slot][0] as usize] = list;
-        }
+            Ok(lists)
+        })??;
         Ok(lists)
     }
 }
