@@ -153,11 +153,12 @@ fn worst_relative(
     worst
 }
 
-#[test]
-fn one_step_matches_the_cpu_solver_in_f32() {
+/// One step from the same flowing state on the CPU (f32) and the GPU, compared per particle.
+fn one_step_case(label: &str, configure: impl Fn(&mut SphParameters<f32, 3>)) {
     let Some(ctx) = context() else { return };
     // A flowing state: 300 CPU steps (0.05 s) into the dam break.
-    let (state, params) = dam_break_state(0.02, 300);
+    let (state, mut params) = dam_break_state(0.02, 300);
+    configure(&mut params);
     let mut cpu = SphSolver::new(state.clone(), params.clone()).unwrap();
     let mut gpu = GpuSphSolver::with_context(ctx, state, params).unwrap();
     let cpu_dt = cpu.advance().unwrap().dt;
@@ -178,23 +179,42 @@ fn one_step_matches_the_cpu_solver_in_f32() {
     });
     let dt = (cpu_dt - gpu_dt).abs() / cpu_dt;
     println!(
-        "one step, {} particles: dt {cpu_dt:.6e} vs {gpu_dt:.6e} (rel {dt:.1e}); worst relative \
-         differences: position {:.1e} (id {}), velocity {:.1e} (id {}), density {:.1e} (id {})",
-        before.len(),
-        x.0,
-        x.1,
-        v.0,
-        v.1,
-        rho.0,
-        rho.1
+        "{label}: one step, {} particles: dt {cpu_dt:.6e} vs {gpu_dt:.6e} (rel {dt:.1e}); worst \
+         relative differences: position {:.1e} (id {}), velocity {:.1e} (id {}), density {:.1e} (id {})",
+        before.len(), x.0, x.1, v.0, v.1, rho.0, rho.1
     );
     // 1e-5: f32 rounding (6e-8) of sums over ~100 neighbours in a different order, a different
     // cell-list order and GPU division/sqrt (≤ 2.5 ulp), with room to spare.
-    assert!(dt < 1e-5, "time step differs by {dt:e}");
+    assert!(dt < 1e-5, "{label}: time step differs by {dt:e}");
     assert!(
         x.0 < 1e-5 && v.0 < 1e-5 && rho.0 < 1e-5,
-        "state differs: x {x:?} v {v:?} rho {rho:?}"
+        "{label}: state differs: x {x:?} v {v:?} rho {rho:?}"
     );
+}
+
+#[test]
+fn one_step_matches_the_cpu_solver_in_f32() {
+    one_step_case("paper defaults (α = 0.01, Eq. (6) δ = 0.1)", |_| {});
+}
+
+#[test]
+fn one_step_matches_the_cpu_with_fourtakas_diffusion_and_laminar_viscosity() {
+    one_step_case("Fourtakas δ = 0.1, artificial α = 0.1", |p| {
+        p.density_diffusion = meshfree_sph::DensityDiffusion::Fourtakas { delta: 0.1 };
+        p.viscosity = meshfree_sph::Viscosity::Artificial { alpha: 0.1 };
+    });
+    one_step_case(
+        "Fourtakas (full), laminar ν0 = α h c0 / 10 of α = 0.01",
+        |p| {
+            p.density_diffusion = meshfree_sph::DensityDiffusion::FourtakasFull { delta: 0.1 };
+            let nu = p.equivalent_laminar_viscosity(0.01);
+            p.viscosity = meshfree_sph::Viscosity::Laminar { nu };
+        },
+    );
+    one_step_case("no diffusion, free-slip-like α = 0", |p| {
+        p.density_diffusion = meshfree_sph::DensityDiffusion::None;
+        p.viscosity = meshfree_sph::Viscosity::Artificial { alpha: 0.0 };
+    });
 }
 
 /// The probes of the small dam break on one state: a gauge at x = 0.1 m (in the column), the
@@ -434,6 +454,14 @@ fn run_failures_name_step_time_and_particle() {
     let (particles, mut soft) = dam_break(0.04);
     soft.coef_sound = 2.0;
     soft.dt_min = 1e-4 * soft.smoothing_length() / soft.sound_speed();
+    // Under GuardAction::Warn the same run goes on and records what tripped.
+    let mut warn = soft.clone();
+    warn.guard_action = meshfree_sph::GuardAction::Warn;
+    warn.escape = EscapePolicy::Remove;
+    let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles.clone(), warn).unwrap();
+    gpu.advance_until(0.3).unwrap();
+    assert!(!gpu.warnings().is_empty(), "no guard warning recorded");
+    println!("warned: {}", gpu.warnings()[0]);
     let mut gpu = GpuSphSolver::with_context(ctx, particles, soft).unwrap();
     let e = gpu.advance_until(1.0).unwrap_err();
     println!("{e}");
