@@ -10,7 +10,7 @@
 //! MESHFREE_BENCH_BACKENDS=sph-gpu cargo bench --features gpu --bench backends
 //! ```
 //!
-//! Each configuration is first advanced 0.02 s (the column starts to fall), then timed over
+//! Each configuration is first advanced 5 steps (the column starts to fall), then timed over
 //! batches of steps; a line per configuration gives the derived figures and the device.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -58,9 +58,8 @@ fn bench(c: &mut Criterion) {
                     continue;
                 }
             };
-            while engine.time() < 0.02 {
-                engine.advance_toward(0.02).unwrap();
-            }
+            // Start from a moving flow, not from rest.
+            engine.advance_steps(5).unwrap();
             let n = engine.particles().len();
             // Steps per timed batch: about a second of work at the rate of a first batch.
             let probe = Instant::now();
