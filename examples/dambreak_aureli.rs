@@ -72,9 +72,9 @@ fn main() -> ExitCode {
     match run(&scene, &options) {
         Ok(s) => {
             println!(
-                "Aureli dam break ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall, {:.3e} particle-steps/s on {} threads; outputs in {}",
+                "Aureli dam break ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall, {:.3e} particle-steps/s on {} ({} threads); outputs in {}",
                 s.method, s.dp, s.particles, s.fluid_particles, s.steps, s.simulated_time_s,
-                s.wall_time_s, s.particle_steps_per_s, s.threads, scene.output_dir().display()
+                s.wall_time_s, s.particle_steps_per_s, s.backend, s.threads, scene.output_dir().display()
             );
             ExitCode::SUCCESS
         }
