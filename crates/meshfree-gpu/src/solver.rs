@@ -192,7 +192,7 @@ impl GpuSphSolver {
                 instead: "use Integrator::Symplectic (the default) or the CPU backend",
             });
         }
-        check_particles(&particles)?;
+        meshfree_sph::check_particles(&particles)?;
         let n = particles.len() as u32;
         let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length())?;
         let (uniform, wall_words) = uniform_block(&params, &kernel, &particles, &[])?;
@@ -213,17 +213,7 @@ impl GpuSphSolver {
             immediate_size: 0,
         });
         let pipeline = |entry: &str, constants: &[(&str, f64)]| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: Some(&pipeline_layout),
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants,
-                    ..Default::default()
-                },
-                cache: None,
-            })
+            compute_pipeline(device, &pipeline_layout, &module, entry, constants)
         };
         let pipelines = Pipelines {
             begin_step: pipeline("begin_step", &[]),
@@ -242,26 +232,6 @@ impl GpuSphSolver {
         };
 
         let fluid = particles.count_of(ParticleKind::Fluid) as u32;
-        let vec4 =
-            |f: &dyn Fn(usize) -> [f32; 4]| -> Vec<[f32; 4]> { (0..n as usize).map(f).collect() };
-        let position_density = vec4(&|i| {
-            let x = particles.positions()[i];
-            [x.x, x.y, x.z, particles.densities()[i]]
-        });
-        let velocity_mass = vec4(&|i| {
-            let v = particles.velocities()[i];
-            [v.x, v.y, v.z, particles.masses()[i]]
-        });
-        let info: Vec<[u32; 4]> = (0..n)
-            .map(|i| {
-                let kind = if particles.kinds()[i as usize].is_fluid() {
-                    FLUID
-                } else {
-                    BOUNDARY
-                };
-                [i, kind, NO_BODY, 0]
-            })
-            .collect();
         let status = Status::initial(fluid);
         let storage = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_DST
@@ -294,9 +264,9 @@ impl GpuSphSolver {
             block_sums: empty("block_sums", 4 * uniform.scan_blocks as u64),
             wall_bits: wall_buffer(device, &wall_words),
             status: init("status", bytemuck::cast_slice(status.slots())),
-            position_density: init("position_density", bytemuck::cast_slice(&position_density)),
-            velocity_mass: init("velocity_mass", bytemuck::cast_slice(&velocity_mass)),
-            info: init("info", bytemuck::cast_slice(&info)),
+            position_density: empty("position_density", vec4_bytes),
+            velocity_mass: empty("velocity_mass", vec4_bytes),
+            info: empty("info", vec4_bytes),
             step_start: empty("step_start", 2 * vec4_bytes),
             cell_start: empty("cell_start", 4 * uniform.scan_len as u64),
             scratch: empty("scratch", 5 * vec4_bytes),
@@ -319,7 +289,7 @@ impl GpuSphSolver {
                 (200 * n as u64) >> 20
             )));
         }
-        Ok(Self {
+        let solver = Self {
             context,
             params,
             uniform,
@@ -338,7 +308,9 @@ impl GpuSphSolver {
             warnings: Vec::new(),
             neighbour_pipeline: None,
             state_staging: None,
-        })
+        };
+        solver.upload_state();
+        Ok(solver)
     }
 
     /// The device the solver runs on.
@@ -790,18 +762,12 @@ impl GpuSphSolver {
                 bind_group_layouts: &[Some(&main), Some(&out)],
                 immediate_size: 0,
             });
-            self.neighbour_pipeline = Some(device.create_compute_pipeline(
-                &wgpu::ComputePipelineDescriptor {
-                    label: Some("list_neighbours"),
-                    layout: Some(&layout),
-                    module: &module,
-                    entry_point: Some("list_neighbours"),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &[("MAX_NEIGHBOURS", max_per_particle as f64)],
-                        ..Default::default()
-                    },
-                    cache: None,
-                },
+            self.neighbour_pipeline = Some(compute_pipeline(
+                device,
+                &layout,
+                &module,
+                "list_neighbours",
+                &[("MAX_NEIGHBOURS", max_per_particle as f64)],
             ));
         }
         let pipeline = self.neighbour_pipeline.as_ref().expect("built above");
@@ -967,43 +933,6 @@ impl meshfree_core::Backend<f32, 3, SphParameters<f32, 3>> for GpuBackend {
         };
         GpuSphSolver::with_context(context, particles, setup.clone())
     }
-}
-
-fn check_particles(particles: &ParticleSet<f32, 3>) -> Result<(), GpuError> {
-    if particles.count_of(ParticleKind::Fluid) == 0 {
-        return Err(SphError::NoFluid.into());
-    }
-    for i in 0..particles.len() {
-        let bad = |reason: String| {
-            Err(GpuError::Sph(SphError::InvalidParticle {
-                particle: particles.ids()[i],
-                reason,
-            }))
-        };
-        let kind = particles.kinds()[i];
-        if !(kind.is_fluid() || kind == ParticleKind::Boundary) {
-            return bad(format!(
-                "kind `{}` is not an SPH particle kind (fluid or boundary)",
-                kind.name()
-            ));
-        }
-        let m = particles.masses()[i];
-        if !(m.is_finite() && m > 0.0) {
-            return bad(format!("mass = {m}: expected a finite value > 0"));
-        }
-        let rho = particles.densities()[i];
-        if !(rho.is_finite() && rho > 0.0) {
-            return bad(format!(
-                "density = {rho}: expected a finite value > 0 (set it, e.g. to the hydrostatic density)"
-            ));
-        }
-        if !particles.positions()[i].iter().all(|c| c.is_finite())
-            || !particles.velocities()[i].iter().all(|c| c.is_finite())
-        {
-            return bad("non-finite position or velocity".into());
-        }
-    }
-    Ok(())
 }
 
 /// The shader's constants, computed in f32 exactly as the CPU solver computes its own, and the
@@ -1199,6 +1128,27 @@ fn check_limits(context: &GpuContext, u: &Params, wall_words: usize) -> Result<(
         l.max_buffer_size,
     )?;
     Ok(())
+}
+
+/// The compute pipeline of `entry` in `module`, with its override constants.
+fn compute_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: Some(layout),
+        module,
+        entry_point: Some(entry),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants,
+            ..Default::default()
+        },
+        cache: None,
+    })
 }
 
 fn wall_buffer(device: &wgpu::Device, words: &[u32]) -> wgpu::Buffer {

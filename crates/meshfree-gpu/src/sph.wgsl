@@ -622,18 +622,36 @@ fn body_velocity(body: u32, t: f32) -> vec3<f32> {
     return vec3<f32>(0.0);
 }
 
+struct Kinematics {
+    x: vec3<f32>,
+    v: vec3<f32>,
+}
+
+// Position and velocity of solid particle i at t + elapsed: those of its imposed motion, or
+// (x, v) as they are when it has none.
+fn solid_kinematics(i: u32, elapsed: f32, x: vec3<f32>, v: vec3<f32>) -> Kinematics {
+    let body = info[i].z;
+    if (body == NO_BODY) {
+        return Kinematics(x, v);
+    }
+    let t = load_f32(S_TIME_HI) + (load_f32(S_TIME_LO) + elapsed);
+    return Kinematics(step_start[params.n + i].xyz + displacement(body, t), body_velocity(body, t));
+}
+
+// Whether the step runs and particle i takes part in it (not removed).
+fn integrates(i: u32) -> bool {
+    return i < params.n && is_active() && info[i].y != DEAD;
+}
+
 // Symplectic predictor to n + ½ with the rates at n.
 @compute @workgroup_size(WG)
 fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     let n = params.n;
-    if (i >= n || !is_active()) {
+    if (!integrates(i)) {
         return;
     }
     let kind = info[i].y;
-    if (kind == DEAD) {
-        return;
-    }
     let xr = position_density[i];
     let vm = velocity_mass[i];
     step_start[i] = xr;
@@ -651,12 +669,9 @@ fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
         v = v + r.xyz * half;
     } else {
         rho = max(rho + half * r.w, params.rho_min);
-        let body = info[i].z;
-        if (body != NO_BODY) {
-            let t = load_f32(S_TIME_HI) + (load_f32(S_TIME_LO) + half);
-            x = step_start[n + i].xyz + displacement(body, t);
-            v = body_velocity(body, t);
-        }
+        let k = solid_kinematics(i, half, x, v);
+        x = k.x;
+        v = k.v;
     }
     if (check_health(i, x, v, rho)) {
         position_density[i] = vec4<f32>(x, rho);
@@ -683,13 +698,10 @@ fn penetrated(x: vec3<f32>) -> bool {
 fn corrector(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     let n = params.n;
-    if (i >= n || !is_active()) {
+    if (!integrates(i)) {
         return;
     }
     let kind = info[i].y;
-    if (kind == DEAD) {
-        return;
-    }
     let dt = load_f32(S_DT);
     let half = 0.5 * dt;
     let xr = position_density[i];
@@ -706,12 +718,9 @@ fn corrector(@builtin(global_invocation_id) gid: vec3<u32>) {
         x = step_start[i].xyz + (v0 + v) * half;
     } else {
         rho = max(updated, params.rho_min);
-        let body = info[i].z;
-        if (body != NO_BODY) {
-            let t = load_f32(S_TIME_HI) + (load_f32(S_TIME_LO) + dt);
-            x = step_start[n + i].xyz + displacement(body, t);
-            v = body_velocity(body, t);
-        }
+        let k = solid_kinematics(i, dt, x, v);
+        x = k.x;
+        v = k.v;
     }
     if (!check_health(i, x, v, rho)) {
         return;

@@ -44,4 +44,4 @@ pub use boundary::{DynamicBoundary, SphBoundary};
 pub use error::SphError;
 pub use meshfree_core::guard::GuardAction;
 pub use params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
-pub use solver::{force_on_solids, CpuBackend, SphSolver};
+pub use solver::{check_particles, force_on_solids, CpuBackend, SphSolver};
