@@ -69,11 +69,13 @@ struct Params {
     kernel_alpha: f32,
     inv_h: f32,
     inv_gamma: f32,
+    reach: u32,
+    pad: [u32; 3],
     /// Imposed linear motions: `[2k]` velocity and start, `[2k + 1][0]` stop.
     bodies: [[f32; 4]; 2 * MAX_BODIES],
 }
 
-const _: () = assert!(std::mem::size_of::<Params>() == 224 + 32 * MAX_BODIES);
+const _: () = assert!(std::mem::size_of::<Params>() == 240 + 32 * MAX_BODIES);
 
 /// Moving solids the uniform block has room for.
 const MAX_BODIES: usize = 8;
@@ -143,8 +145,9 @@ struct Buffers {
 ///
 /// Moving solids follow [`LinearMotion`]s evaluated on the GPU ([`set_motion`](Self::set_motion)).
 /// Not supported (a clear [`GpuError::Unsupported`] at build): the Verlet integrator and other
-/// kernels or boundary models. `rebuild_interval`, `neighbour_skin` and
-/// `cells_per_support` are CPU tuning and are ignored: the GPU rebuilds before every pass.
+/// kernels or boundary models. `cells_per_support` sets the GPU's cells too (2: cells of h,
+/// a stencil of 25 rows of 5 cells); `rebuild_interval` and `neighbour_skin` are CPU tuning and
+/// are ignored: the GPU rebuilds before every pass.
 pub struct GpuSphSolver {
     context: GpuContext,
     params: SphParameters<f32, 3>,
@@ -946,14 +949,16 @@ fn uniform_block(
     let n = particles.len() as u32;
     let h = params.smoothing_length();
     let support = kernel.support_radius();
-    let cell = support * CELL_WIDENING;
+    let reach = params.cells_per_support;
+    let cell = support * CELL_WIDENING / reach as f32;
     let (lo, hi) = (params.domain_min, params.domain_max);
     let mut dims = [0u32; 3];
     let mut cells = 1u64;
     for k in 0..3 {
         let interior = (((hi[k] - lo[k]) / cell).ceil() as u64).max(1);
-        dims[k] = (interior + 2).min(u32::MAX as u64) as u32;
-        cells = cells.saturating_mul(interior + 2);
+        let with_ghosts = interior + 2 * reach as u64;
+        dims[k] = with_ghosts.min(u32::MAX as u64) as u32;
+        cells = cells.saturating_mul(with_ghosts);
     }
     let scan_len = cells + 2;
     let scan_blocks = scan_len.div_ceil(SCAN_CHUNK as u64);
@@ -1074,6 +1079,8 @@ fn uniform_block(
             kernel_alpha: kernel.normalisation(),
             inv_h: (1.0 / h as f64) as f32,
             inv_gamma: 1.0 / params.gamma,
+            reach,
+            pad: [0; 3],
             bodies: [[0.0; 4]; 2 * MAX_BODIES],
         },
         wall_words,

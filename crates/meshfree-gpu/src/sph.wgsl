@@ -51,6 +51,11 @@ struct Params {
     kernel_alpha: f32,
     inv_h: f32,
     inv_gamma: f32,
+    // Cells per support radius: the stencil reaches this many cells each way.
+    reach: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
     // Imposed linear motions of solids: [2k] velocity and start, [2k + 1].x stop.
     bodies: array<vec4<f32>, 16>,
 }
@@ -232,9 +237,14 @@ fn power(x: f32, e: f32, integer: u32) -> f32 {
 
 fn cell_coords(x: vec3<f32>) -> vec3<u32> {
     let f = floor((x - params.domain_lo) * params.inv_cell);
-    let hi = vec3<f32>(f32(params.dims_x - 3u), f32(params.dims_y - 3u), f32(params.dims_z - 3u));
+    let ghosts = 2u * params.reach + 1u;
+    let hi = vec3<f32>(
+        f32(params.dims_x - ghosts),
+        f32(params.dims_y - ghosts),
+        f32(params.dims_z - ghosts)
+    );
     let c = clamp(f, vec3<f32>(0.0), hi);
-    return vec3<u32>(c) + vec3<u32>(1u);
+    return vec3<u32>(c) + vec3<u32>(params.reach);
 }
 
 fn cell_index(c: vec3<u32>) -> u32 {
@@ -489,11 +499,13 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
     var diffusion = 0.0;
     var near_solid = false;
     var viscous_rate = 0.0;
-    for (var dz = 0u; dz < 3u; dz = dz + 1u) {
-        for (var dy = 0u; dy < 3u; dy = dy + 1u) {
-            let row = cell_index(vec3<u32>(cell.x - 1u, cell.y + dy - 1u, cell.z + dz - 1u));
+    let k = params.reach;
+    let width = 2u * k + 1u;
+    for (var dz = 0u; dz < width; dz = dz + 1u) {
+        for (var dy = 0u; dy < width; dy = dy + 1u) {
+            let row = cell_index(vec3<u32>(cell.x - k, cell.y + dy - k, cell.z + dz - k));
             let first = atomicLoad(&cell_start[row]);
-            let last = atomicLoad(&cell_start[row + 3u]);
+            let last = atomicLoad(&cell_start[row + width]);
             for (var b = first; b < last; b = b + 1u) {
                 if (b == a) {
                     continue;
@@ -815,11 +827,13 @@ fn list_neighbours(@builtin(global_invocation_id) gid: vec3<u32>) {
     var count = 0u;
     if (info[a].y != DEAD) {
         let cell = cell_coords(xa.xyz);
-        for (var dz = 0u; dz < 3u; dz = dz + 1u) {
-            for (var dy = 0u; dy < 3u; dy = dy + 1u) {
-                let row = cell_index(vec3<u32>(cell.x - 1u, cell.y + dy - 1u, cell.z + dz - 1u));
+        let k = params.reach;
+        let width = 2u * k + 1u;
+        for (var dz = 0u; dz < width; dz = dz + 1u) {
+            for (var dy = 0u; dy < width; dy = dy + 1u) {
+                let row = cell_index(vec3<u32>(cell.x - k, cell.y + dy - k, cell.z + dz - k));
                 let first = atomicLoad(&cell_start[row]);
-                let last = atomicLoad(&cell_start[row + 3u]);
+                let last = atomicLoad(&cell_start[row + width]);
                 for (var b = first; b < last; b = b + 1u) {
                     let offset = xa.xyz - position_density[b].xyz;
                     if (b != a && sqrt(dot(offset, offset)) < params.support) {

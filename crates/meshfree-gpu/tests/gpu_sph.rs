@@ -65,10 +65,11 @@ fn by_id(p: &ParticleSet<f32, 3>) -> HashMap<u32, usize> {
     (0..p.len()).map(|i| (p.ids()[i], i)).collect()
 }
 
-#[test]
-fn neighbour_sets_match_the_cpu_cell_list() {
-    let Some(ctx) = context() else { return };
-    let (mut particles, params) = dam_break(0.02);
+/// The GPU's cell list (with `cells_per_support` cells per support radius) visits exactly the
+/// CPU cell list's neighbours.
+fn neighbour_sets_match(ctx: &GpuContext, cells_per_support: u32) {
+    let (mut particles, mut params) = dam_break(0.02);
+    params.cells_per_support = cells_per_support;
     // Jitter every particle (±0.3 dp) so that no pair sits on the support radius by
     // construction (lattice neighbours at 3 dp = 2h would).
     let mut state = 12345u64;
@@ -84,7 +85,8 @@ fn neighbour_sets_match_the_cpu_cell_list() {
     let support = WendlandC2::<f32, 3>::new(params.smoothing_length())
         .unwrap()
         .support_radius();
-    let mut gpu = GpuSphSolver::with_context(ctx, particles.clone(), params.clone()).unwrap();
+    let mut gpu =
+        GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
     let lists = gpu.neighbour_ids(256).unwrap();
 
     let mut search = CellList::new(params.domain_min, params.domain_max, support).unwrap();
@@ -116,10 +118,18 @@ fn neighbour_sets_match_the_cpu_cell_list() {
         pairs += expected.len();
     }
     println!(
-        "{} particles, {pairs} neighbour pairs identical ({ambiguous} within 1e-5 of the radius left out)",
+        "{cells_per_support} cell(s) per support: {} particles, {pairs} neighbour pairs identical ({ambiguous} within 1e-5 of the radius left out)",
         particles.len()
     );
     assert!(pairs > 50 * particles.len());
+}
+
+#[test]
+fn neighbour_sets_match_the_cpu_cell_list() {
+    let Some(ctx) = context() else { return };
+    for cells_per_support in [1, 2, 3] {
+        neighbour_sets_match(&ctx, cells_per_support);
+    }
 }
 
 /// The CPU solver in f32 after `steps` steps of the dam break, as a particle set.
