@@ -342,6 +342,16 @@ impl Engine {
         }
     }
 
+    /// Particles simulated now (the GPU's count, which the downloaded
+    /// [`particles`](Self::particles) may lag behind).
+    pub fn particle_count(&self) -> usize {
+        match self {
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(g) => g.solver.len(),
+            _ => self.particles().len(),
+        }
+    }
+
     /// Fluid particles removed after leaving the domain.
     pub fn escaped(&self) -> usize {
         match self {

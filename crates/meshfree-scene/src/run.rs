@@ -152,6 +152,7 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
     };
 
     let mut failure = None;
+    let mut last_progress = 0;
     loop {
         let t = engine.time();
         let sample_due = csv.is_some() && t >= next_sample - 1e-12;
@@ -175,7 +176,7 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
         if engine.time() >= scene.t_end {
             break;
         }
-        let n = engine.particles().len();
+        let n = engine.particle_count();
         // The next time anything is read: a probe row, a snapshot, or the end.
         let mut target = scene.t_end;
         if csv.is_some() {
@@ -191,13 +192,15 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
                 break;
             }
         }
-        if engine.steps() % 20 == 0 {
+        // Every 20 steps (a GPU batch may take many at once).
+        if engine.steps() >= last_progress + 20 {
+            last_progress = engine.steps();
             if let Some(bar) = &bar {
                 bar.set_position((engine.time() * 1000.0) as u64);
                 bar.set_message(format!(
                     "dt {:.2e} s, {} particles",
                     engine.last_dt(),
-                    engine.particles().len()
+                    engine.particle_count()
                 ));
             }
         }
