@@ -415,28 +415,9 @@ pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
     fluid_search: &CellList<T, D>,
     is_member: &(dyn Fn(u32) -> bool + Sync),
 ) -> Vector<T, D> {
-    let constants = Constants::new(params, kernel);
-    forces_on_solids(
-        &constants,
-        kernel,
-        particles,
-        solid_count,
-        fluid_search,
-        is_member,
-    )
-}
-
-fn forces_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
-    c: &Constants<T, D>,
-    kernel: &K,
-    p: &ParticleSet<T, D>,
-    solid: usize,
-    fluid_search: &CellList<T, D>,
-    is_member: &(dyn Fn(u32) -> bool + Sync),
-) -> Vector<T, D> {
-    let c = *c;
+    let c = Constants::new(params, kernel);
     let kernel = *kernel;
-
+    let (p, solid) = (particles, solid_count);
     let (solid_pos, fluid_pos) = p.positions().split_at(solid);
     let side = |i: usize| {
         let rho = p.densities()[i];
@@ -731,8 +712,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// solver never moves solids by it. Pressures and sound speeds are taken from the current
     /// densities, so the force belongs to the state at [`time`](Self::time).
     pub fn force_on_solids(&self, is_member: &(dyn Fn(u32) -> bool + Sync)) -> Vector<T, D> {
-        forces_on_solids(
-            &self.constants,
+        force_on_solids(
+            &self.params,
             &self.kernel,
             &self.particles,
             self.solid_count,
