@@ -38,8 +38,6 @@ struct Params {
     scan_len: u32,
     scan_blocks: u32,
     flags: u32,
-    grid_lo: [f32; 3],
-    inv_cell: f32,
     domain_lo: [f32; 3],
     diffusion_mode: u32,
     domain_hi: [f32; 3],
@@ -70,12 +68,13 @@ struct Params {
     inv_h: f32,
     inv_gamma: f32,
     reach: u32,
-    pad: [u32; 3],
+    inv_cell: f32,
+    pad: [u32; 2],
     /// Imposed linear motions: `[2k]` velocity and start, `[2k + 1][0]` stop.
     bodies: [[f32; 4]; 2 * MAX_BODIES],
 }
 
-const _: () = assert!(std::mem::size_of::<Params>() == 240 + 32 * MAX_BODIES);
+const _: () = assert!(std::mem::size_of::<Params>() == 224 + 32 * MAX_BODIES);
 
 /// Moving solids the uniform block has room for.
 const MAX_BODIES: usize = 8;
@@ -1039,7 +1038,6 @@ fn uniform_block(
     let sound_exponent = 0.5 * (params.gamma - 1.0);
     let sound = Power::new(sound_exponent);
     let up = -params.gravity / g;
-    let cell_f = cell;
     Ok((
         Params {
             n,
@@ -1048,8 +1046,6 @@ fn uniform_block(
             scan_len: scan_len as u32,
             scan_blocks: scan_blocks as u32,
             flags,
-            grid_lo: [lo.x - cell_f, lo.y - cell_f, lo.z - cell_f],
-            inv_cell: 1.0 / cell_f,
             domain_lo: [lo.x, lo.y, lo.z],
             diffusion_mode,
             domain_hi: [hi.x, hi.y, hi.z],
@@ -1080,7 +1076,8 @@ fn uniform_block(
             inv_h: (1.0 / h as f64) as f32,
             inv_gamma: 1.0 / params.gamma,
             reach,
-            pad: [0; 3],
+            inv_cell: 1.0 / cell,
+            pad: [0; 2],
             bodies: [[0.0; 4]; 2 * MAX_BODIES],
         },
         wall_words,

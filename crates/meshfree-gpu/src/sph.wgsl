@@ -20,8 +20,6 @@ struct Params {
     scan_len: u32,
     scan_blocks: u32,
     flags: u32,
-    grid_lo: vec3<f32>,
-    inv_cell: f32,
     domain_lo: vec3<f32>,
     diffusion_mode: u32,
     domain_hi: vec3<f32>,
@@ -53,9 +51,10 @@ struct Params {
     inv_gamma: f32,
     // Cells per support radius: the stencil reaches this many cells each way.
     reach: u32,
+    // 1 / cell size.
+    inv_cell: f32,
     pad0: u32,
     pad1: u32,
-    pad2: u32,
     // Imposed linear motions of solids: [2k] velocity and start, [2k + 1].x stop.
     bodies: array<vec4<f32>, 16>,
 }
@@ -249,6 +248,21 @@ fn cell_coords(x: vec3<f32>) -> vec3<u32> {
 
 fn cell_index(c: vec3<u32>) -> u32 {
     return c.x + params.dims_x * (c.y + params.dims_y * c.z);
+}
+
+// The stencil of a cell: (2k + 1)² rows of 2k + 1 cells (k = params.reach), each row one
+// contiguous range of the sorted order. Rows are numbered z-major, then y.
+fn stencil_rows() -> u32 {
+    let width = 2u * params.reach + 1u;
+    return width * width;
+}
+
+// The sorted indices [x, y) of the particles in row `row` of the stencil of `cell`.
+fn stencil_row(cell: vec3<u32>, row: u32) -> vec2<u32> {
+    let k = params.reach;
+    let width = 2u * k + 1u;
+    let first = cell_index(vec3<u32>(cell.x - k, cell.y + row % width - k, cell.z + row / width - k));
+    return vec2<u32>(atomicLoad(&cell_start[first]), atomicLoad(&cell_start[first + width]));
 }
 
 fn outside_domain(x: vec3<f32>) -> bool {
@@ -499,64 +513,59 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
     var diffusion = 0.0;
     var near_solid = false;
     var viscous_rate = 0.0;
-    let k = params.reach;
-    let width = 2u * k + 1u;
-    for (var dz = 0u; dz < width; dz = dz + 1u) {
-        for (var dy = 0u; dy < width; dy = dy + 1u) {
-            let row = cell_index(vec3<u32>(cell.x - k, cell.y + dy - k, cell.z + dz - k));
-            let first = atomicLoad(&cell_start[row]);
-            let last = atomicLoad(&cell_start[row + width]);
-            for (var b = first; b < last; b = b + 1u) {
-                if (b == a) {
-                    continue;
-                }
-                let xb = position_density[b];
-                let offset = xa.xyz - xb.xyz;
-                let r = sqrt(dot(offset, offset));
-                if (r >= params.support) {
-                    continue;
-                }
-                let side_b = pair_side[b];
-                let kind_b = u32(side_b.w);
-                if (kind_a != FLUID && kind_b != FLUID) {
-                    continue;
-                }
-                let vb = velocity_mass[b];
-                let mb = vb.w;
-                let grad = offset * gradient_factor(r);
-                let vab = va - vb.xyz;
-                if (kind_a != FLUID) {
-                    viscous_rate = max(viscous_rate, dot(vab, offset) / (r * r + params.eta2));
-                    drho = drho + mb * dot(vab, grad);
-                    continue;
-                }
-                let inv_r2_eta2 = 1.0 / (r * r + params.eta2);
-                let v_dot_r = dot(vab, offset);
-                viscous_rate = max(viscous_rate, v_dot_r * inv_r2_eta2);
-                let rho_b = xb.w;
-                var coefficient = (pa + side_b.x) * inv_rho_a * side_b.z;
-                if (laminar) {
-                    let r_dot_grad = dot(offset, grad);
-                    acc = acc + vab * (mb * 4.0 * params.viscosity * r_dot_grad * inv_r2_eta2
-                        / (rho_a + rho_b));
-                } else if (v_dot_r < 0.0) {
-                    let mu = params.h * v_dot_r * inv_r2_eta2;
-                    coefficient = coefficient
-                        - params.viscosity * (ca + side_b.y) * mu / (rho_a + rho_b);
-                }
-                acc = acc - grad * (mb * coefficient);
+    let rows = stencil_rows();
+    for (var row = 0u; row < rows; row = row + 1u) {
+        let span = stencil_row(cell, row);
+        for (var b = span.x; b < span.y; b = b + 1u) {
+            if (b == a) {
+                continue;
+            }
+            let xb = position_density[b];
+            let offset = xa.xyz - xb.xyz;
+            let r = sqrt(dot(offset, offset));
+            if (r >= params.support) {
+                continue;
+            }
+            let side_b = pair_side[b];
+            let kind_b = u32(side_b.w);
+            if (kind_a != FLUID && kind_b != FLUID) {
+                continue;
+            }
+            let vb = velocity_mass[b];
+            let mb = vb.w;
+            let grad = offset * gradient_factor(r);
+            let vab = va - vb.xyz;
+            if (kind_a != FLUID) {
+                viscous_rate = max(viscous_rate, dot(vab, offset) / (r * r + params.eta2));
                 drho = drho + mb * dot(vab, grad);
-                if (mode != DIFFUSION_NONE) {
-                    if (kind_b == FLUID) {
-                        var difference = rho_a - rho_b;
-                        if (hydrostatic) {
-                            difference = difference + hydrostatic_difference(dot(offset, params.up));
-                        }
-                        diffusion = diffusion
-                            + difference * dot(offset, grad) * mb * side_b.z * inv_r2_eta2;
-                    } else {
-                        near_solid = true;
+                continue;
+            }
+            let inv_r2_eta2 = 1.0 / (r * r + params.eta2);
+            let v_dot_r = dot(vab, offset);
+            viscous_rate = max(viscous_rate, v_dot_r * inv_r2_eta2);
+            let rho_b = xb.w;
+            var coefficient = (pa + side_b.x) * inv_rho_a * side_b.z;
+            if (laminar) {
+                let r_dot_grad = dot(offset, grad);
+                acc = acc + vab * (mb * 4.0 * params.viscosity * r_dot_grad * inv_r2_eta2
+                    / (rho_a + rho_b));
+            } else if (v_dot_r < 0.0) {
+                let mu = params.h * v_dot_r * inv_r2_eta2;
+                coefficient = coefficient
+                    - params.viscosity * (ca + side_b.y) * mu / (rho_a + rho_b);
+            }
+            acc = acc - grad * (mb * coefficient);
+            drho = drho + mb * dot(vab, grad);
+            if (mode != DIFFUSION_NONE) {
+                if (kind_b == FLUID) {
+                    var difference = rho_a - rho_b;
+                    if (hydrostatic) {
+                        difference = difference + hydrostatic_difference(dot(offset, params.up));
                     }
+                    diffusion = diffusion
+                        + difference * dot(offset, grad) * mb * side_b.z * inv_r2_eta2;
+                } else {
+                    near_solid = true;
                 }
             }
         }
@@ -827,21 +836,16 @@ fn list_neighbours(@builtin(global_invocation_id) gid: vec3<u32>) {
     var count = 0u;
     if (info[a].y != DEAD) {
         let cell = cell_coords(xa.xyz);
-        let k = params.reach;
-        let width = 2u * k + 1u;
-        for (var dz = 0u; dz < width; dz = dz + 1u) {
-            for (var dy = 0u; dy < width; dy = dy + 1u) {
-                let row = cell_index(vec3<u32>(cell.x - k, cell.y + dy - k, cell.z + dz - k));
-                let first = atomicLoad(&cell_start[row]);
-                let last = atomicLoad(&cell_start[row + width]);
-                for (var b = first; b < last; b = b + 1u) {
-                    let offset = xa.xyz - position_density[b].xyz;
-                    if (b != a && sqrt(dot(offset, offset)) < params.support) {
-                        if (count < MAX_NEIGHBOURS) {
-                            neighbour_out[n + a * MAX_NEIGHBOURS + count] = info[b].x;
-                        }
-                        count = count + 1u;
+        let rows = stencil_rows();
+        for (var row = 0u; row < rows; row = row + 1u) {
+            let span = stencil_row(cell, row);
+            for (var b = span.x; b < span.y; b = b + 1u) {
+                let offset = xa.xyz - position_density[b].xyz;
+                if (b != a && sqrt(dot(offset, offset)) < params.support) {
+                    if (count < MAX_NEIGHBOURS) {
+                        neighbour_out[n + a * MAX_NEIGHBOURS + count] = info[b].x;
                     }
+                    count = count + 1u;
                 }
             }
         }
