@@ -188,28 +188,21 @@ impl<T: Real, const D: usize> ParticleSet<T, D> {
         &self.id
     }
 
-    /// Replaces the identifiers (a set rebuilt from another solver's state keeps that
-    /// solver's ids this way). Errors unless there is one id per particle and no id repeats.
-    pub fn set_ids(&mut self, ids: Vec<u32>) -> Result<(), crate::ParameterError> {
-        if ids.len() != self.len() {
-            return Err(crate::ParameterError::Invalid {
-                name: "ids",
-                value: ids.len() as f64,
-                expected: "one id per particle",
-            });
+    /// The same particles in another precision (ids, kinds and every field kept): how a
+    /// state moves between an f64 CPU solver and the f32 GPU backend.
+    pub fn convert<U: Real>(&self) -> ParticleSet<U, D> {
+        let vectors = |v: &[Vector<T, D>]| v.iter().map(|x| x.map(|c| U::of(c.to_f64()))).collect();
+        let scalars = |v: &[T]| v.iter().map(|&c| U::of(c.to_f64())).collect();
+        ParticleSet {
+            position: vectors(&self.position),
+            velocity: vectors(&self.velocity),
+            density: scalars(&self.density),
+            pressure: scalars(&self.pressure),
+            mass: scalars(&self.mass),
+            kind: self.kind.clone(),
+            id: self.id.clone(),
+            ..ParticleSet::new()
         }
-        let mut seen = vec![false; ids.iter().map(|&i| i as usize + 1).max().unwrap_or(0)];
-        for &id in &ids {
-            if std::mem::replace(&mut seen[id as usize], true) {
-                return Err(crate::ParameterError::Invalid {
-                    name: "ids",
-                    value: id as f64,
-                    expected: "distinct ids",
-                });
-            }
-        }
-        self.id = ids;
-        Ok(())
     }
 
     /// Every field at once, the state ones mutable: lets a solver update several fields in

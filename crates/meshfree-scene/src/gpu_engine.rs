@@ -34,15 +34,7 @@ impl GpuEngine {
         particles: &ParticleSet<f64, 3>,
         params: SphParameters<f64, 3>,
     ) -> Result<Self, SceneError> {
-        let mut single = ParticleSet::<f32, 3>::with_capacity(particles.len());
-        for i in 0..particles.len() {
-            let x = particles.positions()[i].map(|c| c as f32);
-            single.push(particles.kinds()[i], x, particles.masses()[i] as f32);
-        }
-        for i in 0..particles.len() {
-            single.velocities_mut()[i] = particles.velocities()[i].map(|c| c as f32);
-            single.densities_mut()[i] = particles.densities()[i] as f32;
-        }
+        let single = particles.convert::<f32>();
         let solver = GpuSphSolver::new(single, single_precision(&params)).map_err(gpu_error)?;
         let kernel = WendlandC2::new(params.smoothing_length())?;
         let fluid_search = CellList::new(
@@ -85,27 +77,17 @@ impl GpuEngine {
             .read_state(&mut self.download)
             .map_err(gpu_error)?;
         let d = &self.download;
-        let mut state = ParticleSet::with_capacity(d.len());
-        let (solids, fluid): (Vec<usize>, Vec<usize>) =
-            (0..d.len()).partition(|&i| !d.kinds()[i].is_fluid());
-        for &i in solids.iter().chain(&fluid) {
-            state.push(
-                d.kinds()[i],
-                d.positions()[i].map(f64::from),
-                f64::from(d.masses()[i]),
-            );
+        let mut state = d.convert::<f64>();
+        for (p, &rho) in state.pressures_mut().iter_mut().zip(d.densities()) {
+            *p = self.params.pressure(f64::from(rho));
         }
-        for (k, &i) in solids.iter().chain(&fluid).enumerate() {
-            state.velocities_mut()[k] = d.velocities()[i].map(f64::from);
-            state.densities_mut()[k] = f64::from(d.densities()[i]);
-            state.pressures_mut()[k] = self.params.pressure(f64::from(d.densities()[i]));
-        }
-        // Keep the solver's ids (probe members are ids).
-        let ids: Vec<u32> = solids.iter().chain(&fluid).map(|&i| d.ids()[i]).collect();
-        state
-            .set_ids(ids)
-            .map_err(|e| SceneError::Backend(e.to_string()))?;
+        // Solids first, then the fluid (ids are kept: probe members are ids).
+        let (solids, fluid): (Vec<u32>, Vec<u32>) =
+            (0..d.len() as u32).partition(|&i| !d.kinds()[i as usize].is_fluid());
         let solid_count = solids.len();
+        let mut order = solids;
+        order.extend(fluid);
+        state.reorder(&Permutation::from_order(order).expect("a partition is a permutation"));
         let local = self
             .fluid_search
             .update(&state.positions()[solid_count..])
