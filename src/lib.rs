@@ -28,6 +28,8 @@
 pub mod cases;
 #[cfg(feature = "neighbours")]
 pub mod measure;
+#[cfg(feature = "boundary")]
+pub use meshfree_boundary as boundary;
 pub use meshfree_core as core;
 #[cfg(feature = "gpu")]
 pub use meshfree_gpu as gpu;

@@ -32,6 +32,7 @@ fn tank(method: Method, dp: f64, t_end: f64) -> Scene {
             position: [0.0, 0.1, SENSOR_Z],
             normal: [1.0, 0.0, 0.0],
             offset: None,
+            reading: None,
         })
         .probe(ProbeSpec::Force {
             name: "F".into(),

@@ -41,6 +41,7 @@ pub use particles::{ParticleFieldsMut, ParticleKind, ParticleSet};
 pub use permutation::{Permutation, Reorder};
 pub use real::{Real, Vector};
 pub use traits::{
-    Backend, BoundaryModel, Motion, MpsWeight, Neighbour, NeighbourSearch, PointQuery, Probe,
-    ProbeContext, Solver, SphKernel, StepReport,
+    Backend, BoundaryError, BoundaryModel, Motion, MpsBoundary, MpsWeight, Neighbour,
+    NeighbourSearch, PointQuery, Probe, ProbeContext, SolidDensity, Solver, SphBoundary, SphKernel,
+    SphSolidPass, StepReport,
 };

@@ -9,8 +9,8 @@ use meshfree_core::SphKernel;
 use meshfree_core::{ParticleKind, ParticleSet, Permutation, Reorder, Solver, StepReport, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{
-    DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, Power, SphBoundary, SphError,
-    SphParameters, Viscosity,
+    DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, Power, SolidDensity, SphBoundary,
+    SphError, SphParameters, Viscosity,
 };
 use wgpu::util::DeviceExt;
 
@@ -1070,7 +1070,10 @@ fn uniform_block(
             hydrostatic_gz,
             cfl: params.cfl,
             dt_min: params.dt_min,
-            rho_min: SphBoundary::<f32, 3>::min_density(&DynamicBoundary, params.rho0),
+            rho_min: match SphBoundary::<f32, 3>::solid_density(&DynamicBoundary, params.rho0) {
+                SolidDensity::Continuity { min } => min,
+                SolidDensity::Imposed => unreachable!("DBC integrates the solids' density"),
+            },
             density_limit,
             kernel_alpha: kernel.normalisation(),
             inv_h: (1.0 / h as f64) as f32,

@@ -14,16 +14,16 @@
 //! MPS computes in `f64`: the pressure Poisson equation's conditioning needs it.
 #![warn(missing_docs)]
 
-mod boundary;
 mod error;
 mod operators;
 mod params;
 pub mod ppe;
 mod solver;
 
-pub use boundary::{MpsBoundary, WallAndDummy};
 pub use error::MpsError;
+pub use meshfree_boundary::WallAndDummy;
 pub use meshfree_core::guard::GuardAction;
+pub use meshfree_core::MpsBoundary;
 pub use operators::MpsOperators;
 pub use params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, TimeStep,

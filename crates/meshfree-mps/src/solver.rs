@@ -1,12 +1,13 @@
-use crate::boundary::{MpsBoundary, WallAndDummy};
 use crate::error::MpsError;
 use crate::operators::MpsOperators;
 use crate::params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, TimeStep,
 };
 use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
+use meshfree_boundary::WallAndDummy;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
+use meshfree_core::MpsBoundary;
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
     Reorder, Solver, StepReport, Vector,

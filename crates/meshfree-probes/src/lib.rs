@@ -91,6 +91,47 @@ where
     (weights > T::zero()).then(|| weighted / weights)
 }
 
+/// Pressure on a wall at `point` (on the solid's surface; `normal`: unit normal into the
+/// fluid): the fluid pressure interpolated to first order at the node
+/// `x_g = point + distance · normal` (the corrected interpolation of mDBC's ghost nodes,
+/// [`meshfree_boundary::interpolation`]) and extrapolated linearly back to the wall,
+/// `P = P_g − distance · ∇P_g·n`. Exact for a linear (hydrostatic) field wherever the
+/// correction matrix is regular; Shepard at the node otherwise. `volume_pressure(b)` gives
+/// `Some((V_b, P_b))` for the particles that count (the fluid). `None` when none lies within
+/// the kernel support of the node (a dry sensor).
+#[allow(clippy::too_many_arguments)]
+pub fn surface_pressure<T: Real, const D: usize, K, Q>(
+    kernel: &K,
+    query: &Q,
+    positions: &[Vector<T, D>],
+    volume_pressure: impl Fn(usize) -> Option<(T, T)>,
+    point: &Vector<T, D>,
+    normal: &Vector<T, D>,
+    distance: T,
+) -> Option<T>
+where
+    K: SphKernel<T, D>,
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let node = point + normal * distance;
+    let support = kernel.support_radius();
+    let mut moments = meshfree_boundary::interpolation::Moments::<D>::new();
+    query.visit_near_point(positions, &node, &mut |nb| {
+        if nb.distance < support {
+            if let Some((volume, p)) = volume_pressure(nb.index) {
+                let (w, f) = (
+                    kernel.value(nb.distance),
+                    kernel.gradient_factor(nb.distance),
+                );
+                moments.add(volume, p, &nb.offset, w, f);
+            }
+        }
+    });
+    moments
+        .solve::<T>(meshfree_boundary::interpolation::DETERMINANT_LIMIT, 0.0)
+        .map(|at_node| at_node.at(&(-(normal * distance))))
+}
+
 /// Pressure of the particle nearest to `point` among those with `pressure(b) = Some(P_b)`
 /// within the query's radius: the MPS sensor of the reference paper (the wall particle closest
 /// to the sensor). `None` when there is none.

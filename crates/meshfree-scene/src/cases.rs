@@ -19,6 +19,7 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
         position,
         normal,
         offset: None,
+        reading: Some("surface".into()),
     };
     let front = [1.0, 0.0, 0.0];
     let up = [0.0, 0.0, 1.0];

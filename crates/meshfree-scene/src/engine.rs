@@ -2,18 +2,25 @@
 
 use crate::error::SceneError;
 use crate::generate::SceneParticles;
-use crate::spec::{Method, Scene};
+use crate::spec::{Method, Scene, Shape, DEFAULT_SPH_BOUNDARY};
+use meshfree_boundary::{
+    ModifiedDynamicBoundary, Slip, SolidShape, SphWall, TankBox, WallGeometry,
+};
 use meshfree_core::motion::LinearMotion;
 use meshfree_core::{BoundaryModel, ParticleSet, Vector};
+use meshfree_kernels::WendlandC2;
 use meshfree_mps::{MpsParameters, MpsSolver, TimeStep, WallAndDummy};
 use meshfree_sph::{
     DensityDiffusion, DynamicBoundary, EscapePolicy, SphParameters, SphSolver, Viscosity,
 };
 
+/// The CPU SPH solver of a scene: Wendland C2 and the scene's boundary model.
+pub type SceneSphSolver = SphSolver<f64, 3, WendlandC2<f64, 3>, SphWall<f64, 3>>;
+
 /// A scene's solver: SPH or MPS on the CPU, both in f64.
 pub enum Engine {
     /// Weakly-compressible SPH.
-    Sph(Box<SphSolver<f64, 3>>),
+    Sph(Box<SceneSphSolver>),
     /// MPS.
     Mps(Box<MpsSolver<3>>),
     /// SPH on the GPU backend (f32), with the f64 view its probes read.
@@ -100,6 +107,80 @@ impl Scene {
         p.dt_min = 1e-4 * p.smoothing_length() / p.sound_speed();
         p.guard_action = self.guard_action();
         p
+    }
+
+    /// The SPH boundary model the scene asks for (`sph.boundary`, `sph.slip`).
+    pub fn sph_boundary_name(&self) -> &str {
+        self.sph.boundary.as_deref().unwrap_or(DEFAULT_SPH_BOUNDARY)
+    }
+
+    /// The wall surfaces of the scene (tank and solids), where mDBC mirrors its ghost nodes.
+    pub fn wall_geometry(&self) -> WallGeometry<3> {
+        WallGeometry {
+            tank: self.tank.as_ref().map(|t| TankBox {
+                min: vector(t.min),
+                max: vector(t.max),
+                open_top: t.open_top,
+            }),
+            solids: self
+                .solids
+                .iter()
+                .filter(|s| s.motion.is_none())
+                .map(|s| s.shape.wall_shape())
+                .collect(),
+            moving_solids: self
+                .solids
+                .iter()
+                .filter(|s| s.motion.is_some())
+                .map(|s| s.shape.wall_shape())
+                .collect(),
+        }
+    }
+}
+
+impl Shape {
+    /// The shape as the boundary models see it.
+    fn wall_shape(&self) -> SolidShape<3> {
+        match *self {
+            Shape::Cuboid { min, max } => SolidShape::Cuboid {
+                min: vector(min),
+                max: vector(max),
+            },
+            Shape::Ball { centre, radius } => SolidShape::Ball {
+                centre: vector(centre),
+                radius,
+            },
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => SolidShape::Cylinder {
+                base: vector(base),
+                radius,
+                height,
+            },
+        }
+    }
+}
+
+impl Scene {
+    fn sph_wall(&self, particles: &ParticleSet<f64, 3>) -> SphWall<f64, 3> {
+        match self.sph_boundary_name() {
+            "mdbc" => {
+                let slip = match self.sph.slip.as_deref() {
+                    Some("no_slip") => Slip::NoSlip,
+                    Some("free_slip") => Slip::FreeSlip,
+                    _ => Slip::WallVelocity,
+                };
+                SphWall::Modified(ModifiedDynamicBoundary::from_geometry(
+                    particles,
+                    &self.wall_geometry(),
+                    self.dp,
+                    slip,
+                ))
+            }
+            _ => SphWall::Dynamic(DynamicBoundary),
+        }
     }
 
     fn guard_action(&self) -> meshfree_core::guard::GuardAction {
@@ -193,6 +274,14 @@ impl Engine {
                 }
                 #[cfg(feature = "gpu")]
                 if backend == ComputeBackend::Gpu {
+                    if scene.sph_boundary_name() != "dbc" {
+                        return Err(SceneError::Backend(format!(
+                            "the GPU backend runs SPH with dynamic boundaries (dbc) only, not \
+                             `sph.boundary = \"{}\"`: run it with `--backend cpu`, or set \
+                             `boundary = \"dbc\"`",
+                            scene.sph_boundary_name()
+                        )));
+                    }
                     let mut engine =
                         crate::gpu_engine::GpuEngine::new(&generated.particles, params)?;
                     for (s, solid) in scene.solids.iter().enumerate() {
@@ -207,7 +296,14 @@ impl Engine {
                     }
                     return Ok((Self::SphGpu(Box::new(engine)), generated));
                 }
-                let mut solver = SphSolver::new(generated.particles.clone(), params)?;
+                let wall = scene.sph_wall(&generated.particles);
+                let kernel = WendlandC2::new(params.smoothing_length())?;
+                let mut solver = SphSolver::with_kernel_and_boundary(
+                    generated.particles.clone(),
+                    params,
+                    kernel,
+                    wall,
+                )?;
                 for (s, solid) in scene.solids.iter().enumerate() {
                     if let Some(m) = &solid.motion {
                         let ids = generated.solid_ids(s);
@@ -375,7 +471,11 @@ impl Engine {
     /// The method's parameters, as Rust writes them (for run summaries).
     pub fn parameters_description(&self) -> String {
         match self {
-            Self::Sph(s) => format!("{:?}", s.parameters()),
+            Self::Sph(s) => format!(
+                "{:?}, boundary: {}",
+                s.parameters(),
+                meshfree_core::BoundaryModel::<f64, 3>::name(s.boundary())
+            ),
             Self::Mps(s) => format!("{:?}", s.parameters()),
             #[cfg(feature = "gpu")]
             Self::SphGpu(g) => format!("{:?}", g.solver.parameters()),

@@ -39,7 +39,7 @@ mod run;
 mod spec;
 mod validate;
 
-pub use engine::{ComputeBackend, Engine};
+pub use engine::{ComputeBackend, Engine, SceneSphSolver};
 pub use error::SceneError;
 pub use generate::{Owner, SceneParticles};
 pub use output::{ProbeCsv, Snapshots};

@@ -7,7 +7,8 @@ use crate::spec::{ProbeSpec, Scene, Shape};
 use meshfree_core::{ParticleKind, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_probes::{
-    kernel_fraction, nearest_pressure, pressure_force, shepard_pressure, WaveGauge,
+    kernel_fraction, nearest_pressure, pressure_force, shepard_pressure, surface_pressure,
+    WaveGauge,
 };
 
 enum Kind {
@@ -17,6 +18,8 @@ enum Kind {
         position: Vector<f64, 3>,
         /// The point of Eq. (16), moved into the fluid (SPH).
         shepard_point: Vector<f64, 3>,
+        /// SPH `reading = "surface"`: the face's unit normal and the node's distance from it.
+        surface: Option<(Vector<f64, 3>, f64)>,
     },
     Force {
         /// By particle id: whether the particle belongs to the face.
@@ -67,6 +70,7 @@ impl ProbeSet {
                     position,
                     normal,
                     offset,
+                    reading,
                     ..
                 } => {
                     let n = Vector::from(*normal).normalize();
@@ -75,6 +79,7 @@ impl ProbeSet {
                     Kind::Pressure {
                         position,
                         shepard_point: position + n * offset.unwrap_or(h),
+                        surface: (reading.as_deref() == Some("surface")).then_some((n, 0.5 * dp)),
                     }
                 }
                 ProbeSpec::Force {
@@ -213,6 +218,23 @@ fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
                 x,
             )
         }),
+        Kind::Pressure {
+            position,
+            surface: Some((normal, distance)),
+            ..
+        } => surface_pressure(
+            s.kernel,
+            search,
+            fluid,
+            |b| {
+                let rho = p.densities()[solid + b];
+                Some((p.masses()[solid + b] / rho, s.params.pressure(rho)))
+            },
+            position,
+            normal,
+            *distance,
+        )
+        .unwrap_or(0.0),
         Kind::Pressure { shepard_point, .. } => shepard_pressure(
             s.kernel,
             search,

@@ -170,7 +170,19 @@ pub struct SphSettings {
     /// Remove particles that leave the domain instead of stopping (default true).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub remove_escaped: Option<bool>,
+    /// Solid boundary: `"dbc"` (dynamic boundary conditions, Crespo et al. 2007) or `"mdbc"`
+    /// (modified DBC with ghost nodes, English et al. 2022). Default: see
+    /// [`DEFAULT_SPH_BOUNDARY`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub boundary: Option<String>,
+    /// mDBC's velocity condition: `"wall"` (the wall's velocity, default), `"no_slip"` or
+    /// `"free_slip"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slip: Option<String>,
 }
+
+/// The SPH boundary of a scene that does not name one.
+pub const DEFAULT_SPH_BOUNDARY: &str = "dbc";
 
 /// MPS settings; `None` keeps the default of [`meshfree_mps::MpsParameters::new`].
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -377,9 +389,12 @@ pub enum ProbeSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         z_max: Option<f64>,
     },
-    /// Pressure at a point on a solid face (column `<name>_Pa`). SPH: Eq. (16) at the point
-    /// moved `offset` along `normal` into the fluid (default offset: the smoothing length h);
-    /// MPS: the wall particle nearest to the point.
+    /// Pressure at a point on a solid face (column `<name>_Pa`). SPH, `reading = "shepard"`
+    /// (default): Eq. (16) at the point moved `offset` along `normal` into the fluid (default
+    /// offset: the smoothing length h); SPH, `reading = "surface"`: the pressure on the face
+    /// at the point itself, the fluid's pressure interpolated to first order at a node half a
+    /// spacing into the fluid and extrapolated to the face along the normal (the operator of
+    /// mDBC's ghost nodes); MPS: the wall particle nearest to the point.
     Pressure {
         /// Name (the column is `<name>_Pa`).
         name: String,
@@ -387,9 +402,12 @@ pub enum ProbeSpec {
         position: Point,
         /// Unit normal of the face, pointing into the fluid.
         normal: Point,
-        /// SPH offset into the fluid, m.
+        /// SPH offset into the fluid, m (`reading = "shepard"` only).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         offset: Option<f64>,
+        /// SPH reading: `"shepard"` (Eq. (16), default) or `"surface"`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        reading: Option<String>,
     },
     /// Force of the fluid on a face of a cuboid solid or a tank wall, one component (column
     /// `<name>_N`). SPH: `Σ m a` of the face's boundary particles; MPS: `Σ P A` of its wall

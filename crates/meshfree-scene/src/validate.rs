@@ -142,6 +142,35 @@ impl Scene {
                 ));
             }
         }
+        if let Some(b) = &self.sph.boundary {
+            if !matches!(b.as_str(), "dbc" | "mdbc") {
+                return Err(SceneError::field(
+                    "sph.boundary",
+                    format!("`{b}` (expected dbc or mdbc)"),
+                ));
+            }
+        }
+        if let Some(s) = &self.sph.slip {
+            if !matches!(s.as_str(), "wall" | "no_slip" | "free_slip") {
+                return Err(SceneError::field(
+                    "sph.slip",
+                    format!("`{s}` (expected wall, no_slip or free_slip)"),
+                ));
+            }
+        }
+        for (i, probe) in self.probes.iter().enumerate() {
+            if let ProbeSpec::Pressure {
+                reading: Some(r), ..
+            } = probe
+            {
+                if !matches!(r.as_str(), "shepard" | "surface") {
+                    return Err(SceneError::field(
+                        format!("probe[{i}].reading"),
+                        format!("`{r}` (expected shepard or surface)"),
+                    ));
+                }
+            }
+        }
         if let Some(tank) = &self.tank {
             check_box("tank", &tank.min, &tank.max)?;
         }

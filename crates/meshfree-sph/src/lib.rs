@@ -7,7 +7,8 @@
 //! | (5) | Wendland C2 kernel (any [`SphKernel`](meshfree_core::SphKernel) plugs in) | `meshfree-kernels` |
 //! | (6) | continuity with δ-SPH density diffusion | [`DensityDiffusion`] |
 //! | (7) | Tait equation of state | [`SphParameters::pressure`] |
-//! | — | dynamic boundary conditions (Crespo et al. 2007) | [`DynamicBoundary`] |
+//! | — | dynamic boundary conditions (Crespo et al. 2007) | [`DynamicBoundary`] (`meshfree-boundary`) |
+//! | — | modified DBC with ghost nodes (English et al. 2022) | [`ModifiedDynamicBoundary`] (`meshfree-boundary`) |
 //! | — | symplectic and Verlet integration, variable time step | [`Integrator`] |
 //!
 //! # Example: a column at rest
@@ -35,13 +36,13 @@
 //! ```
 #![warn(missing_docs)]
 
-mod boundary;
 mod error;
 mod params;
 mod solver;
 
-pub use boundary::{DynamicBoundary, SphBoundary};
 pub use error::SphError;
+pub use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, Slip, SphWall};
 pub use meshfree_core::guard::GuardAction;
+pub use meshfree_core::{SolidDensity, SphBoundary, SphSolidPass};
 pub use params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
 pub use solver::{check_particles, force_on_solids, CpuBackend, SphSolver};

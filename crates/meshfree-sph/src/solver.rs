@@ -1,11 +1,11 @@
-use crate::boundary::{DynamicBoundary, SphBoundary};
 use crate::error::SphError;
 use crate::params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
+use meshfree_boundary::DynamicBoundary;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::{
-    Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation, Real, Reorder,
-    Solver, SphKernel, StepReport, Vector,
+    BoundaryError, Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
+    Real, Reorder, SolidDensity, Solver, SphBoundary, SphKernel, SphSolidPass, StepReport, Vector,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::CellList;
@@ -31,6 +31,10 @@ struct Fields<T: Real, const D: usize> {
     scratch_vector: Vec<Vector<T, D>>,
     scratch_scalar: Vec<T>,
     scratch_body: Vec<u32>,
+    /// The velocity the fluid sees at each solid (the first `solid_count` particles), set by
+    /// the boundary pass; empty unless the model imposes one. Rewritten before every pass, so
+    /// never reordered.
+    interaction_velocity: Vec<Vector<T, D>>,
 }
 
 impl<T: Real, const D: usize> Fields<T, D> {
@@ -468,6 +472,14 @@ pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
         .reduce(Vector::zeros, |x, y| x + y)
 }
 
+/// A boundary model's refusal of a particle, as a run error.
+fn boundary_failure(e: BoundaryError) -> SphError {
+    SphError::InvalidParticle {
+        particle: e.particle,
+        reason: e.reason,
+    }
+}
+
 /// Writes `order = [0, offset) followed by offset + local` into `out`, reusing its buffer.
 fn lift_permutation(local: &Permutation, offset: usize, out: &mut Permutation) {
     let order = out.order_mut_unchecked();
@@ -480,7 +492,10 @@ fn lift_permutation(local: &Permutation, offset: usize, out: &mut Permutation) {
 /// the reference paper: momentum Eq. (3) with artificial viscosity Eq. (4) (or laminar
 /// viscosity), continuity with density diffusion Eq. (6) (or Fourtakas', or none), the Tait
 /// equation of state Eq. (7), a kernel of your choice (Wendland C2, Eq. (5), by default) and a
-/// solid-boundary model (dynamic boundary conditions by default).
+/// solid-boundary model: dynamic boundary conditions by default, mDBC
+/// ([`ModifiedDynamicBoundary`](meshfree_boundary::ModifiedDynamicBoundary)) or any
+/// [`SphBoundary`], whose pass runs before every interaction and may set the solids' density
+/// and the velocity the fluid sees there.
 ///
 /// Each interaction pass runs in parallel (rayon) over particles sorted by cell; every pair is
 /// evaluated from both sides, so no atomics or locks are needed, and nothing is allocated in the
@@ -512,6 +527,8 @@ where
     motions: Vec<Box<dyn Motion<T, D>>>,
     motion_frames: Vec<(Vector<T, D>, Vector<T, D>)>,
     time: T,
+    /// Time of the stage being computed (the boundary pass's clock).
+    stage_time: T,
     steps: u64,
     dt: T,
     escaped: usize,
@@ -549,6 +566,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         kernel: K,
         boundary: B,
     ) -> Result<Self, SphError> {
+        // The boundary model sees the solids once they are sorted (below).
         params.validate()?;
         let h = params.smoothing_length();
         let kh = kernel.smoothing_length();
@@ -607,8 +625,16 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             let rho = particles.densities()[i];
             particles.pressures_mut()[i] = params.pressure(rho);
         }
+        let mut boundary = boundary;
+        boundary
+            .solids_reordered(&particles.ids()[..solid_count])
+            .map_err(boundary_failure)?;
+        let mut fields = Fields::new(n, params.integrator);
+        if boundary.imposes_velocity() {
+            fields.interaction_velocity = vec![Vector::zeros(); solid_count];
+        }
         let mut solver = Self {
-            fields: Fields::new(n, params.integrator),
+            fields,
             params,
             constants,
             kernel,
@@ -621,6 +647,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             motions: Vec::new(),
             motion_frames: Vec::new(),
             time: T::zero(),
+            stage_time: T::zero(),
             steps: 0,
             dt: T::zero(),
             escaped: 0,
@@ -651,6 +678,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// The kernel.
     pub fn kernel(&self) -> &K {
         &self.kernel
+    }
+
+    /// The boundary model.
+    pub fn boundary(&self) -> &B {
+        &self.boundary
     }
 
     /// Number of solid (boundary) particles; they come first in [`particles`](Self::particles).
@@ -861,7 +893,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                     .extend(solid as u32..n);
                 self.particles.reorder(&self.full_permutation);
                 self.fields.reorder(&self.full_permutation);
-                Ok(())
+                self.boundary
+                    .solids_reordered(&self.particles.ids()[..solid])
+                    .map_err(boundary_failure)
             }
             Err(e) => Err(self.search_failure(e, 0)),
         }
@@ -980,6 +1014,44 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                     mass,
                 };
             });
+        let imposed = &self.fields.interaction_velocity;
+        if !imposed.is_empty() {
+            self.fields.sides[..imposed.len()]
+                .par_iter_mut()
+                .zip(imposed.par_iter())
+                .with_min_len(1024)
+                .for_each(|(side, &v)| side.velocity = v);
+        }
+    }
+
+    /// The boundary model's pass (before the equation of state, so the solids' pressures come
+    /// from the densities it sets).
+    fn boundary_pass(&mut self) {
+        let solid = self.solid_count;
+        if solid == 0 {
+            return;
+        }
+        let p = self.particles.split_mut();
+        let interaction_velocities = &mut self.fields.interaction_velocity[..];
+        if !interaction_velocities.is_empty() {
+            interaction_velocities.copy_from_slice(&p.velocity[..solid]);
+        }
+        let (solid_densities, fluid_densities) = p.density.split_at_mut(solid);
+        let pass = SphSolidPass {
+            time: self.stage_time,
+            rho0: self.constants.rho0,
+            solid_ids: &p.id[..solid],
+            solid_positions: &p.position[..solid],
+            wall_velocities: &p.velocity[..solid],
+            fluid_positions: &p.position[solid..],
+            fluid_velocities: &p.velocity[solid..],
+            fluid_densities,
+            fluid_masses: &p.mass[solid..],
+            fluid_search: &self.fluid_search,
+            solid_densities,
+            interaction_velocities,
+        };
+        self.boundary.before_interaction(&self.kernel, pass);
     }
 
     /// One interaction pass: accelerations (Eq. (3) + gravity) of fluid particles and density
@@ -989,7 +1061,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     fn interact(&mut self) -> PassLimits<T> {
         let c = self.constants;
         let kernel = self.kernel;
-        let solid_integrates = self.boundary.integrates_density();
+        let solid_integrates = matches!(
+            self.boundary.solid_density(c.rho0),
+            SolidDensity::Continuity { .. }
+        );
         let solid = self.solid_count;
         let (fluid_search, solid_search) = (&self.fluid_search, &self.solid_search);
         let p = &self.particles;
@@ -1106,8 +1181,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     }
 
     /// Runs the refresh, equation of state and interaction of one stage.
-    fn stage(&mut self) -> Result<PassLimits<T>, SphError> {
+    fn stage(&mut self, time: T) -> Result<PassLimits<T>, SphError> {
         self.refresh_neighbours()?;
+        self.stage_time = time;
+        self.boundary_pass();
         self.update_pressure();
         Ok(self.interact())
     }
@@ -1127,12 +1204,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// Symplectic step (DualSPHysics): predictor to `n + ½` with the rates at `n`, corrector
     /// with the rates at `n + ½`.
     fn step_symplectic(&mut self) -> Result<T, SphError> {
-        let limits = self.stage()?;
+        let limits = self.stage(self.time)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
         let half = T::of(0.5) * dt;
-        let rho_min = self.boundary.min_density(self.constants.rho0);
-        let boundary_integrates = self.boundary.integrates_density();
+        let (boundary_integrates, rho_min) = self.solid_density_rule();
 
         // Predictor.
         let f = &mut self.fields;
@@ -1166,7 +1242,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         self.apply_motion(self.time + half);
 
         // Corrector.
-        self.stage()?;
+        self.stage(self.time + half)?;
         let two = T::of(2.0);
         let f = &mut self.fields;
         let p = self.particles.split_mut();
@@ -1204,12 +1280,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
 
     /// Verlet step (Monaghan 1992) with an Euler step every `euler_interval` steps.
     fn step_verlet(&mut self, euler_interval: u32) -> Result<T, SphError> {
-        let limits = self.stage()?;
+        let limits = self.stage(self.time)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
         let euler = self.steps.is_multiple_of(euler_interval as u64);
-        let rho_min = self.boundary.min_density(self.constants.rho0);
-        let boundary_integrates = self.boundary.integrates_density();
+        let (boundary_integrates, rho_min) = self.solid_density_rule();
         let (half_dt2, two_dt) = (T::of(0.5) * dt * dt, T::of(2.0) * dt);
         let f = &mut self.fields;
         let p = self.particles.split_mut();
@@ -1250,6 +1325,14 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         self.drift_since_rebuild += dt * health.speed;
         self.apply_motion(self.time + dt);
         Ok(dt)
+    }
+
+    /// Whether solids integrate the continuity equation, and their density floor.
+    fn solid_density_rule(&self) -> (bool, T) {
+        match self.boundary.solid_density(self.constants.rho0) {
+            SolidDensity::Continuity { min } => (true, min),
+            SolidDensity::Imposed => (false, T::zero()),
+        }
     }
 
     fn check_dt(&self, dt: T) -> Result<(), SphError> {

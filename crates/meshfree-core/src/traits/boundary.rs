@@ -1,9 +1,11 @@
 use crate::particles::ParticleKind;
 use crate::real::{Real, Vector};
+use crate::traits::kernel::SphKernel;
+use crate::traits::neighbour::PointQuery;
 
 /// How a method represents solid walls with particles. Scene builders ask it which layers of
-/// solid particles to generate; each solver crate extends it with the interactions the model
-/// needs (e.g. the density evolution of dynamic boundary particles).
+/// solid particles to generate; [`SphBoundary`] and [`MpsBoundary`] extend it with what each
+/// method's solver asks of its walls. The models themselves live in `meshfree-boundary`.
 ///
 /// # Example
 /// The MPS wall of the reference paper: one wall layer and two dummy layers.
@@ -47,3 +49,138 @@ pub trait Motion<T: Real, const D: usize>: Send + Sync {
     /// Displacement from the initial position at time `t` (consistent with `velocity`).
     fn displacement(&self, t: T) -> Vector<T, D>;
 }
+
+/// How the density of SPH solid particles evolves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SolidDensity<T> {
+    /// The solver integrates the continuity equation for solid particles with their fluid
+    /// neighbours and keeps the result at or above `min` (dynamic boundary conditions).
+    Continuity {
+        /// Lower bound after each update (kg/m³).
+        min: T,
+    },
+    /// The boundary model sets the densities in its pass
+    /// ([`SphBoundary::before_interaction`]); the solver leaves them alone (mDBC).
+    Imposed,
+}
+
+/// What an SPH boundary pass sees and may change, handed to
+/// [`SphBoundary::before_interaction`] before every interaction pass (each stage of the
+/// integrator), after the neighbour search is rebuilt and the imposed motions are applied.
+///
+/// Solid slices are in the solver's solid order (cell-sorted), the same order as
+/// [`SphBoundary::solids_reordered`] last reported; fluid slices in the fluid order that
+/// `fluid_search` was built for.
+pub struct SphSolidPass<'a, T: Real, const D: usize> {
+    /// Simulated time of the stage (s).
+    pub time: T,
+    /// Reference density ρ0 (kg/m³).
+    pub rho0: T,
+    /// Solid particle ids.
+    pub solid_ids: &'a [u32],
+    /// Solid positions.
+    pub solid_positions: &'a [Vector<T, D>],
+    /// Velocity of each solid's imposed motion (zero for fixed solids).
+    pub wall_velocities: &'a [Vector<T, D>],
+    /// Fluid positions.
+    pub fluid_positions: &'a [Vector<T, D>],
+    /// Fluid velocities.
+    pub fluid_velocities: &'a [Vector<T, D>],
+    /// Fluid densities.
+    pub fluid_densities: &'a [T],
+    /// Fluid masses.
+    pub fluid_masses: &'a [T],
+    /// The neighbour search over `fluid_positions`; its radius covers the kernel support.
+    pub fluid_search: &'a dyn PointQuery<T, D>,
+    /// The solids' densities: read and written by models with [`SolidDensity::Imposed`].
+    pub solid_densities: &'a mut [T],
+    /// The velocity the fluid sees at each solid particle (in the momentum, continuity and
+    /// viscous terms): on entry the wall velocity; empty unless
+    /// [`SphBoundary::imposes_velocity`] is `true`.
+    pub interaction_velocities: &'a mut [Vector<T, D>],
+}
+
+/// An SPH solid-boundary model: which solid layers to generate, how the solids' density
+/// evolves, and a pass run before each interaction that may set the solids' density and the
+/// velocity the fluid sees there. The fluid operators then treat solid particles as
+/// neighbours with that density, the pressure of the equation of state and that velocity, so
+/// a model written outside the solver crate (a mirror wall, mDBC, …) plugs in through
+/// `SphSolver::with_kernel_and_boundary`.
+///
+/// # Example
+/// Solids that always hold the reference density (a model the solver never heard of):
+/// ```
+/// use meshfree_core::{BoundaryModel, ParticleKind, Real, SolidDensity, SphBoundary, SphKernel, SphSolidPass};
+///
+/// struct RestWall;
+/// impl BoundaryModel<f64, 2> for RestWall {
+///     fn name(&self) -> &str { "rest wall" }
+///     fn layer_kinds(&self, _support: f64, _spacing: f64) -> Vec<ParticleKind> {
+///         vec![ParticleKind::Boundary; 3]
+///     }
+/// }
+/// impl SphBoundary<f64, 2> for RestWall {
+///     fn solid_density(&self, _rho0: f64) -> SolidDensity<f64> { SolidDensity::Imposed }
+///     fn before_interaction<K: SphKernel<f64, 2>>(&mut self, _k: &K, pass: SphSolidPass<'_, f64, 2>) {
+///         pass.solid_densities.fill(pass.rho0);
+///     }
+/// }
+/// assert_eq!(RestWall.solid_density(1000.0), SolidDensity::Imposed);
+/// ```
+pub trait SphBoundary<T: Real, const D: usize>: BoundaryModel<T, D> {
+    /// How the solids' density evolves.
+    fn solid_density(&self, rho0: T) -> SolidDensity<T>;
+
+    /// Whether the pass sets [`SphSolidPass::interaction_velocities`] (the solver then keeps
+    /// that buffer; otherwise the fluid sees the wall velocity and nothing is allocated).
+    fn imposes_velocity(&self) -> bool {
+        false
+    }
+
+    /// The solids were (re)ordered: `solid_ids[i]` is the id of solid `i` from now on. Called
+    /// when the solver is built and whenever moving solids are re-sorted; a model that keeps
+    /// per-particle data reorders it here. Errors name a particle the model cannot handle.
+    fn solids_reordered(&mut self, solid_ids: &[u32]) -> Result<(), BoundaryError> {
+        let _ = solid_ids;
+        Ok(())
+    }
+
+    /// Runs before every interaction pass (the default does nothing).
+    fn before_interaction<K: SphKernel<T, D>>(&mut self, kernel: &K, pass: SphSolidPass<'_, T, D>) {
+        let _ = (kernel, pass);
+    }
+}
+
+/// What an MPS wall model decides for each solid kind. The operators and the pressure Poisson
+/// equation only ask these questions, so another wall model can replace the wall + dummy
+/// model of the reference paper without touching them.
+pub trait MpsBoundary<const D: usize>: BoundaryModel<f64, D> + Copy + Sync {
+    /// Whether particles of `kind` get a pressure from the Poisson equation.
+    fn solves_pressure(&self, kind: ParticleKind) -> bool;
+
+    /// Whether neighbours of `kind` that have no pressure of their own enter the Laplacian of
+    /// Eq. (13) with the hydrostatic extrapolation `P_j = P_i + ρ g·(r_j − r_i)` (a known term,
+    /// moved to the source), so that walls see a full neighbourhood.
+    fn extrapolates_hydrostatic(&self, kind: ParticleKind) -> bool;
+}
+
+/// A boundary model that cannot handle a solid particle (e.g. mDBC without a ghost node for it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoundaryError {
+    /// The particle's id.
+    pub particle: u32,
+    /// Why.
+    pub reason: String,
+}
+
+impl std::fmt::Display for BoundaryError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "boundary model: particle {}: {}",
+            self.particle, self.reason
+        )
+    }
+}
+
+impl std::error::Error for BoundaryError {}

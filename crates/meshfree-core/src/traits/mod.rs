@@ -6,7 +6,7 @@
 //! | [`NeighbourSearch`] | `meshfree-neighbours` (cell lists, brute force) | how pairs are found |
 //! | [`SphKernel`] | `meshfree-kernels` (Wendland, cubic and quintic splines) | the SPH smoothing kernel |
 //! | [`MpsWeight`] | `meshfree-kernels` (Eq. 8 and smooth alternatives) | the MPS weight function |
-//! | [`BoundaryModel`] | the solver crates (DBC, MPS wall + dummy) | how solids are represented |
+//! | [`BoundaryModel`], [`SphBoundary`], [`MpsBoundary`] | `meshfree-boundary` (DBC, mDBC, MPS wall + dummy) | how solids are represented |
 //! | [`Solver`] | the solver crates | the method's time step |
 //! | [`Backend`] | CPU solvers, the GPU backend | where a method runs |
 //! | [`Probe`] | the probes crate | what is measured |
@@ -17,7 +17,9 @@ mod neighbour;
 mod probe;
 mod solver;
 
-pub use boundary::{BoundaryModel, Motion};
+pub use boundary::{
+    BoundaryError, BoundaryModel, Motion, MpsBoundary, SolidDensity, SphBoundary, SphSolidPass,
+};
 pub use kernel::{MpsWeight, SphKernel};
 pub use neighbour::{Neighbour, NeighbourSearch, PointQuery};
 pub use probe::{Probe, ProbeContext};
