@@ -40,14 +40,24 @@ fn column(csv: &str, name: &str) -> Vec<f64> {
 
 #[test]
 fn kleefsman_probes_on_the_gpu_follow_the_cpu() {
+    kleefsman_on_both_backends("dbc");
+}
+
+#[test]
+fn kleefsman_probes_with_mdbc_on_the_gpu_follow_the_cpu() {
+    kleefsman_on_both_backends("mdbc");
+}
+
+fn kleefsman_on_both_backends(boundary: &str) {
     if !adapter_exists() {
         return;
     }
     // dp 0.1 m: 4,029 particles; 0.05 s is ~90 steps, 51 probe rows.
     let mut rows = Vec::new();
     for backend in [ComputeBackend::Cpu, ComputeBackend::Gpu] {
-        let dir = temp_dir(&format!("{backend:?}"));
+        let dir = temp_dir(&format!("{backend:?}_{boundary}"));
         let mut scene = cases::kleefsman(Method::Sph, 0.1, 0.05).unwrap();
+        scene.sph.boundary = Some(boundary.into());
         scene.output.dir = Some(dir.display().to_string());
         let options = RunOptions {
             progress: false,
@@ -90,7 +100,7 @@ fn kleefsman_probes_on_the_gpu_follow_the_cpu() {
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max)
             / scale;
-        println!("{name}: worst difference {worst:.2e} of the series' largest value {scale:.4}");
+        println!("{boundary} {name}: worst difference {worst:.2e} of the series' largest value {scale:.4}");
         assert!(scale > 0.0 && worst < 0.02, "{name}: {worst}");
     }
 }
@@ -109,6 +119,17 @@ fn what_the_gpu_backend_cannot_run_is_refused_with_the_alternative() {
     assert_eq!(
         "gpu".parse::<ComputeBackend>().unwrap(),
         ComputeBackend::Gpu
+    );
+    // mDBC runs on the GPU with the wall's velocity only.
+    let mut scene = cases::kleefsman(Method::Sph, 0.1, 0.01).unwrap();
+    scene.sph.boundary = Some("mdbc".into());
+    scene.sph.slip = Some("no_slip".into());
+    let e = Engine::build_on(&scene, ComputeBackend::Gpu)
+        .err()
+        .expect("refused");
+    assert!(
+        matches!(&e, SceneError::Backend(m) if m.contains("--backend cpu") && m.contains("slip")),
+        "{e}"
     );
     let e = "cuda".parse::<ComputeBackend>().unwrap_err();
     assert!(e.to_string().contains("cuda"), "{e}");

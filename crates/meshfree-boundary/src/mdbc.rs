@@ -48,6 +48,8 @@ pub struct ModifiedDynamicBoundary<T: Real, const D: usize> {
     determinant_limit: f64,
     /// Keep densities at or above ρ0.
     density_floor: bool,
+    /// Let fluid–boundary pairs pull (a negative `p_a + p_b`).
+    wall_tension: bool,
     /// Ghost offset by particle id; `None` for a solid particle without a wetted surface.
     by_id: Vec<Option<Vector<T, D>>>,
     /// Ghost offsets in the solver's solid order (zero: no ghost node).
@@ -62,6 +64,7 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             slip,
             determinant_limit: DETERMINANT_LIMIT,
             density_floor: true,
+            wall_tension: false,
             by_id: ghost_offsets_by_id,
             offsets: Vec::new(),
         }
@@ -117,6 +120,26 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
     /// Ghost offsets `x_g − x_i` in the solver's solid order (zero: no ghost node).
     pub fn ghost_offsets(&self) -> &[Vector<T, D>] {
         &self.offsets
+    }
+
+    /// The ghost offset of each particle by id (`None`: no ghost node), as built.
+    pub fn ghost_offsets_by_id(&self) -> &[Option<Vector<T, D>>] {
+        &self.by_id
+    }
+
+    /// Whether fluid–boundary pairs may pull the fluid towards the wall (default `false`: the
+    /// pair's pressure sum `p_a + p_b` is clamped at zero, so a splash whose own pressure is
+    /// negative is not sucked into the wall; `true` is English et al.'s pair law unchanged).
+    /// Measured on the Kleefsman case at dp = 0.05 (docs/validation.md): with tension a
+    /// splash particle crosses the side wall at t = 1.16 s.
+    pub fn with_wall_tension(mut self, tension: bool) -> Self {
+        self.wall_tension = tension;
+        self
+    }
+
+    /// Whether densities are kept at or above ρ0 ([`with_density_floor`](Self::with_density_floor)).
+    pub fn has_density_floor(&self) -> bool {
+        self.density_floor
     }
 
     /// Number of solid particles with a ghost node.
@@ -214,6 +237,10 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
 
     fn imposes_velocity(&self) -> bool {
         self.slip != Slip::WallVelocity
+    }
+
+    fn wall_tension(&self) -> bool {
+        self.wall_tension
     }
 
     fn solids_reordered(&mut self, solid_ids: &[u32]) -> Result<(), BoundaryError> {

@@ -38,6 +38,13 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for SphWall<T, D> {
         }
     }
 
+    fn wall_tension(&self) -> bool {
+        match self {
+            Self::Dynamic(b) => SphBoundary::<T, D>::wall_tension(b),
+            Self::Modified(b) => b.wall_tension(),
+        }
+    }
+
     fn imposes_velocity(&self) -> bool {
         match self {
             Self::Dynamic(b) => SphBoundary::<T, D>::imposes_velocity(b),

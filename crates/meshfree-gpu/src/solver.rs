@@ -21,7 +21,7 @@ const SCAN_CHUNK: u32 = 1024;
 /// Blocks the single-workgroup block scan handles (256 threads × 64 blocks each).
 const MAX_SCAN_BLOCKS: u32 = 256 * 64;
 /// Storage buffers the step kernels bind at once.
-const STORAGE_BUFFERS: u32 = 12;
+const STORAGE_BUFFERS: u32 = 13;
 /// The neighbour grid's cells are this much wider than the support, so that f32 rounding of a
 /// cell coordinate never puts a neighbour two cells away.
 const CELL_WIDENING: f32 = 1.0 + 1e-4;
@@ -86,6 +86,7 @@ const DENSITY_GUARD: u32 = 4;
 const WALL_GUARD: u32 = 8;
 const GUARD_WARN: u32 = 16;
 const HYDROSTATIC_SERIES: u32 = 32;
+const MDBC: u32 = 64;
 
 const FLUID: u32 = 0;
 const BOUNDARY: u32 = 1;
@@ -105,6 +106,7 @@ struct Pipelines {
     corrector: wgpu::ComputePipeline,
     locate_density: wgpu::ComputePipeline,
     end_step: wgpu::ComputePipeline,
+    mdbc: wgpu::ComputePipeline,
 }
 
 struct Buffers {
@@ -114,6 +116,8 @@ struct Buffers {
     cell_rank: wgpu::Buffer,
     block_sums: wgpu::Buffer,
     wall_bits: wgpu::Buffer,
+    /// mDBC ghost offsets by host index (16 bytes under DBC).
+    ghost: wgpu::Buffer,
     status: wgpu::Buffer,
     position_density: wgpu::Buffer,
     velocity_mass: wgpu::Buffer,
@@ -170,6 +174,8 @@ pub struct GpuSphSolver {
     neighbour_pipeline: Option<wgpu::ComputePipeline>,
     /// Staging buffer of `read_state`, kept between calls.
     state_staging: Option<wgpu::Buffer>,
+    /// mDBC: the ghost offset of each particle by id (empty under DBC).
+    ghost_by_id: Vec<Option<Vector<f32, 3>>>,
 }
 
 impl GpuSphSolver {
@@ -231,6 +237,7 @@ impl GpuSphSolver {
             corrector: pipeline("corrector", &[]),
             locate_density: pipeline("locate_density", &[]),
             end_step: pipeline("end_step", &[]),
+            mdbc: pipeline("mdbc", &[]),
         };
 
         let fluid = particles.count_of(ParticleKind::Fluid) as u32;
@@ -265,6 +272,7 @@ impl GpuSphSolver {
             cell_rank: empty("cell_rank", 8 * n as u64),
             block_sums: empty("block_sums", 4 * uniform.scan_blocks as u64),
             wall_bits: wall_buffer(device, &wall_words),
+            ghost: ghost_buffer(device, &[[0.0; 4]]),
             status: init("status", bytemuck::cast_slice(status.slots())),
             position_density: empty("position_density", vec4_bytes),
             velocity_mass: empty("velocity_mass", vec4_bytes),
@@ -310,6 +318,7 @@ impl GpuSphSolver {
             warnings: Vec::new(),
             neighbour_pipeline: None,
             state_staging: None,
+            ghost_by_id: Vec::new(),
         };
         solver.upload_state();
         Ok(solver)
@@ -438,12 +447,68 @@ impl GpuSphSolver {
             uniform.bodies[2 * k] = [m.velocity.x, m.velocity.y, m.velocity.z, m.start];
             uniform.bodies[2 * k + 1] = [m.stop, 0.0, 0.0, 0.0];
         }
+        if !self.ghost_by_id.is_empty() {
+            uniform.flags |= MDBC;
+        }
         self.uniform = uniform;
         let device = &self.context.device;
         self.buffers.wall_bits = wall_buffer(device, &wall_words);
         self.bind_group = bind_group(device, &self.layout, &self.buffers);
         self.upload_state();
         Ok(ids.len())
+    }
+
+    /// Runs modified dynamic boundaries (mDBC, English et al. 2022) instead of DBC, with the
+    /// ghost offset `x_g − x` of each solid particle by id (`None`: no ghost node, the particle
+    /// holds ρ0), as [`meshfree_sph::ModifiedDynamicBoundary`] with its defaults (the
+    /// wall's velocity, densities kept ≥ ρ0) computes on the CPU: a `mdbc` kernel sets the
+    /// boundary densities before every interaction, and they are no longer integrated; walls do
+    /// not pull (the default `wall_tension = false` of the CPU model). Set it
+    /// before the first step. Errors name a solid particle without an entry.
+    pub fn use_mdbc(
+        &mut self,
+        ghost_offsets_by_id: &[Option<Vector<f32, 3>>],
+    ) -> Result<(), GpuError> {
+        if self.steps > 0 {
+            return Err(GpuError::Unsupported {
+                feature: "use_mdbc after the first step",
+                instead: "choose the boundary model before the first step",
+            });
+        }
+        self.sync_host()?;
+        for i in 0..self.host.len() {
+            let id = self.host.ids()[i];
+            if !self.host.kinds()[i].is_fluid() && ghost_offsets_by_id.len() <= id as usize {
+                return Err(SphError::InvalidParticle {
+                    particle: id,
+                    reason: "mDBC has no ghost node for this solid particle".into(),
+                }
+                .into());
+            }
+        }
+        self.ghost_by_id = ghost_offsets_by_id.to_vec();
+        self.uniform.flags |= MDBC;
+        let device = &self.context.device;
+        self.buffers.ghost = ghost_buffer(device, &self.ghost_entries());
+        self.bind_group = bind_group(device, &self.layout, &self.buffers);
+        self.upload_state();
+        Ok(())
+    }
+
+    /// The ghost offsets in host order (the GPU's `info.x`), `w = 1` where there is one.
+    fn ghost_entries(&self) -> Vec<[f32; 4]> {
+        let h = &self.host;
+        (0..h.len())
+            .map(|i| match self.ghost_by_id.get(h.ids()[i] as usize) {
+                Some(Some(o)) if !h.kinds()[i].is_fluid() => [o.x, o.y, o.z, 1.0],
+                _ => [0.0; 4],
+            })
+            .collect()
+    }
+
+    /// Whether the solver runs mDBC ([`use_mdbc`](Self::use_mdbc)).
+    pub fn runs_mdbc(&self) -> bool {
+        self.uniform.flags & MDBC != 0
     }
 
     /// Writes the uniform block and the host copy of the state (in host order) to the GPU.
@@ -487,6 +552,10 @@ impl GpuSphSolver {
         queue.write_buffer(&self.buffers.velocity_mass, 0, bytemuck::cast_slice(&vm));
         queue.write_buffer(&self.buffers.info, 0, bytemuck::cast_slice(&info));
         queue.write_buffer(&self.buffers.step_start, 0, bytemuck::cast_slice(&start));
+        if !self.ghost_by_id.is_empty() {
+            let entries = self.ghost_entries();
+            queue.write_buffer(&self.buffers.ghost, 0, bytemuck::cast_slice(&entries));
+        }
     }
 
     /// Takes `steps` steps (in submissions of up to 256, reading back only the status between
@@ -617,17 +686,23 @@ impl GpuSphSolver {
         };
         pass(encoder, &[(&p.begin_step, 1)]);
         self.encode_sort(encoder);
-        pass(
-            encoder,
-            &[
-                (&p.interact_predictor, groups),
-                (&p.time_step, 1),
-                (&p.predictor, groups),
-            ],
-        );
+        let mdbc = self.runs_mdbc();
+        let mut first: Vec<(&wgpu::ComputePipeline, u32)> = Vec::with_capacity(4);
+        if mdbc {
+            first.push((&p.mdbc, groups));
+        }
+        first.extend([
+            (&p.interact_predictor, groups),
+            (&p.time_step, 1),
+            (&p.predictor, groups),
+        ]);
+        pass(encoder, &first);
         self.encode_sort(encoder);
-        let mut last: Vec<(&wgpu::ComputePipeline, u32)> =
-            vec![(&p.interact_corrector, groups), (&p.corrector, groups)];
+        let mut last: Vec<(&wgpu::ComputePipeline, u32)> = Vec::with_capacity(5);
+        if mdbc {
+            last.push((&p.mdbc, groups));
+        }
+        last.extend([(&p.interact_corrector, groups), (&p.corrector, groups)]);
         if self.uniform.flags & DENSITY_GUARD != 0 {
             last.push((&p.locate_density, groups));
         }
@@ -1166,6 +1241,14 @@ fn wall_buffer(device: &wgpu::Device, words: &[u32]) -> wgpu::Buffer {
     })
 }
 
+fn ghost_buffer(device: &wgpu::Device, entries: &[[f32; 4]]) -> wgpu::Buffer {
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("ghost"),
+        contents: bytemuck::cast_slice(entries),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+    })
+}
+
 fn bind_group(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
@@ -1185,6 +1268,7 @@ fn bind_group(
         &b.block_sums,
         &b.scratch,
         &b.wall_bits,
+        &b.ghost,
     ];
     let entries: Vec<wgpu::BindGroupEntry> = buffers
         .iter()
@@ -1227,6 +1311,7 @@ fn bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
     }];
     entries.extend((1..=11).map(|b| storage_entry(b, false)));
     entries.push(storage_entry(12, true));
+    entries.push(storage_entry(13, true));
     device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some("meshfree sph"),
         entries: &entries,

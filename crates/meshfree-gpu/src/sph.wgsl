@@ -68,6 +68,9 @@ const DENSITY_GUARD: u32 = 4u;
 const WALL_GUARD: u32 = 8u;
 const GUARD_WARN: u32 = 16u;
 const HYDROSTATIC_SERIES: u32 = 32u;
+// Modified dynamic boundaries: boundary densities from ghost nodes (the `mdbc` kernel), not
+// integrated.
+const MDBC: u32 = 64u;
 
 // Diffusion modes.
 const DIFFUSION_NONE: u32 = 0u;
@@ -158,6 +161,9 @@ override PREDICTOR: bool = true;
 @group(0) @binding(11) var<storage, read_write> scratch: array<vec4<u32>>;
 // One bit per cell behind the first layer of a wall (meshfree_core::guard::WallGuard).
 @group(0) @binding(12) var<storage, read> wall_bits: array<u32>;
+// mDBC: the offset from each particle (by host index, info.x) to its ghost node; w = 1 where
+// there is one.
+@group(0) @binding(13) var<storage, read> ghost: array<vec4<f32>>;
 
 var<workgroup> shared_sums: array<u32, WG>;
 
@@ -472,6 +478,120 @@ fn gradient_factor(r: f32) -> f32 {
     return params.kernel_alpha * params.inv_h * params.inv_h * (-5.0 * t * t * t);
 }
 
+// Wendland C2, Eq. (5): W(r).
+fn kernel_value(r: f32) -> f32 {
+    let q = r * params.inv_h;
+    if (q >= 2.0) {
+        return 0.0;
+    }
+    let t = 1.0 - 0.5 * q;
+    return params.kernel_alpha * t * t * t * t * (2.0 * q + 1.0);
+}
+
+// mDBC (English et al. 2022), as meshfree-boundary's ModifiedDynamicBoundary: the density at
+// each boundary particle's ghost node, interpolated from the fluid with the first-order
+// correction (a 4×4 system; Shepard when |det| < 1e-3, ρ0 without fluid), extrapolated back
+// to the particle and kept ≥ ρ0; then its pressure and sound speed (Eq. (7)). In f32 (the CPU
+// model accumulates in f64). Runs after the sort, before each interaction.
+@compute @workgroup_size(WG)
+fn mdbc(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let a = gid.x;
+    if (a >= params.n || !is_active() || info[a].y != BOUNDARY) {
+        return;
+    }
+    let g = ghost[info[a].x];
+    let xa = position_density[a];
+    var rho = params.rho0;
+    if (g.w != 0.0) {
+        let node = xa.xyz + g.xyz;
+        var m = array<vec4<f32>, 4>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+        var rhs = vec4<f32>(0.0);
+        let cell = cell_coords(node);
+        let rows = stencil_rows();
+        for (var row = 0u; row < rows; row = row + 1u) {
+            let span = stencil_row(cell, row);
+            for (var b = span.x; b < span.y; b = b + 1u) {
+                if (u32(pair_side[b].w) != FLUID) {
+                    continue;
+                }
+                let xb = position_density[b];
+                let offset = node - xb.xyz;
+                let r = sqrt(dot(offset, offset));
+                if (r >= params.support) {
+                    continue;
+                }
+                let volume = velocity_mass[b].w / xb.w;
+                let f = volume * gradient_factor(r);
+                let basis = vec4<f32>(volume * kernel_value(r), f * offset);
+                for (var k = 0u; k < 4u; k = k + 1u) {
+                    m[k] = m[k] + basis[k] * vec4<f32>(1.0, offset);
+                }
+                rhs = rhs + basis * xb.w;
+            }
+        }
+        let sum = m[0].x;
+        // Before the elimination rewrites rhs.
+        let shepard = rhs.x / sum;
+        if (sum > 0.0) {
+            // Gaussian elimination with partial pivoting; the unknowns are [ρ_g, −∇ρ].
+            var det = 1.0;
+            for (var c = 0u; c < 4u; c = c + 1u) {
+                var p = c;
+                for (var k = c + 1u; k < 4u; k = k + 1u) {
+                    if (abs(m[k][c]) > abs(m[p][c])) {
+                        p = k;
+                    }
+                }
+                if (p != c) {
+                    let t = m[p];
+                    m[p] = m[c];
+                    m[c] = t;
+                    let tr = rhs[p];
+                    rhs[p] = rhs[c];
+                    rhs[c] = tr;
+                    det = -det;
+                }
+                let pivot = m[c][c];
+                det = det * pivot;
+                if (pivot == 0.0) {
+                    break;
+                }
+                for (var k = c + 1u; k < 4u; k = k + 1u) {
+                    let factor = m[k][c] / pivot;
+                    m[k] = m[k] - factor * m[c];
+                    rhs[k] = rhs[k] - factor * rhs[c];
+                }
+            }
+            if (abs(det) >= 1.0e-3 && finite(det)) {
+                var u = vec4<f32>(0.0);
+                for (var kk = 0u; kk < 4u; kk = kk + 1u) {
+                    let k = 3u - kk;
+                    var s = rhs[k];
+                    for (var j = k + 1u; j < 4u; j = j + 1u) {
+                        s = s - m[k][j] * u[j];
+                    }
+                    u[k] = s / m[k][k];
+                }
+                // ρ_i = ρ_g + ∇ρ·(x_i − x_g) = u0 + (−∇ρ)·offset.
+                let extrapolated = u.x + dot(u.yzw, g.xyz);
+                if (finite(extrapolated) && extrapolated > 0.0) {
+                    rho = extrapolated;
+                } else {
+                    rho = u.x;
+                }
+            } else {
+                rho = shepard;
+            }
+        }
+    }
+    rho = max(rho, params.rho0);
+    position_density[a].w = rho;
+    let ratio = rho / params.rho0;
+    let pressure = params.tait_b * (power(ratio, params.gamma, params.tait_int) - 1.0);
+    let sound = params.c0 * power(ratio, params.sound_exponent, params.sound_int);
+    pair_side[a] = vec4<f32>(pressure, sound, 1.0 / rho, f32(BOUNDARY));
+}
+
 // ρ0 [(1 + ρ0 |g| dz / B)^(1/γ) − 1], Fourtakas' hydrostatic density difference.
 fn hydrostatic_difference(dz: f32) -> f32 {
     let x = params.hydrostatic_gz * dz;
@@ -503,6 +623,14 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
     let pa = side_a.x;
     let ca = side_a.y;
     let inv_rho_a = side_a.z;
+    if (kind_a != FLUID && (params.flags & MDBC) != 0u) {
+        // mDBC sets boundary densities itself: no continuity equation for them.
+        rates[a] = vec4<f32>(0.0);
+        if (PREDICTOR) {
+            max_into(S_SOUND, ca);
+        }
+        return;
+    }
     let cell = cell_coords(xa.xyz);
     let laminar = (params.flags & LAMINAR) != 0u;
     let mode = params.diffusion_mode;
@@ -544,7 +672,12 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
             let v_dot_r = dot(vab, offset);
             viscous_rate = max(viscous_rate, v_dot_r * inv_r2_eta2);
             let rho_b = xb.w;
-            var coefficient = (pa + side_b.x) * inv_rho_a * side_b.z;
+            var pressure_sum = pa + side_b.x;
+            if (kind_b != FLUID && (params.flags & MDBC) != 0u) {
+                // mDBC's walls do not pull (ModifiedDynamicBoundary::wall_tension = false).
+                pressure_sum = max(pressure_sum, 0.0);
+            }
+            var coefficient = pressure_sum * inv_rho_a * side_b.z;
             if (laminar) {
                 let r_dot_grad = dot(offset, grad);
                 acc = acc + vab * (mb * 4.0 * params.viscosity * r_dot_grad * inv_r2_eta2
@@ -733,12 +866,15 @@ fn corrector(@builtin(global_invocation_id) gid: vec3<u32>) {
     var x = xr.xyz;
     var v = vm.xyz;
     var rho = updated;
+    if (kind != FLUID && (params.flags & MDBC) != 0u) {
+        rho = xr.w;
+    }
     if (kind == FLUID) {
         let v0 = step_start[n + i].xyz;
         v = v0 + r.xyz * dt;
         x = step_start[i].xyz + (v0 + v) * half;
     } else {
-        rho = max(updated, params.rho_min);
+        rho = max(rho, params.rho_min);
         let k = solid_kinematics(i, dt, x, v);
         x = k.x;
         v = k.v;

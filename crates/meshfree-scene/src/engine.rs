@@ -274,13 +274,13 @@ impl Engine {
                 }
                 #[cfg(feature = "gpu")]
                 if backend == ComputeBackend::Gpu {
-                    if scene.sph_boundary_name() != "dbc" {
-                        return Err(SceneError::Backend(format!(
-                            "the GPU backend runs SPH with dynamic boundaries (dbc) only, not \
-                             `sph.boundary = \"{}\"`: run it with `--backend cpu`, or set \
-                             `boundary = \"dbc\"`",
-                            scene.sph_boundary_name()
-                        )));
+                    if scene.sph.slip.as_deref().is_some_and(|s| s != "wall") {
+                        return Err(SceneError::Backend(
+                            "the GPU backend's mDBC gives boundaries the wall's velocity only \
+                             (`sph.slip = \"wall\"`): run other slip conditions with \
+                             `--backend cpu`"
+                                .into(),
+                        ));
                     }
                     let mut engine =
                         crate::gpu_engine::GpuEngine::new(&generated.particles, params)?;
@@ -293,6 +293,17 @@ impl Engine {
                             );
                             engine.set_motion(&generated.solid_ids(s), motion)?;
                         }
+                    }
+                    if let SphWall::Modified(mdbc) = scene.sph_wall(&generated.particles) {
+                        let offsets: Vec<Option<Vector<f32, 3>>> = mdbc
+                            .ghost_offsets_by_id()
+                            .iter()
+                            .map(|o| o.map(|v| v.map(|c| c as f32)))
+                            .collect();
+                        engine
+                            .solver
+                            .use_mdbc(&offsets)
+                            .map_err(crate::gpu_engine::gpu_error)?;
                     }
                     return Ok((Self::SphGpu(Box::new(engine)), generated));
                 }

@@ -175,6 +175,9 @@ impl ProbeSet {
                         search: s.fluid_search(),
                         kernel: s.kernel(),
                         params: s.parameters(),
+                        wall_tension: meshfree_core::SphBoundary::<f64, 3>::wall_tension(
+                            s.boundary(),
+                        ),
                     },
                 ),
                 #[cfg(feature = "gpu")]
@@ -186,6 +189,7 @@ impl ProbeSet {
                         search: &g.fluid_search,
                         kernel: &g.kernel,
                         params: &g.params,
+                        wall_tension: !g.solver.runs_mdbc(),
                     },
                 ),
                 Engine::Mps(s) => sample_mps(probe, s, self.mps_kernel.as_ref().expect("MPS")),
@@ -201,6 +205,8 @@ struct SphView<'a> {
     search: &'a meshfree_neighbours::CellList<f64, 3>,
     kernel: &'a WendlandC2<f64, 3>,
     params: &'a meshfree_sph::SphParameters<f64, 3>,
+    /// Whether fluid–solid pairs may pull (the boundary model's).
+    wall_tension: bool,
 }
 
 fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
@@ -245,9 +251,15 @@ fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
         .unwrap_or(0.0),
         Kind::Force {
             members, component, ..
-        } => meshfree_sph::force_on_solids(s.params, s.kernel, p, solid, search, &|id| {
-            members[id as usize]
-        })[*component],
+        } => meshfree_sph::force_on_solids(
+            s.params,
+            s.kernel,
+            s.wall_tension,
+            p,
+            solid,
+            search,
+            &|id| members[id as usize],
+        )[*component],
     }
 }
 

@@ -206,6 +206,8 @@ struct Constants<T: Real, const D: usize> {
     /// pair loop when `|x| ≤ ρ0 |g| · support / B` is small enough for them to be exact to
     /// rounding (see [`Constants::hydrostatic_difference`]).
     hydrostatic_series: Option<[T; 4]>,
+    /// Whether fluid–solid pairs may pull (`SphBoundary::wall_tension`).
+    wall_tension: bool,
 }
 
 impl<T: Real, const D: usize> Constants<T, D> {
@@ -256,6 +258,7 @@ impl<T: Real, const D: usize> Constants<T, D> {
             diffusion,
             hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
             hydrostatic_series: None,
+            wall_tension: true,
         };
         // Four terms of the binomial series of (1 + x)^(1/γ) − 1 leave an error below
         // 0.1 |x|⁵ ≤ 3e-10 (relative to ρ0) for |x| ≤ 0.02, far below f32 rounding; x reaches
@@ -332,7 +335,12 @@ fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
     let v_dot_r = vab.dot(offset);
     sums.viscous_rate = sums.viscous_rate.max(v_dot_r * inv_r2_eta2);
 
-    let mut coefficient = (a.pressure + b.pressure) * a.inverse_density * b.inverse_density;
+    let mut pressure_sum = a.pressure + b.pressure;
+    if !b_is_fluid && !c.wall_tension {
+        // A wall that cannot pull: the pair only ever pushes the fluid particle away.
+        pressure_sum = pressure_sum.max(T::zero());
+    }
+    let mut coefficient = pressure_sum * a.inverse_density * b.inverse_density;
     match c.viscosity {
         Viscosity::Artificial { alpha } => {
             if v_dot_r < T::zero() {
@@ -410,16 +418,21 @@ pub fn check_particles<T: Real, const D: usize>(
 /// Force of the fluid on the solid particles for which `is_member(id)` holds, for a state held
 /// outside a solver (one downloaded from the GPU backend, say): the same sum as
 /// [`SphSolver::force_on_solids`]. `particles` holds the solids first (`solid_count` of them),
-/// then the fluid, and `fluid_search` must have been updated with the fluid positions.
+/// then the fluid, and `fluid_search` must have been updated with the fluid positions;
+/// `wall_tension` is the boundary model's [`SphBoundary::wall_tension`].
 pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
     params: &SphParameters<T, D>,
     kernel: &K,
+    wall_tension: bool,
     particles: &ParticleSet<T, D>,
     solid_count: usize,
     fluid_search: &CellList<T, D>,
     is_member: &(dyn Fn(u32) -> bool + Sync),
 ) -> Vector<T, D> {
-    let c = Constants::new(params, kernel);
+    let c = Constants {
+        wall_tension,
+        ..Constants::new(params, kernel)
+    };
     let kernel = *kernel;
     let (p, solid) = (particles, solid_count);
     let (solid_pos, fluid_pos) = p.positions().split_at(solid);
@@ -581,7 +594,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         }
         check_particles(&particles)?;
 
-        let constants = Constants::new(&params, &kernel);
+        let constants = Constants {
+            wall_tension: boundary.wall_tension(),
+            ..Constants::new(&params, &kernel)
+        };
         let support = kernel.support_radius();
         let (lo, hi) = (params.domain_min, params.domain_max);
         let k = params.cells_per_support as usize;
@@ -747,6 +763,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         force_on_solids(
             &self.params,
             &self.kernel,
+            self.constants.wall_tension,
             &self.particles,
             self.solid_count,
             &self.fluid_search,

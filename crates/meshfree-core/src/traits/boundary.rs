@@ -131,6 +131,12 @@ pub trait SphBoundary<T: Real, const D: usize>: BoundaryModel<T, D> {
     /// How the solids' density evolves.
     fn solid_density(&self, rho0: T) -> SolidDensity<T>;
 
+    /// Whether a fluid–solid pair may pull the fluid particle towards the wall (a negative
+    /// `p_a + p_b` in Eq. (3)); `false` clamps the pair's pressure sum at zero. DBC: `true`.
+    fn wall_tension(&self) -> bool {
+        true
+    }
+
     /// Whether the pass sets [`SphSolidPass::interaction_velocities`] (the solver then keeps
     /// that buffer; otherwise the fluid sees the wall velocity and nothing is allocated).
     fn imposes_velocity(&self) -> bool {

@@ -1,0 +1,50 @@
+//! The cost of the SPH boundary model: particle-steps per second ((fluid + boundary particles)
+//! × steps / wall second) of the Kleefsman 3D dam break (the scene of `scenes/kleefsman.toml`)
+//! with DBC and with mDBC, same particles, same parameters, 5 steps into the flow.
+//!
+//! ```text
+//! cargo bench --bench boundary                          # dp = 0.025 (~1e5 particles)
+//! MESHFREE_BENCH_DP=0.05,0.025 cargo bench --bench boundary
+//! ```
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use meshfree::scene::{cases, Engine, Method};
+use std::time::Duration;
+
+fn engine(dp: f64, boundary: &str) -> Engine {
+    let mut scene = cases::kleefsman(Method::Sph, dp, 6.0).unwrap();
+    scene.sph.boundary = Some(boundary.into());
+    let (mut engine, _) = Engine::build(&scene).unwrap();
+    for _ in 0..5 {
+        engine.advance().unwrap();
+    }
+    engine
+}
+
+fn boundary(c: &mut Criterion) {
+    let sizes: Vec<f64> = std::env::var("MESHFREE_BENCH_DP")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![0.025]);
+    let threads = rayon::current_num_threads();
+    let mut group = c.benchmark_group("sph_boundary_kleefsman");
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(15));
+    for dp in sizes {
+        for model in ["dbc", "mdbc"] {
+            let mut e = engine(dp, model);
+            let n = e.particle_count();
+            println!("{model} dp {dp}: {n} particles, {threads} threads");
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_function(BenchmarkId::new(model, n), |b| {
+                b.iter(|| e.advance().unwrap())
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, boundary);
+criterion_main!(benches);

@@ -1,0 +1,231 @@
+//! mDBC on the GPU (the `mdbc` kernel) against the CPU model (`meshfree-boundary`'s
+//! ModifiedDynamicBoundary in an f32 SphSolver), on the first adapter wgpu finds (Mesa's
+//! lavapipe in CI). Every test skips, and says so loudly, only when no adapter exists at all.
+
+use meshfree_boundary::{ModifiedDynamicBoundary, Slip, TankBox, WallGeometry};
+use meshfree_core::{ParticleKind, ParticleSet, Solver, Vector};
+use meshfree_gpu::{GpuContext, GpuError, GpuSphSolver};
+use meshfree_kernels::WendlandC2;
+use meshfree_sph::{SphParameters, SphSolver};
+use std::collections::HashMap;
+
+type V3 = Vector<f32, 3>;
+type Cpu = SphSolver<f32, 3, WendlandC2<f32, 3>, ModifiedDynamicBoundary<f32, 3>>;
+
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(GpuError::NoAdapter { tried, reason }) => {
+            eprintln!(
+                "\n*** SKIPPED: no GPU adapter at all (backends tried: {tried}; {reason}). \
+                 Install mesa-vulkan-drivers to run the GPU tests. ***\n"
+            );
+            None
+        }
+        Err(e) => panic!("GPU context failed: {e}"),
+    }
+}
+
+const TANK: [f32; 3] = [0.6, 0.2, 0.4];
+
+/// The small 3D dam break of `gpu_sph.rs` (a 0.2 × 0.2 × 0.3 m column in a 0.6 × 0.2 m tank,
+/// three boundary layers, hydrostatic densities), and its mDBC.
+fn dam_break(
+    dp: f32,
+) -> (
+    ParticleSet<f32, 3>,
+    SphParameters<f32, 3>,
+    ModifiedDynamicBoundary<f32, 3>,
+) {
+    let (lo, fluid_hi, tank_hi) = (V3::zeros(), V3::new(0.2, 0.2, 0.3), V3::from(TANK));
+    let mut particles = ParticleSet::new();
+    particles
+        .fill_box(ParticleKind::Fluid, lo, fluid_hi, dp, 1000.0)
+        .unwrap();
+    particles
+        .fill_tank_walls(&[ParticleKind::Boundary; 3], lo, tank_hi, dp, true, 1000.0)
+        .unwrap();
+    let margin = V3::repeat(4.0 * dp);
+    let mut domain_hi = tank_hi + margin;
+    domain_hi.z += 0.3;
+    let params = SphParameters::new(dp, 0.3, lo - margin, domain_hi);
+    for i in 0..particles.len() {
+        let x = particles.positions()[i];
+        let under = x.x <= fluid_hi.x + 0.5 * dp && x.y <= fluid_hi.y + 0.5 * dp;
+        particles.densities_mut()[i] =
+            params.hydrostatic_density(if under { 0.3 - x.z } else { 0.0 });
+    }
+    let geometry = WallGeometry {
+        tank: Some(TankBox {
+            min: Vector::zeros(),
+            max: Vector::from(TANK.map(f64::from)),
+            open_top: true,
+        }),
+        solids: vec![],
+        moving_solids: vec![],
+    };
+    let mdbc =
+        ModifiedDynamicBoundary::from_geometry(&particles, &geometry, dp, Slip::WallVelocity);
+    (particles, params, mdbc)
+}
+
+fn cpu_solver(
+    p: ParticleSet<f32, 3>,
+    params: SphParameters<f32, 3>,
+    mdbc: ModifiedDynamicBoundary<f32, 3>,
+) -> Cpu {
+    let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
+    SphSolver::with_kernel_and_boundary(p, params, kernel, mdbc).unwrap()
+}
+
+fn gpu_solver(
+    ctx: GpuContext,
+    p: ParticleSet<f32, 3>,
+    params: SphParameters<f32, 3>,
+    mdbc: &ModifiedDynamicBoundary<f32, 3>,
+) -> GpuSphSolver {
+    let mut gpu = GpuSphSolver::with_context(ctx, p, params).unwrap();
+    gpu.use_mdbc(mdbc.ghost_offsets_by_id()).unwrap();
+    assert!(gpu.runs_mdbc());
+    gpu
+}
+
+/// Largest difference of a per-particle scalar, matched by id, relative to `scale`.
+fn worst(
+    cpu: &ParticleSet<f32, 3>,
+    gpu: &ParticleSet<f32, 3>,
+    scale: f32,
+    field: impl Fn(&ParticleSet<f32, 3>, usize) -> f32,
+    only: impl Fn(ParticleKind) -> bool,
+) -> f32 {
+    let index: HashMap<u32, usize> = (0..gpu.len()).map(|i| (gpu.ids()[i], i)).collect();
+    (0..cpu.len())
+        .filter(|&i| only(cpu.kinds()[i]))
+        .map(|i| (field(cpu, i) - field(gpu, index[&cpu.ids()[i]])).abs() / scale)
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn one_mdbc_step_matches_the_cpu_model_in_f32() {
+    let Some(ctx) = context() else { return };
+    // A flowing state: 300 CPU steps (about 0.05 s) into the dam break with mDBC.
+    let (particles, params, mdbc) = dam_break(0.02);
+    let mut warm = cpu_solver(particles, params.clone(), mdbc.clone());
+    for _ in 0..300 {
+        warm.advance().unwrap();
+    }
+    let state = warm.particles().clone();
+    let mut cpu = cpu_solver(state.clone(), params.clone(), mdbc.clone());
+    let mut gpu = gpu_solver(ctx, state, params.clone(), &mdbc);
+    let cpu_dt = cpu.advance().unwrap().dt;
+    let gpu_dt = gpu.step().unwrap().dt;
+    let mut after = ParticleSet::new();
+    gpu.read_state(&mut after).unwrap();
+    let before = cpu.particles();
+    let rho0 = params.rho0;
+    // Boundary densities against ρ0 (their excess over ρ0 is what carries the pressure: 2e-2
+    // at most here), fluid densities and velocities against their largest values.
+    let solid_rho = worst(
+        before,
+        &after,
+        rho0,
+        |p, i| p.densities()[i],
+        |k| !k.is_fluid(),
+    );
+    let fluid_rho = worst(
+        before,
+        &after,
+        rho0,
+        |p, i| p.densities()[i],
+        |k| k.is_fluid(),
+    );
+    let v_max = before
+        .velocities()
+        .iter()
+        .map(|v| v.norm())
+        .fold(0.0, f32::max);
+    // Speeds: a vector comparison would need the matched particle inside `field`.
+    let velocity = worst(
+        before,
+        &after,
+        v_max,
+        |p, i| p.velocities()[i].norm(),
+        |k| k.is_fluid(),
+    );
+    let dt = (cpu_dt - gpu_dt).abs() / cpu_dt;
+    println!(
+        "mDBC one step, {} particles: dt rel {dt:.1e}; worst differences: boundary density {solid_rho:.1e} ρ0, fluid density {fluid_rho:.1e} ρ0, speed {velocity:.1e} of v_max",
+        before.len()
+    );
+    // 1e-5: f32 rounding of the 4×4 correction (solved in f32 on the GPU, f64 on the CPU) and
+    // of ~100-neighbour sums in another order, with room to spare.
+    assert!(dt < 1e-5, "time step differs by {dt:e}");
+    assert!(
+        solid_rho < 1e-5 && fluid_rho < 1e-5 && velocity < 1e-5,
+        "{solid_rho} {fluid_rho} {velocity}"
+    );
+}
+
+#[test]
+fn mdbc_dam_break_agrees_with_the_cpu_over_200_steps() {
+    let Some(ctx) = context() else { return };
+    let (particles, params, mdbc) = dam_break(0.02);
+    let mut cpu = cpu_solver(particles.clone(), params.clone(), mdbc.clone());
+    let mut gpu = gpu_solver(ctx, particles, params.clone(), &mdbc);
+    let mut state = ParticleSet::new();
+    let (mut front_err, mut energy_err, mut wall_err) = (0.0f32, 0.0f32, 0.0f32);
+    let (mut front_max, mut energy_max, mut wall_max) = (0.0f32, 0.0f32, 0.0f32);
+    let probes = |p: &ParticleSet<f32, 3>| {
+        let front = (0..p.len())
+            .filter(|&i| p.kinds()[i].is_fluid())
+            .map(|i| p.positions()[i].x)
+            .fold(0.0, f32::max);
+        let energy: f32 = (0..p.len())
+            .filter(|&i| p.kinds()[i].is_fluid())
+            .map(|i| 0.5 * p.masses()[i] * p.velocities()[i].norm_squared())
+            .sum();
+        // Mean boundary density excess of the floor's first layer under the column.
+        let floor: Vec<f32> = (0..p.len())
+            .filter(|&i| {
+                !p.kinds()[i].is_fluid()
+                    && p.positions()[i].z < 0.0
+                    && p.positions()[i].z > -0.02
+                    && p.positions()[i].x < 0.2
+            })
+            .map(|i| p.densities()[i] - 1000.0)
+            .collect();
+        (
+            front,
+            energy,
+            floor.iter().sum::<f32>() / floor.len() as f32,
+        )
+    };
+    for _ in 0..10 {
+        for _ in 0..20 {
+            cpu.advance().unwrap();
+            gpu.step().unwrap();
+        }
+        gpu.read_state(&mut state).unwrap();
+        let (a, b) = (probes(cpu.particles()), probes(&state));
+        front_err = front_err.max((a.0 - b.0).abs());
+        energy_err = energy_err.max((a.1 - b.1).abs());
+        wall_err = wall_err.max((a.2 - b.2).abs());
+        front_max = front_max.max(a.0);
+        energy_max = energy_max.max(a.1);
+        wall_max = wall_max.max(a.2.abs());
+    }
+    println!(
+        "mDBC, 200 steps (t = {:.4} s): worst differences front {:.1e}, kinetic energy {:.1e}, floor density excess {:.1e} (of their series' largest values)",
+        cpu.time(),
+        front_err / front_max,
+        energy_err / energy_max,
+        wall_err / wall_max
+    );
+    // 2 %, as for DBC: series agree as series over 200 chaotic steps.
+    assert!(
+        front_err / front_max < 0.02
+            && energy_err / energy_max < 0.02
+            && wall_err / wall_max < 0.02
+    );
+    assert_eq!(cpu.steps(), gpu.steps());
+}
