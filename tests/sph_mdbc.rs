@@ -465,3 +465,47 @@ fn a_boundary_model_from_outside_the_library_runs_in_the_solver() {
         .fold(0.0, f64::max);
     assert!(fastest < 0.05 * (9.81 * DEPTH).sqrt(), "{fastest}");
 }
+
+#[test]
+fn wall_tension_decides_whether_a_wall_pulls_water_under_tension() {
+    // Water expanded to 0.99 ρ0 (negative pressure everywhere) beside a wall at ρ0 (p = 0):
+    // with English et al.'s pair law the wall pulls the next particle towards itself; with
+    // `wall_tension = false` it does not, and only the water behind pulls the particle away.
+    let (mut particles, params, tank_hi) = still_tank();
+    for i in 0..particles.len() {
+        if particles.kinds()[i].is_fluid() {
+            particles.densities_mut()[i] = 990.0;
+        }
+    }
+    let probe_id = (0..particles.len())
+        .find(|&i| {
+            let x = particles.positions()[i];
+            particles.kinds()[i].is_fluid() && x.x < DP && (x.y - 0.11).abs() < 1e-9
+        })
+        .unwrap() as u32;
+    let push = |tension: bool| {
+        let mdbc = ModifiedDynamicBoundary::from_geometry(
+            &particles,
+            &geometry(tank_hi, vec![], vec![]),
+            DP,
+            Slip::WallVelocity,
+        )
+        .with_wall_tension(tension);
+        let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
+        let mut solver =
+            SphSolver::with_kernel_and_boundary(particles.clone(), params.clone(), kernel, mdbc)
+                .unwrap();
+        solver.advance().unwrap();
+        let p = solver.particles();
+        let i = (0..p.len()).find(|&i| p.ids()[i] == probe_id).unwrap();
+        p.velocities()[i].x
+    };
+    let (pulled, free) = (push(true), push(false));
+    println!(
+        "x-velocity after one step next to the wall: with tension {pulled:.3e}, without {free:.3e}"
+    );
+    // Measured: +0.035 m/s with tension, +0.070 without — the water behind pulls harder
+    // than the wall, so the difference is the wall's pull: it must halve the outward speed
+    // (bound: a quarter less), and the outward pull itself must be there.
+    assert!(free > 0.0 && pulled < 0.75 * free, "{pulled} vs {free}");
+}

@@ -135,10 +135,11 @@ impl<const D: usize> Moments<D> {
             if p == 0.0 {
                 break;
             }
+            let pivot_row = a[col];
             for row in col + 1..n {
                 let factor = a[row][col] / p;
-                for k in col..n {
-                    a[row][k] -= factor * a[col][k];
+                for (entry, &above) in a[row][col..n].iter_mut().zip(&pivot_row[col..n]) {
+                    *entry -= factor * above;
                 }
                 b[row] -= factor * b[col];
             }
@@ -146,11 +147,8 @@ impl<const D: usize> Moments<D> {
         if determinant.abs() >= determinant_limit && determinant.is_finite() {
             let mut x = [0.0; 4];
             for row in (0..n).rev() {
-                let mut s = b[row];
-                for k in row + 1..n {
-                    s -= a[row][k] * x[k];
-                }
-                x[row] = s / a[row][row];
+                let known: f64 = (row + 1..n).map(|k| a[row][k] * x[k]).sum();
+                x[row] = (b[row] - known) / a[row][row];
             }
             // The unknowns are [φ_g, −∇φ].
             Some(Interpolated {

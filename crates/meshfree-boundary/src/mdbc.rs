@@ -64,7 +64,7 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             slip,
             determinant_limit: DETERMINANT_LIMIT,
             density_floor: true,
-            wall_tension: false,
+            wall_tension: true,
             by_id: ghost_offsets_by_id,
             offsets: Vec::new(),
         }
@@ -127,11 +127,11 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
         &self.by_id
     }
 
-    /// Whether fluid–boundary pairs may pull the fluid towards the wall (default `false`: the
-    /// pair's pressure sum `p_a + p_b` is clamped at zero, so a splash whose own pressure is
-    /// negative is not sucked into the wall; `true` is English et al.'s pair law unchanged).
-    /// Measured on the Kleefsman case at dp = 0.05 (docs/validation.md): with tension a
-    /// splash particle crosses the side wall at t = 1.16 s.
+    /// Whether fluid–boundary pairs may pull the fluid towards the wall (default `true`,
+    /// English et al.'s pair law unchanged; `false` clamps the pair's pressure sum `p_a + p_b`
+    /// at zero). Measured on the Kleefsman case at dp = 0.05 (docs/validation.md): without
+    /// tension the surge lifts off the floor and P1's impulse falls from −30 % to −66 %; with
+    /// it one splash particle crosses the side wall at a corner at t = 1.16 s.
     pub fn with_wall_tension(mut self, tension: bool) -> Self {
         self.wall_tension = tension;
         self

@@ -462,8 +462,8 @@ impl GpuSphSolver {
     /// ghost offset `x_g − x` of each solid particle by id (`None`: no ghost node, the particle
     /// holds ρ0), as [`meshfree_sph::ModifiedDynamicBoundary`] with its defaults (the
     /// wall's velocity, densities kept ≥ ρ0) computes on the CPU: a `mdbc` kernel sets the
-    /// boundary densities before every interaction, and they are no longer integrated; walls do
-    /// not pull (the default `wall_tension = false` of the CPU model). Set it
+    /// boundary densities before every interaction, and they are no longer integrated (the CPU
+    /// model's defaults: the wall's velocity, ρ ≥ ρ0, wall tension as in Eq. (3)). Set it
     /// before the first step. Errors name a solid particle without an entry.
     pub fn use_mdbc(
         &mut self,

@@ -672,12 +672,7 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
             let v_dot_r = dot(vab, offset);
             viscous_rate = max(viscous_rate, v_dot_r * inv_r2_eta2);
             let rho_b = xb.w;
-            var pressure_sum = pa + side_b.x;
-            if (kind_b != FLUID && (params.flags & MDBC) != 0u) {
-                // mDBC's walls do not pull (ModifiedDynamicBoundary::wall_tension = false).
-                pressure_sum = max(pressure_sum, 0.0);
-            }
-            var coefficient = pressure_sum * inv_rho_a * side_b.z;
+            var coefficient = (pa + side_b.x) * inv_rho_a * side_b.z;
             if (laminar) {
                 let r_dot_grad = dot(offset, grad);
                 acc = acc + vab * (mb * 4.0 * params.viscosity * r_dot_grad * inv_r2_eta2

@@ -172,12 +172,15 @@ impl Scene {
                     Some("free_slip") => Slip::FreeSlip,
                     _ => Slip::WallVelocity,
                 };
-                SphWall::Modified(ModifiedDynamicBoundary::from_geometry(
-                    particles,
-                    &self.wall_geometry(),
-                    self.dp,
-                    slip,
-                ))
+                SphWall::Modified(
+                    ModifiedDynamicBoundary::from_geometry(
+                        particles,
+                        &self.wall_geometry(),
+                        self.dp,
+                        slip,
+                    )
+                    .with_wall_tension(self.sph.wall_tension.unwrap_or(true)),
+                )
             }
             _ => SphWall::Dynamic(DynamicBoundary),
         }
@@ -274,6 +277,14 @@ impl Engine {
                 }
                 #[cfg(feature = "gpu")]
                 if backend == ComputeBackend::Gpu {
+                    if scene.sph.wall_tension == Some(false) {
+                        return Err(SceneError::Backend(
+                            "the GPU backend's mDBC runs English et al.'s pair law \
+                             (`sph.wall_tension = true`): run `wall_tension = false` with \
+                             `--backend cpu`"
+                                .into(),
+                        ));
+                    }
                     if scene.sph.slip.as_deref().is_some_and(|s| s != "wall") {
                         return Err(SceneError::Backend(
                             "the GPU backend's mDBC gives boundaries the wall's velocity only \

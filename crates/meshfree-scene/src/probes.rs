@@ -189,7 +189,7 @@ impl ProbeSet {
                         search: &g.fluid_search,
                         kernel: &g.kernel,
                         params: &g.params,
-                        wall_tension: !g.solver.runs_mdbc(),
+                        wall_tension: true,
                     },
                 ),
                 Engine::Mps(s) => sample_mps(probe, s, self.mps_kernel.as_ref().expect("MPS")),

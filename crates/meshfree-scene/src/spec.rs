@@ -179,6 +179,9 @@ pub struct SphSettings {
     /// `"free_slip"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slip: Option<String>,
+    /// mDBC: whether walls may pull fluid (a negative `p_a + p_b`; default true).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_tension: Option<bool>,
 }
 
 /// The SPH boundary of a scene that does not name one.
