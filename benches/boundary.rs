@@ -1,6 +1,8 @@
 //! The cost of the SPH boundary model: particle-steps per second ((fluid + boundary particles)
 //! × steps / wall second) of the Kleefsman 3D dam break (the scene of `scenes/kleefsman.toml`)
-//! with DBC and with mDBC, same particles, same parameters, 5 steps into the flow.
+//! with DBC, with mDBC (corrected before each of the two interactions of a symplectic step)
+//! and with mDBC once per step (DualSPHysics' default), same particles, same parameters, 5
+//! steps into the flow.
 //!
 //! ```text
 //! cargo bench --bench boundary                          # dp = 0.025 (~1e5 particles)
@@ -11,9 +13,14 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use meshfree::scene::{cases, Engine, Method};
 use std::time::Duration;
 
-fn engine(dp: f64, boundary: &str) -> Engine {
+fn engine(dp: f64, model: &str) -> Engine {
     let mut scene = cases::kleefsman(Method::Sph, dp, 6.0).unwrap();
+    let (boundary, every_stage) = match model {
+        "mdbc_once_per_step" => ("mdbc", false),
+        m => (m, true),
+    };
     scene.sph.boundary = Some(boundary.into());
+    scene.sph.mdbc_every_stage = Some(every_stage);
     let (mut engine, _) = Engine::build(&scene).unwrap();
     for _ in 0..5 {
         engine.advance().unwrap();
@@ -33,7 +40,7 @@ fn boundary(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(15));
     for dp in sizes {
-        for model in ["dbc", "mdbc"] {
+        for model in ["dbc", "mdbc", "mdbc_once_per_step"] {
             let mut e = engine(dp, model);
             let n = e.particle_count();
             println!("{model} dp {dp}: {n} particles, {threads} threads");

@@ -50,6 +50,8 @@ pub struct ModifiedDynamicBoundary<T: Real, const D: usize> {
     density_floor: bool,
     /// Let fluid–boundary pairs pull (a negative `p_a + p_b`).
     wall_tension: bool,
+    /// Correct before every interaction, not only the step's first.
+    every_stage: bool,
     /// Ghost offset by particle id; `None` for a solid particle without a wetted surface.
     by_id: Vec<Option<Vector<T, D>>>,
     /// Ghost offsets in the solver's solid order (zero: no ghost node).
@@ -65,6 +67,7 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             determinant_limit: DETERMINANT_LIMIT,
             density_floor: true,
             wall_tension: true,
+            every_stage: true,
             by_id: ghost_offsets_by_id,
             offsets: Vec::new(),
         }
@@ -134,6 +137,15 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
     /// it one splash particle crosses the side wall at a corner at t = 1.16 s.
     pub fn with_wall_tension(mut self, tension: bool) -> Self {
         self.wall_tension = tension;
+        self
+    }
+
+    /// Whether the densities are corrected before every interaction (default `true`) or only
+    /// before the step's first, keeping them through the symplectic corrector (`false`, the
+    /// default of DualSPHysics, half the cost). Slip conditions other than the wall velocity
+    /// always correct at every stage (their velocities are reset before each).
+    pub fn with_every_stage(mut self, every_stage: bool) -> Self {
+        self.every_stage = every_stage;
         self
     }
 
@@ -262,12 +274,16 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
     }
 
     fn before_interaction<K: SphKernel<T, D>>(&mut self, kernel: &K, pass: SphSolidPass<'_, T, D>) {
+        if pass.stage > 0 && !self.every_stage && self.slip == Slip::WallVelocity {
+            return;
+        }
         let this = &*self;
         // The outputs are split off so the closure can read the rest of the pass.
         let SphSolidPass {
             solid_densities,
             interaction_velocities,
             time,
+            stage,
             rho0,
             solid_ids,
             solid_positions,
@@ -280,6 +296,7 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
         } = pass;
         let view = SphSolidPass {
             time,
+            stage,
             rho0,
             solid_ids,
             solid_positions,
@@ -377,6 +394,7 @@ mod tests {
             &kernel,
             SphSolidPass {
                 time: 0.0,
+                stage: 0,
                 rho0: 1000.0,
                 solid_ids: &solid_ids,
                 solid_positions: &solid_x,

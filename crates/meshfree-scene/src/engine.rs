@@ -179,7 +179,8 @@ impl Scene {
                         self.dp,
                         slip,
                     )
-                    .with_wall_tension(self.sph.wall_tension.unwrap_or(true)),
+                    .with_wall_tension(self.sph.wall_tension.unwrap_or(true))
+                    .with_every_stage(self.sph.mdbc_every_stage.unwrap_or(true)),
                 )
             }
             _ => SphWall::Dynamic(DynamicBoundary),
@@ -277,11 +278,13 @@ impl Engine {
                 }
                 #[cfg(feature = "gpu")]
                 if backend == ComputeBackend::Gpu {
-                    if scene.sph.wall_tension == Some(false) {
+                    if scene.sph.wall_tension == Some(false)
+                        || scene.sph.mdbc_every_stage == Some(false)
+                    {
                         return Err(SceneError::Backend(
-                            "the GPU backend's mDBC runs English et al.'s pair law \
-                             (`sph.wall_tension = true`): run `wall_tension = false` with \
-                             `--backend cpu`"
+                            "the GPU backend's mDBC runs English et al.'s pair law at every \
+                             stage (`sph.wall_tension = true`, `mdbc_every_stage = true`): run \
+                             other settings with `--backend cpu`"
                                 .into(),
                         ));
                     }

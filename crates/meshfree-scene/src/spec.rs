@@ -182,6 +182,10 @@ pub struct SphSettings {
     /// mDBC: whether walls may pull fluid (a negative `p_a + p_b`; default true).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_tension: Option<bool>,
+    /// mDBC: correct before every interaction (default true) or once per step (false, as
+    /// DualSPHysics).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mdbc_every_stage: Option<bool>,
 }
 
 /// The SPH boundary of a scene that does not name one.

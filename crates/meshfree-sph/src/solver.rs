@@ -540,8 +540,9 @@ where
     motions: Vec<Box<dyn Motion<T, D>>>,
     motion_frames: Vec<(Vector<T, D>, Vector<T, D>)>,
     time: T,
-    /// Time of the stage being computed (the boundary pass's clock).
+    /// Time and index (0: the step's first) of the stage being computed, for the boundary pass.
     stage_time: T,
+    stage_index: u32,
     steps: u64,
     dt: T,
     escaped: usize,
@@ -664,6 +665,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             motion_frames: Vec::new(),
             time: T::zero(),
             stage_time: T::zero(),
+            stage_index: 0,
             steps: 0,
             dt: T::zero(),
             escaped: 0,
@@ -1056,6 +1058,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         let (solid_densities, fluid_densities) = p.density.split_at_mut(solid);
         let pass = SphSolidPass {
             time: self.stage_time,
+            stage: self.stage_index,
             rho0: self.constants.rho0,
             solid_ids: &p.id[..solid],
             solid_positions: &p.position[..solid],
@@ -1198,9 +1201,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     }
 
     /// Runs the refresh, equation of state and interaction of one stage.
-    fn stage(&mut self, time: T) -> Result<PassLimits<T>, SphError> {
+    fn stage(&mut self, time: T, stage: u32) -> Result<PassLimits<T>, SphError> {
         self.refresh_neighbours()?;
         self.stage_time = time;
+        self.stage_index = stage;
         self.boundary_pass();
         self.update_pressure();
         Ok(self.interact())
@@ -1221,7 +1225,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// Symplectic step (DualSPHysics): predictor to `n + ½` with the rates at `n`, corrector
     /// with the rates at `n + ½`.
     fn step_symplectic(&mut self) -> Result<T, SphError> {
-        let limits = self.stage(self.time)?;
+        let limits = self.stage(self.time, 0)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
         let half = T::of(0.5) * dt;
@@ -1259,7 +1263,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         self.apply_motion(self.time + half);
 
         // Corrector.
-        self.stage(self.time + half)?;
+        self.stage(self.time + half, 1)?;
         let two = T::of(2.0);
         let f = &mut self.fields;
         let p = self.particles.split_mut();
@@ -1297,7 +1301,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
 
     /// Verlet step (Monaghan 1992) with an Euler step every `euler_interval` steps.
     fn step_verlet(&mut self, euler_interval: u32) -> Result<T, SphError> {
-        let limits = self.stage(self.time)?;
+        let limits = self.stage(self.time, 0)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
         let euler = self.steps.is_multiple_of(euler_interval as u64);

@@ -74,6 +74,9 @@ pub enum SolidDensity<T> {
 pub struct SphSolidPass<'a, T: Real, const D: usize> {
     /// Simulated time of the stage (s).
     pub time: T,
+    /// Which interaction of the step this is: 0 for the first (the symplectic predictor's,
+    /// or Verlet's only one), 1 for the corrector's.
+    pub stage: u32,
     /// Reference density ρ0 (kg/m³).
     pub rho0: T,
     /// Solid particle ids.
