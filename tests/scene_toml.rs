@@ -176,7 +176,8 @@ fn a_run_writes_probes_summary_and_snapshots() {
     let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
     assert_eq!(
         csv.lines().next().unwrap(),
-        "time_s,H1_m,H2_m,H3_m,H4_m,P1_Pa,P2_Pa,P3_Pa,P4_Pa,P5_Pa,P6_Pa,P7_Pa,P8_Pa"
+        "time_s,H1_m,H2_m,H3_m,H4_m,P1_Pa,P2_Pa,P3_Pa,P4_Pa,P5_Pa,P6_Pa,P7_Pa,P8_Pa,\
+         P1e_Pa,P2e_Pa,P3e_Pa,P4e_Pa,P5e_Pa,P6e_Pa,P7e_Pa,P8e_Pa"
     );
     // One row per millisecond of simulated time (the first at t = 0).
     let rows = csv.lines().count() - 1;

@@ -14,13 +14,16 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
         z_min: None,
         z_max: None,
     };
-    let sensor = |name: &str, position: [f64; 3], normal: [f64; 3]| ProbeSpec::Pressure {
-        name: name.into(),
-        position,
-        normal,
-        offset: None,
-        reading: Some("surface".into()),
-    };
+    // Each sensor twice: on the face at its exact coordinates (`P1`…, reading "surface") and
+    // by Eq. (16) of the paper h into the fluid (`P1e`…); docs/validation.md reports both.
+    let sensor =
+        |name: &str, position: [f64; 3], normal: [f64; 3], reading: &str| ProbeSpec::Pressure {
+            name: name.into(),
+            position,
+            normal,
+            offset: None,
+            reading: Some(reading.into()),
+        };
     let front = [1.0, 0.0, 0.0];
     let up = [0.0, 0.0, 1.0];
     let data = "../shared/data/kleefsman_experiment.csv";
@@ -40,15 +43,27 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
         .probe(gauge("H2", 0.992))
         .probe(gauge("H3", 1.488))
         .probe(gauge("H4", 2.638))
-        .probe(sensor("P1", [0.8245, 0.471, 0.021], front))
-        .probe(sensor("P2", [0.8245, 0.471, 0.061], front))
-        .probe(sensor("P3", [0.8245, 0.471, 0.101], front))
-        .probe(sensor("P4", [0.8245, 0.471, 0.141], front))
-        .probe(sensor("P5", [0.8035, 0.471, 0.161], up))
-        .probe(sensor("P6", [0.7635, 0.471, 0.161], up))
-        .probe(sensor("P7", [0.7235, 0.471, 0.161], up))
-        .probe(sensor("P8", [0.6835, 0.471, 0.161], up))
         .with(|s| {
+            let sensors = [
+                ("P1", [0.8245, 0.471, 0.021], front),
+                ("P2", [0.8245, 0.471, 0.061], front),
+                ("P3", [0.8245, 0.471, 0.101], front),
+                ("P4", [0.8245, 0.471, 0.141], front),
+                ("P5", [0.8035, 0.471, 0.161], up),
+                ("P6", [0.7635, 0.471, 0.161], up),
+                ("P7", [0.7235, 0.471, 0.161], up),
+                ("P8", [0.6835, 0.471, 0.161], up),
+            ];
+            for (reading, suffix) in [("surface", ""), ("shepard", "e")] {
+                for (name, position, normal) in sensors {
+                    s.probes.push(sensor(
+                        &format!("{name}{suffix}"),
+                        position,
+                        normal,
+                        reading,
+                    ));
+                }
+            }
             s.output.compare = vec![
                 compare("H2", "H2_m"),
                 compare("H4", "H4_m"),
