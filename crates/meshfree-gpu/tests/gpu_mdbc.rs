@@ -9,6 +9,9 @@ use meshfree_kernels::WendlandC2;
 use meshfree_sph::{SphParameters, SphSolver};
 use std::collections::HashMap;
 
+mod common;
+use common::tank_scene;
+
 type V3 = Vector<f32, 3>;
 type Cpu = SphSolver<f32, 3, WendlandC2<f32, 3>, ModifiedDynamicBoundary<f32, 3>>;
 
@@ -37,24 +40,7 @@ fn dam_break(
     SphParameters<f32, 3>,
     ModifiedDynamicBoundary<f32, 3>,
 ) {
-    let (lo, fluid_hi, tank_hi) = (V3::zeros(), V3::new(0.2, 0.2, 0.3), V3::from(TANK));
-    let mut particles = ParticleSet::new();
-    particles
-        .fill_box(ParticleKind::Fluid, lo, fluid_hi, dp, 1000.0)
-        .unwrap();
-    particles
-        .fill_tank_walls(&[ParticleKind::Boundary; 3], lo, tank_hi, dp, true, 1000.0)
-        .unwrap();
-    let margin = V3::repeat(4.0 * dp);
-    let mut domain_hi = tank_hi + margin;
-    domain_hi.z += 0.3;
-    let params = SphParameters::new(dp, 0.3, lo - margin, domain_hi);
-    for i in 0..particles.len() {
-        let x = particles.positions()[i];
-        let under = x.x <= fluid_hi.x + 0.5 * dp && x.y <= fluid_hi.y + 0.5 * dp;
-        particles.densities_mut()[i] =
-            params.hydrostatic_density(if under { 0.3 - x.z } else { 0.0 });
-    }
+    let (particles, params) = tank_scene(dp, V3::new(0.2, 0.2, 0.3), V3::from(TANK));
     let geometry = WallGeometry {
         tank: Some(TankBox {
             min: Vector::zeros(),

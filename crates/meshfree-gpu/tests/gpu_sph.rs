@@ -12,6 +12,9 @@ use meshfree_probes::{kernel_fraction, shepard_pressure, WaveGauge};
 use meshfree_sph::{EscapePolicy, SphError, SphParameters, SphSolver};
 use std::collections::HashMap;
 
+mod common;
+use common::tank_scene;
+
 type V3 = Vector<f32, 3>;
 
 fn context() -> Option<GpuContext> {
@@ -29,31 +32,6 @@ fn context() -> Option<GpuContext> {
         }
         Err(e) => panic!("GPU context failed: {e}"),
     }
-}
-
-/// A fluid block `[0, fluid_hi]` in an open tank `[0, tank_hi]` with three DBC layers; SPH
-/// defaults of the reference paper, hydrostatic densities under the block.
-fn tank_scene(dp: f32, fluid_hi: V3, tank_hi: V3) -> (ParticleSet<f32, 3>, SphParameters<f32, 3>) {
-    let lo = V3::zeros();
-    let depth = fluid_hi.z;
-    let mut particles = ParticleSet::new();
-    particles
-        .fill_box(ParticleKind::Fluid, lo, fluid_hi, dp, 1000.0)
-        .unwrap();
-    particles
-        .fill_tank_walls(&[ParticleKind::Boundary; 3], lo, tank_hi, dp, true, 1000.0)
-        .unwrap();
-    let margin = V3::repeat(4.0 * dp);
-    let mut domain_hi = tank_hi + margin;
-    domain_hi.z += depth;
-    let params = SphParameters::new(dp, depth, lo - margin, domain_hi);
-    for i in 0..particles.len() {
-        let x = particles.positions()[i];
-        let under = x.x <= fluid_hi.x + 0.5 * dp && x.y <= fluid_hi.y + 0.5 * dp;
-        let d = if under { depth - x.z } else { 0.0 };
-        particles.densities_mut()[i] = params.hydrostatic_density(d);
-    }
-    (particles, params)
 }
 
 /// A small 3D dam break: a 0.2 × 0.2 × 0.3 m column at one end of a 0.6 × 0.2 m tank.
