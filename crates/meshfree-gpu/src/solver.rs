@@ -1145,9 +1145,10 @@ fn uniform_block(
             hydrostatic_gz,
             cfl: params.cfl,
             dt_min: params.dt_min,
+            // DBC's floor (`SolidDensity::Continuity { min: ρ0 }`); mDBC's pass keeps its own.
             rho_min: match SphBoundary::<f32, 3>::solid_density(&DynamicBoundary, params.rho0) {
                 SolidDensity::Continuity { min } => min,
-                SolidDensity::Imposed => unreachable!("DBC integrates the solids' density"),
+                SolidDensity::Imposed => params.rho0,
             },
             density_limit,
             kernel_alpha: kernel.normalisation(),
