@@ -4,30 +4,16 @@
 
 use meshfree_boundary::{ModifiedDynamicBoundary, Slip, TankBox, WallGeometry};
 use meshfree_core::{ParticleKind, ParticleSet, Solver, Vector};
-use meshfree_gpu::{GpuContext, GpuError, GpuSphSolver};
+use meshfree_gpu::{GpuContext, GpuSphSolver};
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{SphParameters, SphSolver};
 use std::collections::HashMap;
 
 mod common;
-use common::tank_scene;
+use common::{context, tank_scene};
 
 type V3 = Vector<f32, 3>;
 type Cpu = SphSolver<f32, 3, WendlandC2<f32, 3>, ModifiedDynamicBoundary<f32, 3>>;
-
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(GpuError::NoAdapter { tried, reason }) => {
-            eprintln!(
-                "\n*** SKIPPED: no GPU adapter at all (backends tried: {tried}; {reason}). \
-                 Install mesa-vulkan-drivers to run the GPU tests. ***\n"
-            );
-            None
-        }
-        Err(e) => panic!("GPU context failed: {e}"),
-    }
-}
 
 const TANK: [f32; 3] = [0.6, 0.2, 0.4];
 

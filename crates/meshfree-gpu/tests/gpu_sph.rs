@@ -13,26 +13,9 @@ use meshfree_sph::{EscapePolicy, SphError, SphParameters, SphSolver};
 use std::collections::HashMap;
 
 mod common;
-use common::tank_scene;
+use common::{context, tank_scene};
 
 type V3 = Vector<f32, 3>;
-
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => {
-            println!("adapter: {}", c.description());
-            Some(c)
-        }
-        Err(GpuError::NoAdapter { tried, reason }) => {
-            eprintln!(
-                "\n*** SKIPPED: no GPU adapter at all (backends tried: {tried}; {reason}). \
-                 Install mesa-vulkan-drivers to run the GPU tests. ***\n"
-            );
-            None
-        }
-        Err(e) => panic!("GPU context failed: {e}"),
-    }
-}
 
 /// A small 3D dam break: a 0.2 × 0.2 × 0.3 m column at one end of a 0.6 × 0.2 m tank.
 fn dam_break(dp: f32) -> (ParticleSet<f32, 3>, SphParameters<f32, 3>) {

@@ -1,6 +1,7 @@
 //! Set-ups shared by the GPU test files.
 
 use meshfree_core::{ParticleKind, ParticleSet, Vector};
+use meshfree_gpu::{GpuContext, GpuError};
 use meshfree_sph::SphParameters;
 
 type V3 = Vector<f32, 3>;
@@ -32,4 +33,22 @@ pub fn tank_scene(
         particles.densities_mut()[i] = params.hydrostatic_density(d);
     }
     (particles, params)
+}
+
+/// The first adapter, or `None` (said loudly) when none exists at all.
+pub fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => {
+            println!("adapter: {}", c.description());
+            Some(c)
+        }
+        Err(GpuError::NoAdapter { tried, reason }) => {
+            eprintln!(
+                "\n*** SKIPPED: no GPU adapter at all (backends tried: {tried}; {reason}). \
+                 Install mesa-vulkan-drivers to run the GPU tests. ***\n"
+            );
+            None
+        }
+        Err(e) => panic!("GPU context failed: {e}"),
+    }
 }
