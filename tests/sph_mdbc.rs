@@ -219,13 +219,14 @@ fn dbc_opens_a_gap_after_impacts_and_mdbc_does_not() {
     assert!(d > m + 0.1, "DBC clearance {d} dp against mDBC's {m}");
 }
 
-#[test]
-fn mdbc_keeps_water_at_rest_over_a_sharp_step_in_the_bed() {
-    // A step 4 spacings high and 8 long on the tank floor, water 10 spacings deep over it.
-    let tank_hi = Vector::from([WIDTH, DEPTH + 4.0 * DP]);
-    let step = (Vector::from([0.1, 0.0]), Vector::from([0.26, 4.0 * DP]));
+/// Three boundary layers around the open tank `[0, tank_hi]` and a solid block `[lo, hi]` of
+/// boundary particles; returns them and the index of the block's first particle.
+fn walls_and_block(
+    tank_hi: Vector<f64, 2>,
+    (lo, hi): (Vector<f64, 2>, Vector<f64, 2>),
+) -> (ParticleSet<f64, 2>, usize) {
     let mut particles = ParticleSet::<f64, 2>::new();
-    particles
+    let walls = particles
         .fill_tank_walls(
             &[ParticleKind::Boundary; 3],
             Vector::zeros(),
@@ -236,8 +237,17 @@ fn mdbc_keeps_water_at_rest_over_a_sharp_step_in_the_bed() {
         )
         .unwrap();
     particles
-        .fill_box(ParticleKind::Boundary, step.0, step.1, DP, 1000.0)
+        .fill_box(ParticleKind::Boundary, lo, hi, DP, 1000.0)
         .unwrap();
+    (particles, walls)
+}
+
+#[test]
+fn mdbc_keeps_water_at_rest_over_a_sharp_step_in_the_bed() {
+    // A step 4 spacings high and 8 long on the tank floor, water 10 spacings deep over it.
+    let tank_hi = Vector::from([WIDTH, DEPTH + 4.0 * DP]);
+    let step = (Vector::from([0.1, 0.0]), Vector::from([0.26, 4.0 * DP]));
+    let (mut particles, _) = walls_and_block(tank_hi, step);
     let mut fluid = ParticleSet::<f64, 2>::new();
     fluid
         .fill_box(
@@ -309,22 +319,8 @@ fn mdbc_runs_a_gate_that_lifts_and_follows_it_exactly() {
         Vector::from([0.2, 0.0]),
         Vector::from([0.2 + 3.0 * DP, 0.4]),
     );
-    let mut particles = ParticleSet::<f64, 2>::new();
-    particles
-        .fill_tank_walls(
-            &[ParticleKind::Boundary; 3],
-            Vector::zeros(),
-            tank_hi,
-            DP,
-            true,
-            1000.0,
-        )
-        .unwrap();
-    let gate_first = particles.len() as u32;
-    particles
-        .fill_box(ParticleKind::Boundary, gate.0, gate.1, DP, 1000.0)
-        .unwrap();
-    let gate_ids: Vec<u32> = (gate_first..particles.len() as u32).collect();
+    let (mut particles, gate_first) = walls_and_block(tank_hi, gate);
+    let gate_ids: Vec<u32> = (gate_first as u32..particles.len() as u32).collect();
     particles
         .fill_box(
             ParticleKind::Fluid,

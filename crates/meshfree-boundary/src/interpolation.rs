@@ -171,12 +171,13 @@ pub const DETERMINANT_LIMIT: f64 = 1e-3;
 
 /// Corrected interpolation at `point` from the particles that `visit_near` hands out:
 /// `visit_near(point, add)` must call `add(index, offset = point − x_b, distance)` for every
-/// particle within the kernel support; `sample(index)` gives its volume and value.
+/// particle within the kernel support; `sample(index)` gives its volume and value, or `None`
+/// for a particle that does not count (a solid, say).
 pub fn interpolate<T, const D: usize, K>(
     kernel: &K,
     point: &Vector<T, D>,
     visit_near: impl FnOnce(&Vector<T, D>, &mut dyn FnMut(usize, &Vector<T, D>, T)),
-    sample: impl Fn(usize) -> (T, T),
+    sample: impl Fn(usize) -> Option<(T, T)>,
     determinant_limit: f64,
 ) -> Option<Interpolated<T, D>>
 where
@@ -186,8 +187,10 @@ where
     let support = kernel.support_radius();
     let mut moments = Moments::<D>::new();
     visit_near(point, &mut |index, offset, r| {
-        if r < support {
-            let (volume, value) = sample(index);
+        if r >= support {
+            return;
+        }
+        if let Some((volume, value)) = sample(index) {
             moments.add(
                 volume,
                 value,
@@ -243,7 +246,7 @@ mod tests {
             &kernel,
             &point,
             near,
-            |b| (volume, field(&points[b])),
+            |b| Some((volume, field(&points[b]))),
             DETERMINANT_LIMIT,
         )
         .unwrap();
@@ -285,7 +288,7 @@ mod tests {
             &kernel,
             &Vector::zeros(),
             |_, _| {},
-            |_| (1.0, 1.0),
+            |_| Some((1.0, 1.0)),
             DETERMINANT_LIMIT,
         );
         assert!(none.is_none());
@@ -294,7 +297,7 @@ mod tests {
             &kernel,
             &Vector::zeros(),
             |p, add| add(0, &(p - one), one.norm()),
-            |_| (1e-4, 7.0),
+            |_| Some((1e-4, 7.0)),
             DETERMINANT_LIMIT,
         )
         .unwrap();

@@ -149,16 +149,6 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
         self
     }
 
-    /// Whether densities are kept at or above ρ0 ([`with_density_floor`](Self::with_density_floor)).
-    pub fn has_density_floor(&self) -> bool {
-        self.density_floor
-    }
-
-    /// Number of solid particles with a ghost node.
-    pub fn ghost_count(&self) -> usize {
-        self.by_id.iter().filter(|o| o.is_some()).count()
-    }
-
     /// Density and interaction velocity of solid `i` from its ghost node.
     #[inline]
     fn correct<K: SphKernel<T, D>>(

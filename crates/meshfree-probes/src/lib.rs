@@ -113,23 +113,20 @@ where
     K: SphKernel<T, D>,
     Q: PointQuery<T, D> + ?Sized,
 {
+    use meshfree_boundary::interpolation::{interpolate, DETERMINANT_LIMIT};
     let node = point + normal * distance;
-    let support = kernel.support_radius();
-    let mut moments = meshfree_boundary::interpolation::Moments::<D>::new();
-    query.visit_near_point(positions, &node, &mut |nb| {
-        if nb.distance < support {
-            if let Some((volume, p)) = volume_pressure(nb.index) {
-                let (w, f) = (
-                    kernel.value(nb.distance),
-                    kernel.gradient_factor(nb.distance),
-                );
-                moments.add(volume, p, &nb.offset, w, f);
-            }
-        }
-    });
-    moments
-        .solve::<T>(meshfree_boundary::interpolation::DETERMINANT_LIMIT, 0.0)
-        .map(|at_node| at_node.at(&(-(normal * distance))))
+    interpolate(
+        kernel,
+        &node,
+        |x, add| {
+            query.visit_near_point(positions, x, &mut |nb| {
+                add(nb.index, &nb.offset, nb.distance)
+            })
+        },
+        volume_pressure,
+        DETERMINANT_LIMIT,
+    )
+    .map(|at_node| at_node.at(&(-(normal * distance))))
 }
 
 /// Pressure of the particle nearest to `point` among those with `pressure(b) = Some(P_b)`

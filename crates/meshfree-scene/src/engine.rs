@@ -116,24 +116,19 @@ impl Scene {
 
     /// The wall surfaces of the scene (tank and solids), where mDBC mirrors its ghost nodes.
     pub fn wall_geometry(&self) -> WallGeometry<3> {
+        let (moving, fixed): (Vec<_>, Vec<_>) =
+            self.solids.iter().partition(|s| s.motion.is_some());
+        let shapes = |solids: Vec<&crate::spec::Solid>| {
+            solids.iter().map(|s| s.shape.wall_shape()).collect()
+        };
         WallGeometry {
             tank: self.tank.as_ref().map(|t| TankBox {
                 min: vector(t.min),
                 max: vector(t.max),
                 open_top: t.open_top,
             }),
-            solids: self
-                .solids
-                .iter()
-                .filter(|s| s.motion.is_none())
-                .map(|s| s.shape.wall_shape())
-                .collect(),
-            moving_solids: self
-                .solids
-                .iter()
-                .filter(|s| s.motion.is_some())
-                .map(|s| s.shape.wall_shape())
-                .collect(),
+            solids: shapes(fixed),
+            moving_solids: shapes(moving),
         }
     }
 }
