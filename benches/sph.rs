@@ -11,7 +11,9 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use meshfree::cases::Kleefsman2005;
 use meshfree::core::{BoundaryModel, ParticleKind, Real};
-use meshfree::sph::{DensityDiffusion, DynamicBoundary, EscapePolicy, SphParameters, SphSolver};
+use meshfree::sph::{
+    DensityDiffusion, DynamicBoundary, EscapePolicy, PairEvaluation, SphParameters, SphSolver,
+};
 use std::time::Duration;
 
 fn kleefsman<T: Real>(dp: f64, h_over_dp: f64, diffusion: DensityDiffusion<T>) -> SphSolver<T, 3> {
@@ -86,6 +88,10 @@ fn sph(c: &mut Criterion) {
         "dualsphysics_h2dp_f32",
         kleefsman::<f32>(0.025, 2.0, DensityDiffusion::Fourtakas { delta: 0.1 }),
     );
+    // The same with every fluid pair evaluated from both sides (the pass before issue 14).
+    let mut both_sides = kleefsman::<f32>(0.025, 2.0, DensityDiffusion::Fourtakas { delta: 0.1 });
+    both_sides.set_pair_evaluation(PairEvaluation::BothSides);
+    bench_solver(c, "sph_cpu_kleefsman", "dualsphysics_h2dp_f32_both_sides", both_sides);
     // ~1.2e6 particles each: minutes per benchmark on 2 cores, so only on request.
     if std::env::var_os("MESHFREE_BENCH_LARGE").is_some() {
         bench_solver(

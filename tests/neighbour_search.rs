@@ -325,3 +325,74 @@ fn bad_input_gives_typed_errors_that_name_the_value() {
         NeighbourError::NonFinitePosition { index: 1 }
     );
 }
+
+/// The pair schedule of `CellList`: forward neighbours visit every brute-force pair exactly once
+/// (from one of its two particles), the slabs partition the particles, and the forward
+/// neighbours of a particle in slab k lie in slab k or k + 1 (what makes the two-colour
+/// parallel schedule free of write conflicts). Boxes elongated along each axis in turn, so that
+/// every axis serves as the slab axis; 1 to 3 cells per radius.
+fn forward_pairs_and_slabs<T: Real, const D: usize>() {
+    let r = T::of(0.1);
+    for long_axis in 0..D {
+        let mut max = Vector::<T, D>::repeat(T::of(0.5));
+        max[long_axis] = T::of(1.3);
+        let cloud: Vec<Vector<T, D>> = random_cloud::<T, D>(3000, 0.0, 1.0, 3 + long_axis as u64)
+            .into_iter()
+            .map(|x| x.zip_map(&max, |a, b| a * b))
+            .collect();
+        let mut brute = BruteForce::new(r).unwrap();
+        let expected = pairs(&mut brute, &cloud);
+        for subdivision in [1, 2, 3] {
+            let mut cells =
+                CellList::with_subdivision(Vector::zeros(), max, r, subdivision).unwrap();
+            assert_eq!(cells.slab_axis(), long_axis);
+            let perm = cells.update(&cloud).unwrap().clone();
+            let mut sorted = cloud.clone();
+            perm.apply(&mut sorted, &mut Vec::new());
+
+            let mut slab_of = vec![usize::MAX; sorted.len()];
+            for slab in 0..cells.slab_count() {
+                cells.for_each_slab_range(slab, |range| {
+                    for i in range {
+                        assert_eq!(slab_of[i], usize::MAX, "particle {i} in two slabs");
+                        slab_of[i] = slab;
+                    }
+                });
+            }
+            assert!(slab_of.iter().all(|&s| s != usize::MAX), "a particle in no slab");
+
+            let mut found = BTreeMap::new();
+            for i in 0..sorted.len() {
+                cells.for_each_forward_neighbour(&sorted, i, |n| {
+                    let j = n.index;
+                    assert!(
+                        slab_of[j] == slab_of[i] || slab_of[j] == slab_of[i] + 1,
+                        "forward neighbour two slabs away"
+                    );
+                    assert_eq!(n.offset, sorted[i] - sorted[j]);
+                    let (a, b) = (perm.old_index(i) as u32, perm.old_index(j) as u32);
+                    assert!(found.insert((a, b), ()).is_none());
+                    assert!(
+                        found.insert((b, a), ()).is_none(),
+                        "pair ({a}, {b}) visited from both sides"
+                    );
+                });
+            }
+            assert_eq!(
+                found.keys().collect::<Vec<_>>(),
+                expected.keys().collect::<Vec<_>>(),
+                "{D}D, long axis {long_axis}, {subdivision} cells per radius"
+            );
+        }
+    }
+}
+
+#[test]
+fn forward_neighbours_visit_each_pair_once_2d_f64() {
+    forward_pairs_and_slabs::<f64, 2>();
+}
+
+#[test]
+fn forward_neighbours_visit_each_pair_once_3d_f32() {
+    forward_pairs_and_slabs::<f32, 3>();
+}

@@ -480,3 +480,91 @@ fn laminar_viscosity_keeps_a_column_at_rest_and_limits_the_step() {
     let h = params.smoothing_length();
     assert!(dt <= 0.125 * h * h / nu * (1.0 + 1e-12), "dt = {dt}");
 }
+
+/// Positions by particle id after `steps` steps of `solver`.
+fn positions_by_id<const D: usize>(solver: &SphSolver<f64, D>) -> Vec<Vector<f64, D>> {
+    let p = solver.particles();
+    let mut by_id = vec![Vector::zeros(); p.len()];
+    for i in 0..p.len() {
+        by_id[p.ids()[i] as usize] = p.positions()[i];
+    }
+    by_id
+}
+
+/// Each fluid pair evaluated once (the default) gives the flow of the both-sides pass: the
+/// same sums in another order. 2D dam break (400 steps, 0.05 s: a collapsing column against a wall),
+/// with each density diffusion and viscosity model, and a 3D Kleefsman dam break (40 steps,
+/// the box in the way), the once-per-pair schedule cutting its slabs along x.
+///
+/// Tolerance: 1e-12 m on every position, a thousand times the differences seen (1.4e-15 m in
+/// 2D, 4.6e-16 m in 3D: rounding of sums taken in another order); a pair counted twice, missed
+/// or given the wrong sign moves particles by micrometres within a step.
+#[test]
+fn once_per_pair_pass_matches_the_both_sides_pass() {
+    use meshfree::cases::Kleefsman2005;
+    use meshfree::sph::PairEvaluation;
+    let models: [(DensityDiffusion<f64>, Viscosity<f64>); 3] = [
+        (
+            DensityDiffusion::MolteniColagrossi { delta: 0.1 },
+            Viscosity::Artificial { alpha: 0.01 },
+        ),
+        (
+            DensityDiffusion::Fourtakas { delta: 0.1 },
+            Viscosity::Laminar { nu: 1e-6 },
+        ),
+        (
+            DensityDiffusion::FourtakasFull { delta: 0.1 },
+            Viscosity::Artificial { alpha: 0.05 },
+        ),
+    ];
+    for (diffusion, viscosity) in models {
+        let run = |evaluation: PairEvaluation| {
+            let (particles, mut params) = dam_break(0.04);
+            params.density_diffusion = diffusion;
+            params.viscosity = viscosity;
+            params.pair_evaluation = evaluation;
+            let mut solver = SphSolver::new(particles, params).unwrap();
+            for _ in 0..400 {
+                solver.advance().unwrap();
+            }
+            (positions_by_id(&solver), solver.time())
+        };
+        let (once, t1) = run(PairEvaluation::Once);
+        let (both, t2) = run(PairEvaluation::BothSides);
+        assert!(t1 > 0.04 && (t1 - t2).abs() < 1e-12, "times {t1} and {t2}");
+        let worst = once
+            .iter()
+            .zip(&both)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-12, "{diffusion:?}, {viscosity:?}: positions differ by {worst} m");
+    }
+
+    let case = Kleefsman2005::<f64>::marin();
+    let dp = 0.05;
+    let run = |evaluation: PairEvaluation| {
+        let layers = [ParticleKind::Boundary; 3];
+        let mut particles = case.particles(dp, &layers, 1000.0).unwrap();
+        let (lo, hi) = case.domain(dp, layers.len());
+        let mut params = SphParameters::new(dp, case.column_height, lo, hi);
+        params.h_over_dp = 2.0;
+        params.density_diffusion = DensityDiffusion::Fourtakas { delta: 0.1 };
+        params.pair_evaluation = evaluation;
+        for i in 0..particles.len() {
+            let depth = case.depth_of_water_above(&particles.positions()[i], dp);
+            particles.densities_mut()[i] = params.hydrostatic_density(depth);
+        }
+        let mut solver = SphSolver::new(particles, params).unwrap();
+        for _ in 0..40 {
+            solver.advance().unwrap();
+        }
+        positions_by_id(&solver)
+    };
+    let (once, both) = (run(PairEvaluation::Once), run(PairEvaluation::BothSides));
+    let worst = once
+        .iter()
+        .zip(&both)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "3D: positions differ by {worst} m");
+}

@@ -56,6 +56,20 @@ impl BinningSummary {
     }
 }
 
+/// Which part of a stencil row holds the forward neighbours of a particle (see
+/// [`CellList::for_each_forward_neighbour`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ForwardRow {
+    /// The whole row.
+    Whole,
+    /// From the row's centre cell (axis 0 offset 0) on.
+    FromCentre,
+    /// From the cell after the row's centre on.
+    AfterCentre,
+    /// The particle's own row: the particles after it.
+    AfterParticle,
+}
+
 /// A pointer that rayon tasks may share because each writes a disjoint set of indices.
 #[derive(Clone, Copy)]
 struct DisjointWrites(*mut u32);
@@ -97,6 +111,11 @@ pub struct CellList<T: Real, const D: usize> {
     cell_count: usize,
     /// Linear offsets of the (2 reach + 1)^(D−1) stencil rows (axes 1..D) around a cell.
     row_offsets: Vec<isize>,
+    /// The axis with most cells: pairs are ordered and the pair schedule's slabs are cut
+    /// along it (see [`CellList::for_each_forward_neighbour`]).
+    slab_axis: usize,
+    /// The part of each stencil row that holds forward neighbours, for `slab_axis`.
+    forward_rows: Vec<(isize, ForwardRow)>,
     /// `cell_start[c]..cell_start[c + 1]` are the sorted indices of the particles in cell `c`.
     cell_start: Vec<u32>,
     /// Cell of each particle, in sorted order.
@@ -225,6 +244,39 @@ impl<T: Real, const D: usize> CellList<T, D> {
                 }
                 offset
             })
+            .collect::<Vec<isize>>();
+        let slab_axis = (0..D).fold(0, |best, k| if dims[k] > dims[best] { k } else { best });
+        let forward_rows = (0..rows)
+            .filter_map(|row| {
+                // The row's offset along the slab axis, and whether it lies after the centre row
+                // in memory order.
+                let mut rest = row;
+                let mut slab_offset = 0isize;
+                for k in 1..D {
+                    let d = (rest % width) as isize - reach as isize;
+                    if k == slab_axis {
+                        slab_offset = d;
+                    }
+                    rest /= width;
+                }
+                let linear = row_offsets[row];
+                let kind = if slab_axis == 0 {
+                    match linear.cmp(&0) {
+                        std::cmp::Ordering::Greater => ForwardRow::FromCentre,
+                        std::cmp::Ordering::Less => ForwardRow::AfterCentre,
+                        std::cmp::Ordering::Equal => ForwardRow::AfterParticle,
+                    }
+                } else {
+                    match (slab_offset.cmp(&0), linear.cmp(&0)) {
+                        (std::cmp::Ordering::Greater, _) => ForwardRow::Whole,
+                        (std::cmp::Ordering::Less, _) => return None,
+                        (_, std::cmp::Ordering::Greater) => ForwardRow::Whole,
+                        (_, std::cmp::Ordering::Less) => return None,
+                        (_, std::cmp::Ordering::Equal) => ForwardRow::AfterParticle,
+                    }
+                };
+                Some((linear, kind))
+            })
             .collect();
 
         Ok(Self {
@@ -239,6 +291,8 @@ impl<T: Real, const D: usize> CellList<T, D> {
             strides,
             cell_count,
             row_offsets,
+            slab_axis,
+            forward_rows,
             cell_start: vec![0; cell_count + 1],
             sorted_cell: Vec::new(),
             permutation: Permutation::identity(0),
@@ -299,17 +353,111 @@ impl<T: Real, const D: usize> CellList<T, D> {
             return;
         }
         let (cell, _) = self.cell_of(point);
-        self.visit_stencil(cell, |j| {
-            let offset = point - positions[j];
-            let r2 = offset.norm_squared();
-            if r2 <= self.radius2 {
-                visit(Neighbour {
-                    index: j,
-                    offset,
-                    distance: r2.sqrt(),
-                });
-            }
+        let rows = self.row_offsets.iter().map(|&offset| {
+            let centre = (cell as isize + offset) as usize;
+            self.cell_start[centre - self.reach] as usize
+                ..self.cell_start[centre + self.reach + 1] as usize
         });
+        self.scan(positions, point, rows, usize::MAX, &mut visit);
+    }
+
+    /// The axis along which pairs are ordered for [`for_each_forward_neighbour`] and the slabs
+    /// of [`for_each_slab_range`] are cut: the axis with most cells.
+    ///
+    /// [`for_each_forward_neighbour`]: Self::for_each_forward_neighbour
+    /// [`for_each_slab_range`]: Self::for_each_slab_range
+    pub fn slab_axis(&self) -> usize {
+        self.slab_axis
+    }
+
+    /// Number of slabs of the pair schedule: the grid cut across [`slab_axis`](Self::slab_axis)
+    /// into slabs one search radius thick.
+    pub fn slab_count(&self) -> usize {
+        let interior = self.dims[self.slab_axis] - 2 * self.reach;
+        interior.div_ceil(self.reach)
+    }
+
+    /// Calls `visit` with the ranges of sorted indices (one per row of cells along axis 0,
+    /// empty ones left out) that make up slab `slab` (`< slab_count()`).
+    ///
+    /// The schedule that visits every pair once without two threads writing to one particle:
+    /// the forward neighbours of a particle in slab `k` lie in slabs `k` and `k + 1`, so the
+    /// even slabs may be processed in parallel, then the odd ones.
+    pub fn for_each_slab_range(&self, slab: usize, mut visit: impl FnMut(std::ops::Range<usize>)) {
+        let s = self.slab_axis;
+        let interior = |k: usize| self.reach..self.dims[k] - self.reach;
+        let slab_cells = {
+            let lo = self.reach + slab * self.reach;
+            lo..(lo + self.reach).min(self.dims[s] - self.reach)
+        };
+        // Rows along axis 0: every interior coordinate of axes 1..D (only the slab's along s).
+        let along_0 = if s == 0 { slab_cells.clone() } else { interior(0) };
+        let mut coords = [0usize; D];
+        for (k, c) in coords.iter_mut().enumerate().skip(1) {
+            *c = if k == s { slab_cells.start } else { self.reach };
+        }
+        if D == 1 {
+            let range = self.cell_start[along_0.start] as usize..self.cell_start[along_0.end] as usize;
+            if !range.is_empty() {
+                visit(range);
+            }
+            return;
+        }
+        loop {
+            let base: usize = (1..D).map(|k| coords[k] * self.strides[k]).sum();
+            let range = self.cell_start[base + along_0.start] as usize
+                ..self.cell_start[base + along_0.end] as usize;
+            if !range.is_empty() {
+                visit(range);
+            }
+            // Next row, axis 1 fastest.
+            let mut k = 1;
+            loop {
+                coords[k] += 1;
+                let end = if k == s { slab_cells.end } else { interior(k).end };
+                if coords[k] < end {
+                    break;
+                }
+                coords[k] = if k == s { slab_cells.start } else { self.reach };
+                k += 1;
+                if k == D {
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Calls `visit` for every neighbour `j` of particle `i` within the search radius that comes
+    /// after `i` in the pair order: a larger cell coordinate along
+    /// [`slab_axis`](Self::slab_axis), or the same one and a larger sorted index. Every pair
+    /// within the radius is visited from exactly one of its two particles, and only from half
+    /// the stencil, so a symmetric pair interaction costs half the both-sides pass.
+    #[inline]
+    pub fn for_each_forward_neighbour<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        mut visit: F,
+    ) {
+        debug_assert_eq!(
+            positions.len(),
+            self.sorted_cell.len(),
+            "positions do not match the last update"
+        );
+        let Some(&cell) = self.sorted_cell.get(i) else {
+            return;
+        };
+        let rows = self.forward_rows.iter().map(|&(offset, kind)| {
+            let centre = (cell as isize + offset) as usize;
+            let start = match kind {
+                ForwardRow::Whole => self.cell_start[centre - self.reach] as usize,
+                ForwardRow::FromCentre => self.cell_start[centre] as usize,
+                ForwardRow::AfterCentre => self.cell_start[centre + 1] as usize,
+                ForwardRow::AfterParticle => i + 1,
+            };
+            start..self.cell_start[centre + self.reach + 1] as usize
+        });
+        self.scan(positions, &positions[i], rows, usize::MAX, &mut visit);
     }
 
     /// Linear cell index of a position known to be finite, with ghost layers, clamped into the
@@ -329,17 +477,46 @@ impl<T: Real, const D: usize> CellList<T, D> {
         (cell, inside)
     }
 
-    /// Visits the sorted indices of the particles in the (2 reach + 1)^D cells around `cell`.
+    /// Calls `visit` for the particles `j ≠ exclude` of the index ranges `rows` within the search
+    /// radius of `point`, in order. The distance test runs branch-free over a batch of
+    /// candidates, writing every index and advancing only over hits, so the roughly three in
+    /// four candidates that miss cost no mispredicted branch; the hits are then visited.
     #[inline(always)]
-    fn visit_stencil(&self, cell: usize, mut visit: impl FnMut(usize)) {
-        for &offset in &self.row_offsets {
-            let centre = (cell as isize + offset) as usize;
-            let start = self.cell_start[centre - self.reach] as usize;
-            let end = self.cell_start[centre + self.reach + 1] as usize;
-            for j in start..end {
-                visit(j);
+    fn scan<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        point: &Vector<T, D>,
+        rows: impl Iterator<Item = std::ops::Range<usize>>,
+        exclude: usize,
+        visit: &mut F,
+    ) {
+        const BATCH: usize = 64;
+        let mut hits = [0u32; BATCH];
+        let mut count = 0usize;
+        let flush = |hits: &[u32], visit: &mut F| {
+            for &j in hits {
+                let j = j as usize;
+                let offset = point - positions[j];
+                visit(Neighbour {
+                    index: j,
+                    offset,
+                    distance: offset.norm_squared().sqrt(),
+                });
+            }
+        };
+        for row in rows {
+            for j in row {
+                let offset = point - positions[j];
+                let inside = (offset.norm_squared() <= self.radius2) & (j != exclude);
+                hits[count] = j as u32;
+                count += inside as usize;
+                if count == BATCH {
+                    flush(&hits, visit);
+                    count = 0;
+                }
             }
         }
+        flush(&hits[..count], visit);
     }
 
     fn bin(&mut self, positions: &[Vector<T, D>]) -> Result<(), NeighbourError> {
@@ -494,19 +671,12 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellList<T, D> {
         let Some(&cell) = self.sorted_cell.get(i) else {
             return;
         };
-        let xi = positions[i];
-        self.visit_stencil(cell as usize, |j| {
-            if j != i {
-                let offset = xi - positions[j];
-                let r2 = offset.norm_squared();
-                if r2 <= self.radius2 {
-                    visit(Neighbour {
-                        index: j,
-                        offset,
-                        distance: r2.sqrt(),
-                    });
-                }
-            }
+        let cell = cell as usize;
+        let rows = self.row_offsets.iter().map(|&offset| {
+            let centre = (cell as isize + offset) as usize;
+            self.cell_start[centre - self.reach] as usize
+                ..self.cell_start[centre + self.reach + 1] as usize
         });
+        self.scan(positions, &positions[i], rows, i, &mut visit);
     }
 }

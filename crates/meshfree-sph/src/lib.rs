@@ -37,6 +37,7 @@
 #![warn(missing_docs)]
 
 mod error;
+mod interaction;
 mod params;
 mod solver;
 
@@ -44,5 +45,7 @@ pub use error::SphError;
 pub use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, Slip, SphWall, Tension};
 pub use meshfree_core::guard::GuardAction;
 pub use meshfree_core::{SolidDensity, SphBoundary, SphSolidPass, WallTension};
-pub use params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
+pub use params::{
+    DensityDiffusion, EscapePolicy, Integrator, PairEvaluation, Power, SphParameters, Viscosity,
+};
 pub use solver::{check_particles, force_on_solids, CpuBackend, SphSolver};

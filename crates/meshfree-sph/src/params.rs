@@ -18,6 +18,21 @@ pub enum Viscosity<T> {
     },
 }
 
+/// How the interaction pass evaluates the fluid–fluid pairs. Both give the same sums up to the
+/// order of the additions (rounding).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PairEvaluation {
+    /// Each pair once, from the particle that comes first in the cell list's pair order, adding
+    /// the pair's share to both particles (momentum and continuity are antisymmetric in the
+    /// pair, Newton's third law): half the candidates and half the pair arithmetic. Threads
+    /// take alternate slabs of the grid, so no two write to one particle.
+    #[default]
+    Once,
+    /// Each particle gathers from all its neighbours (every pair is evaluated from both
+    /// sides): the reference the once-per-pair pass is tested against.
+    BothSides,
+}
+
 /// Density diffusion in the continuity equation (the three terms of DualSPHysics).
 ///
 /// With dynamic boundaries, a fluid particle near a wall sees a one-sided neighbourhood; the
@@ -122,6 +137,8 @@ pub struct SphParameters<T: Real, const D: usize> {
     /// Extra search radius (m) that lets the neighbour structure be reused between rebuilds; a
     /// rebuild happens early whenever particles may have moved more than half of it.
     pub neighbour_skin: T,
+    /// How the fluid–fluid pairs are evaluated; once per pair by default.
+    pub pair_evaluation: PairEvaluation,
     /// Relative density error `|ρ/ρ0 − 1|` of a fluid particle at which the density guard
     /// trips (default 0.3, the [700, 1300] kg/m³ window outside which DualSPHysics excludes
     /// particles: weakly-compressible SPH aims at ~1 %, and 30 % means the run is blowing up
@@ -166,6 +183,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             rebuild_interval: 1,
             cells_per_support: 2,
             neighbour_skin: T::zero(),
+            pair_evaluation: PairEvaluation::Once,
             density_error_limit: Some(T::of(0.3)),
             wall_guard: true,
             guard_action: GuardAction::Stop,

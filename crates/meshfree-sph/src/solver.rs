@@ -1,5 +1,8 @@
 use crate::error::SphError;
-use crate::params::{DensityDiffusion, EscapePolicy, Integrator, Power, SphParameters, Viscosity};
+use crate::interaction::{
+    fluid_pair, fluid_pair_once, Constants, FluidPartial, FluidSums, PairSide, PassLimits,
+};
+use crate::params::{EscapePolicy, Integrator, PairEvaluation, SphParameters, Viscosity};
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
@@ -39,7 +42,19 @@ struct Fields<T: Real, const D: usize> {
     /// Whether each solid may pull the fluid ([`SphBoundary::wall_tension`]); empty when every
     /// solid may. Set by the boundary pass (`PerSolid`) or once (`Nowhere`), never reordered.
     solid_tension: Vec<bool>,
+    /// The fluid–fluid sums of each fluid particle under [`PairEvaluation::Once`] (empty
+    /// otherwise); scratch of the interaction pass, never reordered.
+    partials: Vec<FluidPartial<T, D>>,
 }
+
+/// The fluid partial sums as the slab schedule of the once-per-pair pass writes them.
+#[derive(Clone, Copy)]
+struct SlabWrites<T: Real, const D: usize>(*mut FluidPartial<T, D>);
+// SAFETY: shared only by the tasks of one colour of the slab schedule, which write disjoint
+// particles (`CellList::for_each_slab_range`: a particle of slab k writes itself and its
+// forward neighbours, all in slabs k and k + 1, and same-colour slabs are two apart).
+unsafe impl<T: Real, const D: usize> Send for SlabWrites<T, D> {}
+unsafe impl<T: Real, const D: usize> Sync for SlabWrites<T, D> {}
 
 impl<T: Real, const D: usize> Fields<T, D> {
     fn new(n: usize, integrator: Integrator) -> Self {
@@ -99,34 +114,6 @@ impl<T: Real, const D: usize> Reorder for Fields<T, D> {
     }
 }
 
-/// What the time-step criteria need from one interaction pass.
-#[derive(Clone, Copy, Debug)]
-struct PassLimits<T> {
-    /// max |a|² over fluid particles.
-    acceleration2: T,
-    /// max over pairs of `v_ab·r_ab / (r_ab² + η²)`.
-    viscous_rate: T,
-    /// max sound speed over particles.
-    sound_speed: T,
-}
-
-impl<T: Real> PassLimits<T> {
-    fn zero() -> Self {
-        Self {
-            acceleration2: T::zero(),
-            viscous_rate: T::zero(),
-            sound_speed: T::zero(),
-        }
-    }
-    fn merge(self, o: Self) -> Self {
-        Self {
-            acceleration2: self.acceleration2.max(o.acceleration2),
-            viscous_rate: self.viscous_rate.max(o.viscous_rate),
-            sound_speed: self.sound_speed.max(o.sound_speed),
-        }
-    }
-}
-
 /// Result of an integration pass: fastest speed (for the neighbour skin) and the first particle
 /// with a non-finite state.
 #[derive(Clone, Copy, Debug)]
@@ -170,216 +157,6 @@ impl<T: Real> PassHealth<T> {
         Self {
             speed: self.speed.max(o.speed),
             first_bad,
-        }
-    }
-}
-
-/// Density diffusion as the interaction needs it.
-#[derive(Clone, Copy, Debug)]
-struct Diffusion<T> {
-    /// `2 δ h c0`.
-    coefficient: T,
-    /// Remove the hydrostatic density difference (Fourtakas et al. 2019).
-    hydrostatic: bool,
-    /// Switch the term off for fluid particles with boundary neighbours (DualSPHysics).
-    off_near_boundary: bool,
-}
-
-/// Constants of the interaction, derived once from the parameters.
-#[derive(Clone, Copy, Debug)]
-struct Constants<T: Real, const D: usize> {
-    h: T,
-    support: T,
-    eta2: T,
-    rho0: T,
-    gamma: T,
-    /// `(ρ/ρ0)^γ` of the Tait equation and `(ρ/ρ0)^((γ−1)/2)` of the sound speed.
-    tait_power: Power<T>,
-    sound_power: Power<T>,
-    c0: T,
-    tait_b: T,
-    gravity: Vector<T, D>,
-    /// Unit vector against gravity (the "up" of the hydrostatic correction).
-    up: Vector<T, D>,
-    viscosity: Viscosity<T>,
-    /// The density diffusion, if any.
-    diffusion: Option<Diffusion<T>>,
-    /// `ρ0 |g| / B`, for Fourtakas' hydrostatic density difference.
-    hydrostatic_gz: T,
-    /// Taylor coefficients of `(1 + x)^(1/γ) − 1` up to `x⁴`, used instead of `powf` in the
-    /// pair loop when `|x| ≤ ρ0 |g| · support / B` is small enough for them to be exact to
-    /// rounding (see [`Constants::hydrostatic_difference`]).
-    hydrostatic_series: Option<[T; 4]>,
-}
-
-impl<T: Real, const D: usize> Constants<T, D> {
-    /// `ρ0 [(1 + ρ0 |g| dz / B)^(1/γ) − 1]`, Fourtakas' hydrostatic density difference.
-    #[inline(always)]
-    fn hydrostatic_difference(&self, dz: T) -> T {
-        let x = self.hydrostatic_gz * dz;
-        match self.hydrostatic_series {
-            Some([c1, c2, c3, c4]) => self.rho0 * x * (c1 + x * (c2 + x * (c3 + x * c4))),
-            None => self.rho0 * ((T::one() + x).powf(T::one() / self.gamma) - T::one()),
-        }
-    }
-}
-
-impl<T: Real, const D: usize> Constants<T, D> {
-    /// The constants of `params` with `kernel` (whose support is the interaction radius).
-    fn new<K: SphKernel<T, D>>(params: &SphParameters<T, D>, kernel: &K) -> Self {
-        let h = params.smoothing_length();
-        let c0 = params.sound_speed();
-        let support = kernel.support_radius();
-        let g = params.gravity.norm();
-        let diffusion = |delta: T, hydrostatic, off_near_boundary| {
-            Some(Diffusion {
-                coefficient: T::of(2.0) * delta * h * c0,
-                hydrostatic,
-                off_near_boundary,
-            })
-        };
-        let diffusion = match params.density_diffusion {
-            DensityDiffusion::None => None,
-            DensityDiffusion::MolteniColagrossi { delta } => diffusion(delta, false, true),
-            DensityDiffusion::Fourtakas { delta } => diffusion(delta, true, true),
-            DensityDiffusion::FourtakasFull { delta } => diffusion(delta, true, false),
-        };
-        let constants = Constants {
-            h,
-            support,
-            eta2: T::of(0.01) * h * h,
-            rho0: params.rho0,
-            gamma: params.gamma,
-            tait_power: Power::new(params.gamma),
-            sound_power: Power::new(T::of(0.5) * (params.gamma - T::one())),
-            c0,
-            tait_b: params.tait_stiffness(),
-            gravity: params.gravity,
-            up: -params.gravity / g,
-            viscosity: params.viscosity,
-            diffusion,
-            hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
-            hydrostatic_series: None,
-        };
-        // Four terms of the binomial series of (1 + x)^(1/γ) − 1 leave an error below
-        // 0.1 |x|⁵ ≤ 3e-10 (relative to ρ0) for |x| ≤ 0.02, far below f32 rounding; x reaches
-        // 0.02 only for a support of 0.6 m at coef_sound = 20 and H = 0.55 m. Beyond, `powf`.
-        let x_max = (constants.hydrostatic_gz * support).to_f64();
-        if x_max <= 0.02 {
-            let a = 1.0 / params.gamma.to_f64();
-            let c1 = a;
-            let c2 = c1 * (a - 1.0) / 2.0;
-            let c3 = c2 * (a - 2.0) / 3.0;
-            let c4 = c3 * (a - 3.0) / 4.0;
-            Constants {
-                hydrostatic_series: Some([T::of(c1), T::of(c2), T::of(c3), T::of(c4)]),
-                ..constants
-            }
-        } else {
-            constants
-        }
-    }
-}
-
-/// The state of a particle that a pair interaction reads.
-#[derive(Clone, Copy, Debug)]
-struct PairSide<T: Real, const D: usize> {
-    velocity: Vector<T, D>,
-    density: T,
-    inverse_density: T,
-    pressure: T,
-    sound_speed: T,
-    mass: T,
-    /// A solid that may pull the fluid (a negative `p_a + p_b`); always `true` for fluid.
-    pulls: bool,
-}
-
-impl<T: Real, const D: usize> Default for PairSide<T, D> {
-    fn default() -> Self {
-        Self {
-            velocity: Vector::zeros(),
-            density: T::zero(),
-            inverse_density: T::zero(),
-            pressure: T::zero(),
-            sound_speed: T::zero(),
-            mass: T::zero(),
-            pulls: true,
-        }
-    }
-}
-
-/// What the neighbours of a fluid particle add up to.
-#[derive(Clone, Copy)]
-struct FluidSums<T: Real, const D: usize> {
-    acceleration: Vector<T, D>,
-    density_rate: T,
-    /// The part of the continuity sum from solids that may not pull (kept apart: such a wall
-    /// may compress the particle but not stretch it below ρ0).
-    push_only_rate: T,
-    diffusion: T,
-    near_solid: bool,
-    viscous_rate: T,
-}
-
-/// Momentum, Eq. (3) with Π_ab of Eq. (4) (or laminar viscosity), and continuity with the
-/// diffusion of Eq. (6) (fluid pairs only), for fluid particle `a` and neighbour `b` at
-/// `r_ab = offset`, `|r_ab| = r < support`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
-    c: &Constants<T, D>,
-    kernel: &K,
-    a: &PairSide<T, D>,
-    b: &PairSide<T, D>,
-    offset: &Vector<T, D>,
-    r: T,
-    b_is_fluid: bool,
-    sums: &mut FluidSums<T, D>,
-) {
-    let grad = offset * kernel.gradient_factor(r);
-    let vab = a.velocity - b.velocity;
-    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
-    let v_dot_r = vab.dot(offset);
-    sums.viscous_rate = sums.viscous_rate.max(v_dot_r * inv_r2_eta2);
-
-    let mut pressure_sum = a.pressure + b.pressure;
-    if !b.pulls {
-        // A wall that cannot pull: the pair only ever pushes the fluid particle away.
-        pressure_sum = pressure_sum.max(T::zero());
-    }
-    let mut coefficient = pressure_sum * a.inverse_density * b.inverse_density;
-    match c.viscosity {
-        Viscosity::Artificial { alpha } => {
-            if v_dot_r < T::zero() {
-                // Π_ab = −α c̄ μ / ρ̄ with c̄ = (c_a + c_b)/2, ρ̄ = (ρ_a + ρ_b)/2: the halves cancel.
-                let mu = c.h * v_dot_r * inv_r2_eta2;
-                coefficient -=
-                    alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
-            }
-        }
-        Viscosity::Laminar { nu } => {
-            let r_dot_grad = offset.dot(&grad);
-            sums.acceleration += vab
-                * (b.mass * T::of(4.0) * nu * r_dot_grad * inv_r2_eta2 / (a.density + b.density));
-        }
-    }
-    sums.acceleration -= grad * (b.mass * coefficient);
-    if b.pulls {
-        sums.density_rate += b.mass * vab.dot(&grad);
-    } else {
-        sums.push_only_rate += b.mass * vab.dot(&grad);
-    }
-
-    if let Some(d) = c.diffusion {
-        if b_is_fluid {
-            let mut difference = a.density - b.density;
-            if d.hydrostatic {
-                difference += c.hydrostatic_difference(offset.dot(&c.up));
-            }
-            sums.diffusion +=
-                difference * offset.dot(&grad) * b.mass * b.inverse_density * inv_r2_eta2;
-        } else {
-            sums.near_solid = true;
         }
     }
 }
@@ -694,6 +471,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         solver.refresh_neighbours()?;
         solver.fresh = true;
         Ok(solver)
+    }
+
+    /// Switches how the fluid–fluid pairs are evaluated (the answers agree to rounding).
+    pub fn set_pair_evaluation(&mut self, evaluation: PairEvaluation) {
+        self.params.pair_evaluation = evaluation;
     }
 
     /// The particles, in the solver's current (cell-sorted) order.
@@ -1114,6 +896,12 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// fluid and the solid cells around it, a solid one only the fluid cells (solid–solid pairs
     /// do not interact). Returns what the time-step criteria need.
     fn interact(&mut self) -> PassLimits<T> {
+        if self.params.pair_evaluation == PairEvaluation::Once {
+            self.fluid_pairs_once();
+        } else {
+            self.fields.partials.clear();
+        }
+        let partials = &self.fields.partials;
         let c = self.constants;
         let kernel = self.kernel;
         let solid_integrates = matches!(
@@ -1137,29 +925,32 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                 let this = sides[a];
                 let xa = pos[a];
                 if a >= solid {
+                    let fluid_fluid = partials.get(a - solid).copied().unwrap_or_default();
                     let mut sums = FluidSums {
-                        acceleration: Vector::zeros(),
-                        density_rate: T::zero(),
+                        acceleration: fluid_fluid.acceleration,
+                        density_rate: fluid_fluid.density_rate,
                         push_only_rate: T::zero(),
-                        diffusion: T::zero(),
+                        diffusion: fluid_fluid.diffusion,
                         near_solid: false,
-                        viscous_rate: T::zero(),
+                        viscous_rate: fluid_fluid.viscous_rate,
                     };
-                    fluid_search.for_each_neighbour(fluid_pos, a - solid, |nb| {
-                        if nb.distance < c.support {
-                            let b = sides[solid + nb.index];
-                            fluid_pair(
-                                &c,
-                                &kernel,
-                                &this,
-                                &b,
-                                &nb.offset,
-                                nb.distance,
-                                true,
-                                &mut sums,
-                            );
-                        }
-                    });
+                    if partials.is_empty() {
+                        fluid_search.for_each_neighbour(fluid_pos, a - solid, |nb| {
+                            if nb.distance < c.support {
+                                let b = sides[solid + nb.index];
+                                fluid_pair(
+                                    &c,
+                                    &kernel,
+                                    &this,
+                                    &b,
+                                    &nb.offset,
+                                    nb.distance,
+                                    true,
+                                    &mut sums,
+                                );
+                            }
+                        });
+                    }
                     solid_search.for_each_near_point(solid_pos, &xa, |nb| {
                         if nb.distance < c.support {
                             let b = sides[nb.index];
@@ -1220,6 +1011,61 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                 }
             })
             .reduce(PassLimits::zero, PassLimits::merge)
+    }
+
+    /// The fluid–fluid sums of every fluid particle, each pair evaluated once
+    /// ([`PairEvaluation::Once`]): the even slabs of the fluid cell list in parallel, then the
+    /// odd ones.
+    fn fluid_pairs_once(&mut self) {
+        let c = self.constants;
+        let kernel = self.kernel;
+        let solid = self.solid_count;
+        let fluid_search = &self.fluid_search;
+        let fluid_pos = &self.particles.positions()[solid..];
+        let sides = &self.fields.sides[solid..];
+        let partials = &mut self.fields.partials;
+        partials.resize(fluid_pos.len(), FluidPartial::default());
+        partials
+            .par_iter_mut()
+            .with_min_len(4096)
+            .for_each(|p| *p = FluidPartial::default());
+        let writes = SlabWrites(partials.as_mut_ptr());
+        let slabs = fluid_search.slab_count();
+        for colour in 0..2 {
+            (colour..slabs)
+                .into_par_iter()
+                .step_by(2)
+                .with_max_len(1)
+                .for_each(|slab| {
+                    let writes = writes;
+                    fluid_search.for_each_slab_range(slab, |range| {
+                        for i in range {
+                            let a = &sides[i];
+                            let mut own = FluidPartial::default();
+                            fluid_search.for_each_forward_neighbour(fluid_pos, i, |nb| {
+                                if nb.distance < c.support {
+                                    // SAFETY: `nb.index` is a forward neighbour of a particle
+                                    // of this slab, which no other task of this colour writes
+                                    // (see `SlabWrites`); no other reference to it is alive.
+                                    let other = unsafe { &mut *writes.0.add(nb.index) };
+                                    fluid_pair_once(
+                                        &c,
+                                        &kernel,
+                                        a,
+                                        &sides[nb.index],
+                                        &nb.offset,
+                                        nb.distance,
+                                        &mut own,
+                                        other,
+                                    );
+                                }
+                            });
+                            // SAFETY: `i` is in this slab (as above).
+                            unsafe { (*writes.0.add(i)).add(&own) };
+                        }
+                    });
+                });
+        }
     }
 
     /// Time step from the force and the CFL/viscous criteria (DualSPHysics):

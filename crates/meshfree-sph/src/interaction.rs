@@ -1,0 +1,339 @@
+//! The interaction pass's pair physics: momentum, Eq. (3) with Π_ab of Eq. (4), and continuity
+//! with the density diffusion of Eq. (6), for one fluid particle and a neighbour
+//! ([`fluid_pair`]) or for both particles of a fluid pair at once ([`fluid_pair_once`], the pair
+//! schedule of [`PairEvaluation::Once`](crate::PairEvaluation::Once)).
+
+use crate::params::{DensityDiffusion, Power, SphParameters, Viscosity};
+use meshfree_core::{Real, SphKernel, Vector};
+
+/// What the time-step criteria need from one interaction pass.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PassLimits<T> {
+    /// max |a|² over fluid particles.
+    pub(crate) acceleration2: T,
+    /// max over pairs of `v_ab·r_ab / (r_ab² + η²)`.
+    pub(crate) viscous_rate: T,
+    /// max sound speed over particles.
+    pub(crate) sound_speed: T,
+}
+
+impl<T: Real> PassLimits<T> {
+    pub(crate) fn zero() -> Self {
+        Self {
+            acceleration2: T::zero(),
+            viscous_rate: T::zero(),
+            sound_speed: T::zero(),
+        }
+    }
+    pub(crate) fn merge(self, o: Self) -> Self {
+        Self {
+            acceleration2: self.acceleration2.max(o.acceleration2),
+            viscous_rate: self.viscous_rate.max(o.viscous_rate),
+            sound_speed: self.sound_speed.max(o.sound_speed),
+        }
+    }
+}
+
+
+/// Density diffusion as the interaction needs it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Diffusion<T> {
+    /// `2 δ h c0`.
+    pub(crate) coefficient: T,
+    /// Remove the hydrostatic density difference (Fourtakas et al. 2019).
+    pub(crate) hydrostatic: bool,
+    /// Switch the term off for fluid particles with boundary neighbours (DualSPHysics).
+    pub(crate) off_near_boundary: bool,
+}
+
+/// Constants of the interaction, derived once from the parameters.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Constants<T: Real, const D: usize> {
+    pub(crate) h: T,
+    pub(crate) support: T,
+    pub(crate) eta2: T,
+    pub(crate) rho0: T,
+    pub(crate) gamma: T,
+    /// `(ρ/ρ0)^γ` of the Tait equation and `(ρ/ρ0)^((γ−1)/2)` of the sound speed.
+    pub(crate) tait_power: Power<T>,
+    pub(crate) sound_power: Power<T>,
+    pub(crate) c0: T,
+    pub(crate) tait_b: T,
+    pub(crate) gravity: Vector<T, D>,
+    /// Unit vector against gravity (the "up" of the hydrostatic correction).
+    pub(crate) up: Vector<T, D>,
+    pub(crate) viscosity: Viscosity<T>,
+    /// The density diffusion, if any.
+    pub(crate) diffusion: Option<Diffusion<T>>,
+    /// `ρ0 |g| / B`, for Fourtakas' hydrostatic density difference.
+    pub(crate) hydrostatic_gz: T,
+    /// Taylor coefficients of `(1 + x)^(1/γ) − 1` up to `x⁴`, used instead of `powf` in the
+    /// pair loop when `|x| ≤ ρ0 |g| · support / B` is small enough for them to be exact to
+    /// rounding (see [`Constants::hydrostatic_difference`]).
+    pub(crate) hydrostatic_series: Option<[T; 4]>,
+}
+
+impl<T: Real, const D: usize> Constants<T, D> {
+    /// `ρ0 [(1 + ρ0 |g| dz / B)^(1/γ) − 1]`, Fourtakas' hydrostatic density difference.
+    #[inline(always)]
+    pub(crate) fn hydrostatic_difference(&self, dz: T) -> T {
+        let x = self.hydrostatic_gz * dz;
+        match self.hydrostatic_series {
+            Some([c1, c2, c3, c4]) => self.rho0 * x * (c1 + x * (c2 + x * (c3 + x * c4))),
+            None => self.rho0 * ((T::one() + x).powf(T::one() / self.gamma) - T::one()),
+        }
+    }
+}
+
+impl<T: Real, const D: usize> Constants<T, D> {
+    /// The constants of `params` with `kernel` (whose support is the interaction radius).
+    pub(crate) fn new<K: SphKernel<T, D>>(params: &SphParameters<T, D>, kernel: &K) -> Self {
+        let h = params.smoothing_length();
+        let c0 = params.sound_speed();
+        let support = kernel.support_radius();
+        let g = params.gravity.norm();
+        let diffusion = |delta: T, hydrostatic, off_near_boundary| {
+            Some(Diffusion {
+                coefficient: T::of(2.0) * delta * h * c0,
+                hydrostatic,
+                off_near_boundary,
+            })
+        };
+        let diffusion = match params.density_diffusion {
+            DensityDiffusion::None => None,
+            DensityDiffusion::MolteniColagrossi { delta } => diffusion(delta, false, true),
+            DensityDiffusion::Fourtakas { delta } => diffusion(delta, true, true),
+            DensityDiffusion::FourtakasFull { delta } => diffusion(delta, true, false),
+        };
+        let constants = Constants {
+            h,
+            support,
+            eta2: T::of(0.01) * h * h,
+            rho0: params.rho0,
+            gamma: params.gamma,
+            tait_power: Power::new(params.gamma),
+            sound_power: Power::new(T::of(0.5) * (params.gamma - T::one())),
+            c0,
+            tait_b: params.tait_stiffness(),
+            gravity: params.gravity,
+            up: -params.gravity / g,
+            viscosity: params.viscosity,
+            diffusion,
+            hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
+            hydrostatic_series: None,
+        };
+        // Four terms of the binomial series of (1 + x)^(1/γ) − 1 leave an error below
+        // 0.1 |x|⁵ ≤ 3e-10 (relative to ρ0) for |x| ≤ 0.02, far below f32 rounding; x reaches
+        // 0.02 only for a support of 0.6 m at coef_sound = 20 and H = 0.55 m. Beyond, `powf`.
+        let x_max = (constants.hydrostatic_gz * support).to_f64();
+        if x_max <= 0.02 {
+            let a = 1.0 / params.gamma.to_f64();
+            let c1 = a;
+            let c2 = c1 * (a - 1.0) / 2.0;
+            let c3 = c2 * (a - 2.0) / 3.0;
+            let c4 = c3 * (a - 3.0) / 4.0;
+            Constants {
+                hydrostatic_series: Some([T::of(c1), T::of(c2), T::of(c3), T::of(c4)]),
+                ..constants
+            }
+        } else {
+            constants
+        }
+    }
+}
+
+/// The state of a particle that a pair interaction reads.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PairSide<T: Real, const D: usize> {
+    pub(crate) velocity: Vector<T, D>,
+    pub(crate) density: T,
+    pub(crate) inverse_density: T,
+    pub(crate) pressure: T,
+    pub(crate) sound_speed: T,
+    pub(crate) mass: T,
+    /// A solid that may pull the fluid (a negative `p_a + p_b`); always `true` for fluid.
+    pub(crate) pulls: bool,
+}
+
+impl<T: Real, const D: usize> Default for PairSide<T, D> {
+    fn default() -> Self {
+        Self {
+            velocity: Vector::zeros(),
+            density: T::zero(),
+            inverse_density: T::zero(),
+            pressure: T::zero(),
+            sound_speed: T::zero(),
+            mass: T::zero(),
+            pulls: true,
+        }
+    }
+}
+
+/// What the neighbours of a fluid particle add up to.
+#[derive(Clone, Copy)]
+pub(crate) struct FluidSums<T: Real, const D: usize> {
+    pub(crate) acceleration: Vector<T, D>,
+    pub(crate) density_rate: T,
+    /// The part of the continuity sum from solids that may not pull (kept apart: such a wall
+    /// may compress the particle but not stretch it below ρ0).
+    pub(crate) push_only_rate: T,
+    pub(crate) diffusion: T,
+    pub(crate) near_solid: bool,
+    pub(crate) viscous_rate: T,
+}
+
+/// Momentum, Eq. (3) with Π_ab of Eq. (4) (or laminar viscosity), and continuity with the
+/// diffusion of Eq. (6) (fluid pairs only), for fluid particle `a` and neighbour `b` at
+/// `r_ab = offset`, `|r_ab| = r < support`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &Constants<T, D>,
+    kernel: &K,
+    a: &PairSide<T, D>,
+    b: &PairSide<T, D>,
+    offset: &Vector<T, D>,
+    r: T,
+    b_is_fluid: bool,
+    sums: &mut FluidSums<T, D>,
+) {
+    let grad = offset * kernel.gradient_factor(r);
+    let vab = a.velocity - b.velocity;
+    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
+    let v_dot_r = vab.dot(offset);
+    sums.viscous_rate = sums.viscous_rate.max(v_dot_r * inv_r2_eta2);
+
+    let mut pressure_sum = a.pressure + b.pressure;
+    if !b.pulls {
+        // A wall that cannot pull: the pair only ever pushes the fluid particle away.
+        pressure_sum = pressure_sum.max(T::zero());
+    }
+    let mut coefficient = pressure_sum * a.inverse_density * b.inverse_density;
+    match c.viscosity {
+        Viscosity::Artificial { alpha } => {
+            if v_dot_r < T::zero() {
+                // Π_ab = −α c̄ μ / ρ̄ with c̄ = (c_a + c_b)/2, ρ̄ = (ρ_a + ρ_b)/2: the halves cancel.
+                let mu = c.h * v_dot_r * inv_r2_eta2;
+                coefficient -=
+                    alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
+            }
+        }
+        Viscosity::Laminar { nu } => {
+            let r_dot_grad = offset.dot(&grad);
+            sums.acceleration += vab
+                * (b.mass * T::of(4.0) * nu * r_dot_grad * inv_r2_eta2 / (a.density + b.density));
+        }
+    }
+    sums.acceleration -= grad * (b.mass * coefficient);
+    if b.pulls {
+        sums.density_rate += b.mass * vab.dot(&grad);
+    } else {
+        sums.push_only_rate += b.mass * vab.dot(&grad);
+    }
+
+    if let Some(d) = c.diffusion {
+        if b_is_fluid {
+            let mut difference = a.density - b.density;
+            if d.hydrostatic {
+                difference += c.hydrostatic_difference(offset.dot(&c.up));
+            }
+            sums.diffusion +=
+                difference * offset.dot(&grad) * b.mass * b.inverse_density * inv_r2_eta2;
+        } else {
+            sums.near_solid = true;
+        }
+    }
+}
+
+
+/// What the fluid–fluid pairs of the once-per-pair schedule add up to for one fluid particle.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct FluidPartial<T: Real, const D: usize> {
+    pub(crate) acceleration: Vector<T, D>,
+    pub(crate) density_rate: T,
+    pub(crate) diffusion: T,
+    pub(crate) viscous_rate: T,
+}
+
+impl<T: Real, const D: usize> Default for FluidPartial<T, D> {
+    fn default() -> Self {
+        Self {
+            acceleration: Vector::zeros(),
+            density_rate: T::zero(),
+            diffusion: T::zero(),
+            viscous_rate: T::zero(),
+        }
+    }
+}
+
+impl<T: Real, const D: usize> FluidPartial<T, D> {
+    #[inline(always)]
+    pub(crate) fn add(&mut self, o: &Self) {
+        self.acceleration += o.acceleration;
+        self.density_rate += o.density_rate;
+        self.diffusion += o.diffusion;
+        self.viscous_rate = self.viscous_rate.max(o.viscous_rate);
+    }
+}
+
+/// [`fluid_pair`] for a fluid pair `a`, `b` evaluated once: the kernel gradient, the
+/// velocity difference and the pressure and viscous coefficient (symmetric in the pair) are
+/// computed once, and each particle receives its share: `∓ m ∇W (p_a + p_b)/(ρ_a ρ_b) + Π` in
+/// momentum, `m v_ab·∇W_ab` in continuity, and its own diffusion term (the density difference
+/// and Fourtakas' hydrostatic difference change sign with the pair, the latter not exactly,
+/// so it is evaluated for each side).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &Constants<T, D>,
+    kernel: &K,
+    a: &PairSide<T, D>,
+    b: &PairSide<T, D>,
+    offset: &Vector<T, D>,
+    r: T,
+    sums_a: &mut FluidPartial<T, D>,
+    sums_b: &mut FluidPartial<T, D>,
+) {
+    let grad = offset * kernel.gradient_factor(r);
+    let vab = a.velocity - b.velocity;
+    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
+    let v_dot_r = vab.dot(offset);
+    let viscous_rate = v_dot_r * inv_r2_eta2;
+    sums_a.viscous_rate = sums_a.viscous_rate.max(viscous_rate);
+    sums_b.viscous_rate = sums_b.viscous_rate.max(viscous_rate);
+
+    let mut coefficient = (a.pressure + b.pressure) * a.inverse_density * b.inverse_density;
+    match c.viscosity {
+        Viscosity::Artificial { alpha } => {
+            if v_dot_r < T::zero() {
+                let mu = c.h * v_dot_r * inv_r2_eta2;
+                coefficient -=
+                    alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
+            }
+        }
+        Viscosity::Laminar { nu } => {
+            let r_dot_grad = offset.dot(&grad);
+            let shared = T::of(4.0) * nu * r_dot_grad * inv_r2_eta2 / (a.density + b.density);
+            sums_a.acceleration += vab * (b.mass * shared);
+            sums_b.acceleration -= vab * (a.mass * shared);
+        }
+    }
+    sums_a.acceleration -= grad * (b.mass * coefficient);
+    sums_b.acceleration += grad * (a.mass * coefficient);
+    let v_dot_grad = vab.dot(&grad);
+    sums_a.density_rate += b.mass * v_dot_grad;
+    sums_b.density_rate += a.mass * v_dot_grad;
+
+    if let Some(d) = c.diffusion {
+        let mut difference_a = a.density - b.density;
+        let mut difference_b = b.density - a.density;
+        if d.hydrostatic {
+            let dz = offset.dot(&c.up);
+            difference_a += c.hydrostatic_difference(dz);
+            difference_b += c.hydrostatic_difference(-dz);
+        }
+        let shared = offset.dot(&grad) * inv_r2_eta2;
+        sums_a.diffusion += difference_a * shared * b.mass * b.inverse_density;
+        sums_b.diffusion += difference_b * shared * a.mass * a.inverse_density;
+    }
+}
