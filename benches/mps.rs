@@ -1,6 +1,6 @@
 //! MPS on the CPU: particle-steps per second (fluid + wall + dummy particles × steps / wall
 //! second), pressure solve included, for the Kleefsman 3D dam break at ~1e5 and ~5e5
-//! particles, with Jacobi and IC(0) preconditioning, and with the collision acting on the
+//! particles, with Jacobi, IC(0) and smoothed-aggregation multigrid preconditioning, and with the collision acting on the
 //! walls' geometric surface (the scenes' default); prints the mean PPE iterations per step.
 //!
 //! ```text
@@ -85,6 +85,11 @@ fn mps(c: &mut Criterion) {
                 kleefsman(l0, Preconditioner::IncompleteCholesky { blocks }, false),
             );
         }
+        bench_solver(
+            c,
+            "multigrid",
+            kleefsman(l0, Preconditioner::Multigrid { sweeps: 1 }, false),
+        );
         // The scenes' default: the collision also acts on the walls' geometric surface.
         let ic0 = Preconditioner::IncompleteCholesky { blocks: 2 };
         bench_solver(c, "ic0_2blocks_wall_surface", kleefsman(l0, ic0, true));

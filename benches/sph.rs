@@ -91,7 +91,12 @@ fn sph(c: &mut Criterion) {
     // The same with every fluid pair evaluated from both sides (the pass before issue 14).
     let mut both_sides = kleefsman::<f32>(0.025, 2.0, DensityDiffusion::Fourtakas { delta: 0.1 });
     both_sides.set_pair_evaluation(PairEvaluation::BothSides);
-    bench_solver(c, "sph_cpu_kleefsman", "dualsphysics_h2dp_f32_both_sides", both_sides);
+    bench_solver(
+        c,
+        "sph_cpu_kleefsman",
+        "dualsphysics_h2dp_f32_both_sides",
+        both_sides,
+    );
     // ~1.2e6 particles each: minutes per benchmark on 2 cores, so only on request.
     if std::env::var_os("MESHFREE_BENCH_LARGE").is_some() {
         bench_solver(

@@ -8,7 +8,7 @@ use meshfree::core::ParameterError;
 use meshfree::core::{MpsWeight, NeighbourSearch, ParticleKind, ParticleSet, Vector};
 use meshfree::kernels::StandardWeight;
 use meshfree::mps::ppe::{Method, PressureSolver, SolveSettings};
-use meshfree::mps::{MpsError, MpsOperators, MpsParameters, MpsSolver, TimeStep};
+use meshfree::mps::{MpsError, MpsOperators, MpsParameters, MpsSolver, Preconditioner, TimeStep};
 use meshfree::neighbours::CellList;
 
 /// A lattice of `side^D` points of spacing l0, optionally jittered by up to `jitter · l0`, with
@@ -210,17 +210,19 @@ fn pressure_solve_matches_direct_factorisations() {
         .solve(&rhs);
     let lu = sparse.as_ref().sp_lu().unwrap().solve(&rhs);
     let norm = (0..n).map(|i| cholesky[(i, 0)].powi(2)).sum::<f64>().sqrt();
+    let ic = |blocks| Preconditioner::IncompleteCholesky { blocks };
     for (method, ic) in [
-        (Method::ConjugateGradient, None),
-        (Method::ConjugateGradient, Some(1)),
-        (Method::ConjugateGradient, Some(4)),
-        (Method::BiCgStab, None),
-        (Method::BiCgStab, Some(1)),
+        (Method::ConjugateGradient, Preconditioner::Jacobi),
+        (Method::ConjugateGradient, ic(1)),
+        (Method::ConjugateGradient, ic(4)),
+        (Method::ConjugateGradient, Preconditioner::Multigrid { sweeps: 1 }),
+        (Method::BiCgStab, Preconditioner::Jacobi),
+        (Method::BiCgStab, ic(1)),
     ] {
         let mut x = vec![0.0; n];
         let settings = SolveSettings {
             method,
-            incomplete_cholesky: ic,
+            preconditioner: ic,
             tolerance: 1e-12,
             max_iterations: 10_000,
         };
@@ -246,7 +248,7 @@ fn pressure_solve_matches_direct_factorisations() {
         let mut x = vec![0.0; n];
         let settings = SolveSettings {
             method: Method::ConjugateGradient,
-            incomplete_cholesky: ic,
+            preconditioner: ic,
             tolerance: 1e-10,
             max_iterations: 10_000,
         };
@@ -254,11 +256,75 @@ fn pressure_solve_matches_direct_factorisations() {
             .solve(a, b, &mut x, settings)
             .iterations
     };
-    let (jacobi, ichol) = (iterations(None), iterations(Some(1)));
+    let (jacobi, ichol) = (iterations(Preconditioner::Jacobi), iterations(ic(1)));
     assert!(
         ichol < jacobi,
         "IC(0) {ichol} vs Jacobi {jacobi} iterations"
     );
+}
+
+/// The multigrid preconditioner on the pressure systems of a 2D tank of water at rest (1 m
+/// wide, 0.4 m deep) at three resolutions (about 1e3, 4e3 and 1.6e4 unknowns): CG reaches the direct solution, and
+/// its iterations stay flat while Jacobi's and IC(0)'s grow like `1/l0`.
+///
+/// Tolerances: the solution within 1e-8 of faer's sparse Cholesky (relative, for a 1e-12
+/// residual); the multigrid iterations at the finest resolution at most 1.3 times those at the
+/// coarsest (the goal; smoothed aggregation typically stays within a few iterations)
+/// and fewer than a third of Jacobi's there, while Jacobi's grow by at least 1.5 (a fixed
+/// count would mean the test did not refine anything).
+#[test]
+fn multigrid_iterations_stay_flat_with_resolution() {
+    let mut counts = Vec::new();
+    for l0 in [0.02, 0.01, 0.005] {
+        let (particles, mut params) = common::mps_tank::<2>(l0, 1.0, 0.4);
+        params.preconditioner = Preconditioner::Multigrid { sweeps: 1 };
+        let mut solver = MpsSolver::new(particles, params).unwrap();
+        for _ in 0..3 {
+            solver.advance().unwrap();
+        }
+        let (a, b) = solver.last_pressure_system();
+        let n = a.dim();
+        let run = |preconditioner, tolerance| {
+            let mut x = vec![0.0; n];
+            let settings = SolveSettings {
+                method: Method::ConjugateGradient,
+                preconditioner,
+                tolerance,
+                max_iterations: 20_000,
+            };
+            let report = PressureSolver::default().solve(a, b, &mut x, settings);
+            assert!(report.converged && !report.fell_back_to_jacobi, "{report:?}");
+            (report.iterations, x)
+        };
+        let (_, x) = run(Preconditioner::Multigrid { sweeps: 1 }, 1e-12);
+        let rhs = Mat::from_fn(n, 1, |i, _| b[i]);
+        let direct = a
+            .to_faer()
+            .as_ref()
+            .sp_cholesky(faer::Side::Lower)
+            .unwrap()
+            .solve(&rhs);
+        let norm = (0..n).map(|i| direct[(i, 0)].powi(2)).sum::<f64>().sqrt();
+        let error = (0..n)
+            .map(|i| (x[i] - direct[(i, 0)]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / norm;
+        assert!(error < 1e-8, "l0 = {l0}: error {error:e}");
+        let tolerance = 1e-8;
+        let multigrid = run(Preconditioner::Multigrid { sweeps: 1 }, tolerance).0;
+        let jacobi = run(Preconditioner::Jacobi, tolerance).0;
+        let ic0 = run(Preconditioner::IncompleteCholesky { blocks: 1 }, tolerance).0;
+        counts.push((l0, n, multigrid, ic0, jacobi));
+    }
+    eprintln!("(l0, unknowns, multigrid, IC(0), Jacobi) iterations: {counts:?}");
+    let (first, last) = (counts[0], counts[2]);
+    assert!(
+        last.2 as f64 <= 1.3 * first.2 as f64,
+        "multigrid iterations grew: {counts:?}"
+    );
+    assert!(3 * last.2 < last.4, "multigrid vs Jacobi: {counts:?}");
+    assert!(last.4 as f64 >= 1.5 * first.4 as f64, "Jacobi did not grow: {counts:?}");
 }
 
 /// NPCD on a resting block in a tank: exactly the top layer of the fluid is surface.

@@ -359,7 +359,10 @@ fn forward_pairs_and_slabs<T: Real, const D: usize>() {
                     }
                 });
             }
-            assert!(slab_of.iter().all(|&s| s != usize::MAX), "a particle in no slab");
+            assert!(
+                slab_of.iter().all(|&s| s != usize::MAX),
+                "a particle in no slab"
+            );
 
             let mut found = BTreeMap::new();
             for i in 0..sorted.len() {

@@ -537,7 +537,10 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
             .zip(&both)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
-        assert!(worst < 1e-12, "{diffusion:?}, {viscosity:?}: positions differ by {worst} m");
+        assert!(
+            worst < 1e-12,
+            "{diffusion:?}, {viscosity:?}: positions differ by {worst} m"
+        );
     }
 
     let case = Kleefsman2005::<f64>::marin();

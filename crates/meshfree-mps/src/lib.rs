@@ -14,6 +14,7 @@
 //! MPS computes in `f64`: the pressure Poisson equation's conditioning needs it.
 #![warn(missing_docs)]
 
+mod amg;
 mod error;
 mod operators;
 mod params;

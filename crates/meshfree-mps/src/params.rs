@@ -60,6 +60,14 @@ pub enum Preconditioner {
         /// Number of diagonal blocks (at least 1).
         blocks: usize,
     },
+    /// Smoothed-aggregation algebraic multigrid, one V-cycle per application
+    /// ([`AlgebraicMultigrid`](crate::ppe::AlgebraicMultigrid); symmetric systems only): CG
+    /// iterations stay roughly flat as the resolution grows. Falls back to Jacobi for a step
+    /// whose setup breaks down.
+    Multigrid {
+        /// Damped-Jacobi sweeps before and after each coarse correction (at least 1).
+        sweeps: usize,
+    },
 }
 
 /// The source term of the pressure Poisson equation (the right-hand side of Eq. (13)).
@@ -308,15 +316,24 @@ impl<const D: usize> MpsParameters<D> {
                 return Err(invalid("blocks", 0.0, "at least 1 block of IC(0)"));
             }
         }
+        if let Preconditioner::Multigrid { sweeps } = self.preconditioner {
+            if sweeps == 0 {
+                return Err(invalid(
+                    "sweeps",
+                    0.0,
+                    "at least 1 smoothing sweep of multigrid",
+                ));
+            }
+        }
         if matches!(
             self.preconditioner,
-            Preconditioner::IncompleteCholesky { .. }
+            Preconditioner::IncompleteCholesky { .. } | Preconditioner::Multigrid { .. }
         ) && self.lambda == LaplacianLambda::PerParticle
         {
             return Err(invalid(
                 "preconditioner",
                 0.0,
-                "Jacobi with a per-particle λ (IC(0) needs the symmetric matrix of λ0)",
+                "Jacobi with a per-particle λ (IC(0) and multigrid need the symmetric matrix of λ0)",
             ));
         }
         ParameterError::check_domain(&self.domain_min, &self.domain_max)?;

@@ -12,6 +12,9 @@ use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef, Par};
 use rayon::prelude::*;
 
+pub use crate::amg::AlgebraicMultigrid;
+use crate::params::Preconditioner;
+
 /// A square sparse matrix in compressed sparse row form, columns sorted within each row. Its
 /// buffers are reused from one assembly to the next.
 #[derive(Clone, Debug, Default)]
@@ -296,8 +299,10 @@ macro_rules! impl_square_linop {
 impl_square_linop!(CsrMatrix, multiply);
 impl_square_linop!(Jacobi, solve);
 impl_square_linop!(IncompleteCholesky, solve);
+impl_square_linop!(AlgebraicMultigrid, solve);
 impl Precond<f64> for Jacobi {}
 impl Precond<f64> for IncompleteCholesky {}
+impl Precond<f64> for AlgebraicMultigrid {}
 
 /// Which Krylov method and preconditioner a solve uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -317,7 +322,7 @@ pub struct SolveReport {
     pub residual: f64,
     /// Whether the tolerance was reached.
     pub converged: bool,
-    /// Whether IC(0) broke down and Jacobi was used instead.
+    /// Whether IC(0) or the multigrid setup broke down and Jacobi was used instead.
     pub fell_back_to_jacobi: bool,
 }
 
@@ -326,8 +331,8 @@ pub struct SolveReport {
 pub struct SolveSettings {
     /// Krylov method.
     pub method: Method,
-    /// `Some(blocks)`: block IC(0) preconditioning (Jacobi if it breaks down); `None`: Jacobi.
-    pub incomplete_cholesky: Option<usize>,
+    /// The preconditioner (Jacobi if IC(0) or the multigrid setup breaks down).
+    pub preconditioner: Preconditioner,
     /// Relative residual `‖b − A x‖ / ‖b‖` to reach.
     pub tolerance: f64,
     /// Iteration cap.
@@ -339,6 +344,7 @@ pub struct SolveSettings {
 pub struct PressureSolver {
     jacobi: Jacobi,
     cholesky: IncompleteCholesky,
+    multigrid: AlgebraicMultigrid,
     workspace: Option<(MemBuffer, StackReq)>,
 }
 
@@ -359,45 +365,34 @@ impl PressureSolver {
     ) -> SolveReport {
         let SolveSettings {
             method,
-            incomplete_cholesky,
+            preconditioner,
             tolerance,
             max_iterations,
         } = settings;
-        let mut fell_back = false;
-        let use_ic = match incomplete_cholesky {
-            Some(blocks) => {
-                let ok = self.cholesky.factor(a, blocks);
-                fell_back = !ok;
-                ok
-            }
-            None => false,
+        let ready = match preconditioner {
+            Preconditioner::Jacobi => true,
+            Preconditioner::IncompleteCholesky { blocks } => self.cholesky.factor(a, blocks),
+            Preconditioner::Multigrid { sweeps } => self.multigrid.setup(a, sweeps),
         };
-        if !use_ic {
+        let fell_back = !ready;
+        let chosen = if ready {
+            preconditioner
+        } else {
+            Preconditioner::Jacobi
+        };
+        if chosen == Preconditioner::Jacobi {
             self.jacobi.factor(a);
         }
         let workspace = &mut self.workspace;
-        let (iterations, residual, converged) = if use_ic {
-            krylov(
-                &self.cholesky,
-                a,
-                b,
-                x,
-                method,
-                tolerance,
-                max_iterations,
-                workspace,
-            )
-        } else {
-            krylov(
-                &self.jacobi,
-                a,
-                b,
-                x,
-                method,
-                tolerance,
-                max_iterations,
-                workspace,
-            )
+        let run = |precond: &dyn KrylovPrecond,
+                   workspace: &mut Option<(MemBuffer, StackReq)>,
+                   x: &mut [f64]| {
+            precond.run(a, b, x, method, tolerance, max_iterations, workspace)
+        };
+        let (iterations, residual, converged) = match chosen {
+            Preconditioner::Jacobi => run(&self.jacobi, workspace, x),
+            Preconditioner::IncompleteCholesky { .. } => run(&self.cholesky, workspace, x),
+            Preconditioner::Multigrid { .. } => run(&self.multigrid, workspace, x),
         };
         SolveReport {
             iterations,
@@ -405,6 +400,36 @@ impl PressureSolver {
             converged,
             fell_back_to_jacobi: fell_back,
         }
+    }
+}
+
+/// A preconditioner the Krylov solve can be run with (object-safe, so one call site serves all).
+trait KrylovPrecond {
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        a: &CsrMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        method: Method,
+        tolerance: f64,
+        max_iterations: usize,
+        workspace: &mut Option<(MemBuffer, StackReq)>,
+    ) -> (usize, f64, bool);
+}
+
+impl<P: Precond<f64>> KrylovPrecond for P {
+    fn run(
+        &self,
+        a: &CsrMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        method: Method,
+        tolerance: f64,
+        max_iterations: usize,
+        workspace: &mut Option<(MemBuffer, StackReq)>,
+    ) -> (usize, f64, bool) {
+        krylov(self, a, b, x, method, tolerance, max_iterations, workspace)
     }
 }
 

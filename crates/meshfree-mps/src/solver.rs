@@ -1,8 +1,8 @@
 use crate::error::MpsError;
 use crate::operators::MpsOperators;
 use crate::params::{
-    Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, PressureGradient,
-    SourceTerm, SurfacePressure, TimeStep,
+    Collision, FreeSurface, LaplacianLambda, MpsParameters, PressureGradient, SourceTerm,
+    SurfacePressure, TimeStep,
 };
 use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
 use meshfree_boundary::WallAndDummy;
@@ -864,10 +864,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         };
         let settings = SolveSettings {
             method,
-            incomplete_cholesky: match self.params.preconditioner {
-                Preconditioner::IncompleteCholesky { blocks } => Some(blocks),
-                Preconditioner::Jacobi => None,
-            },
+            preconditioner: self.params.preconditioner,
             tolerance: self.params.tolerance,
             max_iterations: self.params.max_iterations,
         };

@@ -391,13 +391,18 @@ impl<T: Real, const D: usize> CellList<T, D> {
             lo..(lo + self.reach).min(self.dims[s] - self.reach)
         };
         // Rows along axis 0: every interior coordinate of axes 1..D (only the slab's along s).
-        let along_0 = if s == 0 { slab_cells.clone() } else { interior(0) };
+        let along_0 = if s == 0 {
+            slab_cells.clone()
+        } else {
+            interior(0)
+        };
         let mut coords = [0usize; D];
         for (k, c) in coords.iter_mut().enumerate().skip(1) {
             *c = if k == s { slab_cells.start } else { self.reach };
         }
         if D == 1 {
-            let range = self.cell_start[along_0.start] as usize..self.cell_start[along_0.end] as usize;
+            let range =
+                self.cell_start[along_0.start] as usize..self.cell_start[along_0.end] as usize;
             if !range.is_empty() {
                 visit(range);
             }
@@ -414,7 +419,11 @@ impl<T: Real, const D: usize> CellList<T, D> {
             let mut k = 1;
             loop {
                 coords[k] += 1;
-                let end = if k == s { slab_cells.end } else { interior(k).end };
+                let end = if k == s {
+                    slab_cells.end
+                } else {
+                    interior(k).end
+                };
                 if coords[k] < end {
                     break;
                 }

@@ -34,7 +34,6 @@ impl<T: Real> PassLimits<T> {
     }
 }
 
-
 /// Density diffusion as the interaction needs it.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Diffusion<T> {
@@ -244,7 +243,6 @@ pub(crate) fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
         }
     }
 }
-
 
 /// What the fluid–fluid pairs of the once-per-pair schedule add up to for one fluid particle.
 #[derive(Clone, Copy, Debug)]

@@ -1,0 +1,521 @@
+//! Smoothed-aggregation algebraic multigrid (Vaněk, Mandel & Brezina 1996) as a preconditioner
+//! of the pressure Poisson equation, Eq. (13), behind faer's `Precond`.
+//!
+//! * **Aggregation**: unknowns `i`, `j` are strongly coupled when `|a_ij| ≥ θ √(a_ii a_jj)`
+//!   (`θ = 0.08`); greedy aggregation in the unknowns' order (particles are sorted by cell, so
+//!   aggregates are spatially compact): a root and its strong neighbours when none of them is
+//!   taken, then the rest joined to a neighbouring aggregate, then what is left as new ones.
+//! * **Prolongation**: the piecewise-constant tentative prolongator (constants are the near
+//!   null space of the Laplacian) smoothed by one damped-Jacobi step,
+//!   `P = (I − ω D⁻¹ A) P₀` with `ω = 4 / (3 λ)` and `λ ≥ ρ(D⁻¹A)` the Gershgorin bound.
+//! * **Coarse operators**: Galerkin, `A_c = Pᵀ A P`, down to at most [`COARSEST`] unknowns,
+//!   solved there by a dense Cholesky factorisation.
+//! * **Cycle**: a V-cycle with the same damped-Jacobi sweeps before and after the coarse
+//!   correction (`ω = 4/(3λ)` again), so the preconditioner is symmetric and positive definite
+//!   for the M-matrices of Eq. (13), as CG requires.
+//!
+//! The cost of a V-cycle is about `2 (sweeps + 1)` products with the fine matrix, and the CG
+//! iteration count stays roughly flat as the resolution grows, unlike IC(0)'s or Jacobi's
+//! (which grow like `1/l0`).
+
+use crate::ppe::CsrMatrix;
+use rayon::prelude::*;
+use std::sync::Mutex;
+
+/// At most this many unknowns on the coarsest level (dense Cholesky: `n³/3` flops per setup).
+pub const COARSEST: usize = 400;
+
+/// Strength-of-connection threshold `θ`.
+const STRENGTH: f64 = 0.08;
+
+/// Rows per parallel task in the setup products.
+const ROWS_PER_TASK: usize = 2048;
+
+/// One level of the hierarchy: its operator, the smoother's scaled inverse diagonal
+/// `ω / a_ii`, and the prolongator to it from the next coarser level (and its transpose).
+#[derive(Clone, Debug, Default)]
+struct Level {
+    a: CsrMatrix,
+    smoother: Vec<f64>,
+    prolongation: CsrMatrix,
+    restriction: CsrMatrix,
+}
+
+/// Vectors of one level used by a V-cycle.
+#[derive(Clone, Debug, Default)]
+struct LevelVectors {
+    rhs: Vec<f64>,
+    x: Vec<f64>,
+    residual: Vec<f64>,
+}
+
+/// The smoothed-aggregation hierarchy of a matrix, reused (buffers included) from one setup to
+/// the next.
+#[derive(Debug, Default)]
+pub struct AlgebraicMultigrid {
+    levels: Vec<Level>,
+    /// Dense Cholesky factor (lower, row-major) of the coarsest operator, and its size.
+    coarse_factor: Vec<f64>,
+    coarse_dim: usize,
+    /// Damped-Jacobi sweeps before and after each coarse correction.
+    sweeps: usize,
+    vectors: Mutex<Vec<LevelVectors>>,
+}
+
+impl AlgebraicMultigrid {
+    /// Size of the operator.
+    pub fn dim(&self) -> usize {
+        self.levels.first().map_or(self.coarse_dim, |l| l.a.dim())
+    }
+
+    /// Number of levels (the coarsest, solved directly, included).
+    pub fn level_count(&self) -> usize {
+        self.levels.len() + 1
+    }
+
+    /// Unknowns on each level, finest first.
+    pub fn level_sizes(&self) -> Vec<usize> {
+        self.levels
+            .iter()
+            .map(|l| l.a.dim())
+            .chain(std::iter::once(self.coarse_dim))
+            .collect()
+    }
+
+    /// Builds the hierarchy of `a` (symmetric, positive diagonal, sorted columns) with
+    /// `sweeps` smoothing sweeps. Returns `false` if `a` has a non-positive diagonal entry or
+    /// the coarsest operator is not positive definite (use another preconditioner).
+    pub fn setup(&mut self, a: &CsrMatrix, sweeps: usize) -> bool {
+        self.sweeps = sweeps.max(1);
+        let mut finest = std::mem::take(&mut self.levels);
+        let mut current = match finest.first_mut() {
+            Some(level) => std::mem::take(&mut level.a),
+            None => CsrMatrix::default(),
+        };
+        clone_into(a, &mut current);
+        let mut levels = Vec::new();
+        let mut spare = finest.into_iter();
+        while current.dim() > COARSEST {
+            let mut level = spare.next().unwrap_or_default();
+            level.a = current;
+            let Some(bound) = smoother(&level.a, &mut level.smoother) else {
+                return false;
+            };
+            let aggregates = aggregate(&level.a);
+            if aggregates.count as f64 > 0.8 * level.a.dim() as f64 {
+                // Coarsening stalled (e.g. no strong couplings): stop here.
+                current = std::mem::take(&mut level.a);
+                break;
+            }
+            smoothed_prolongation(
+                &level.a,
+                &aggregates,
+                4.0 / (3.0 * bound),
+                &mut level.prolongation,
+            );
+            transpose(
+                &level.prolongation,
+                aggregates.count,
+                &mut level.restriction,
+            );
+            let ap = multiply(&level.a, &level.prolongation, aggregates.count);
+            current = multiply(&level.restriction, &ap, aggregates.count);
+            levels.push(level);
+        }
+        self.levels = levels;
+        if current.dim() > 4 * COARSEST {
+            // The stalled level is too large for a dense factorisation.
+            return false;
+        }
+        let ok = dense_cholesky(&current, &mut self.coarse_factor);
+        self.coarse_dim = current.dim();
+        let mut vectors = self.vectors.lock().expect("not poisoned");
+        vectors.resize_with(self.levels.len() + 1, LevelVectors::default);
+        for (v, n) in vectors.iter_mut().zip(self.level_sizes()) {
+            v.rhs.resize(n, 0.0);
+            v.x.resize(n, 0.0);
+            v.residual.resize(n, 0.0);
+        }
+        ok
+    }
+
+    /// `z = M⁻¹ r`: one V-cycle from a zero guess.
+    pub fn solve(&self, r: &[f64], z: &mut [f64]) {
+        let mut vectors = self.vectors.lock().expect("not poisoned");
+        if self.levels.is_empty() {
+            z.copy_from_slice(r);
+            cholesky_solve(&self.coarse_factor, self.coarse_dim, z);
+            return;
+        }
+        vectors[0].rhs.copy_from_slice(r);
+        self.cycle(0, &mut vectors);
+        z.copy_from_slice(&vectors[0].x);
+    }
+
+    /// The V-cycle from level `l` down; `vectors[0]` holds level `l`'s vectors.
+    fn cycle(&self, l: usize, vectors: &mut [LevelVectors]) {
+        if l == self.levels.len() {
+            let v = &mut vectors[0];
+            v.x.copy_from_slice(&v.rhs);
+            cholesky_solve(&self.coarse_factor, self.coarse_dim, &mut v.x);
+            return;
+        }
+        let level = &self.levels[l];
+        let (this, rest) = vectors.split_at_mut(1);
+        let v = &mut this[0];
+        // Pre-smoothing from x = 0: the first sweep is x = ω D⁻¹ b.
+        v.x.par_iter_mut()
+            .zip(v.rhs.par_iter().zip(level.smoother.par_iter()))
+            .with_min_len(4096)
+            .for_each(|(x, (b, s))| *x = s * b);
+        for _ in 1..self.sweeps {
+            jacobi_sweep(level, v);
+        }
+        residual(&level.a, &v.rhs, &v.x, &mut v.residual);
+        level.restriction.multiply(&v.residual, &mut rest[0].rhs);
+        self.cycle(l + 1, rest);
+        let coarse = &rest[0].x;
+        let p = &level.prolongation;
+        v.x.par_iter_mut()
+            .enumerate()
+            .with_min_len(2048)
+            .for_each(|(i, x)| {
+                let mut sum = 0.0;
+                for k in p.row_start[i]..p.row_start[i + 1] {
+                    sum += p.value[k] * coarse[p.column[k] as usize];
+                }
+                *x += sum;
+            });
+        for _ in 0..self.sweeps {
+            jacobi_sweep(level, v);
+        }
+    }
+}
+
+/// `x += ω D⁻¹ (b − A x)`.
+fn jacobi_sweep(level: &Level, v: &mut LevelVectors) {
+    residual(&level.a, &v.rhs, &v.x, &mut v.residual);
+    v.x.par_iter_mut()
+        .zip(v.residual.par_iter().zip(level.smoother.par_iter()))
+        .with_min_len(4096)
+        .for_each(|(x, (r, s))| *x += s * r);
+}
+
+/// `r = b − A x`.
+fn residual(a: &CsrMatrix, b: &[f64], x: &[f64], r: &mut [f64]) {
+    r.par_iter_mut()
+        .enumerate()
+        .with_min_len(2048)
+        .for_each(|(i, ri)| {
+            let mut sum = b[i];
+            for k in a.row_start[i]..a.row_start[i + 1] {
+                sum -= a.value[k] * x[a.column[k] as usize];
+            }
+            *ri = sum;
+        });
+}
+
+fn clone_into(a: &CsrMatrix, out: &mut CsrMatrix) {
+    out.row_start.clone_from(&a.row_start);
+    out.column.clone_from(&a.column);
+    out.value.clone_from(&a.value);
+}
+
+/// Writes `ω / a_ii` with `ω = 4/(3λ)` into `out` and returns `λ`, the Gershgorin bound
+/// `max_i Σ_j |a_ij| / a_ii ≥ ρ(D⁻¹A)`; `None` for a non-positive diagonal.
+fn smoother(a: &CsrMatrix, out: &mut Vec<f64>) -> Option<f64> {
+    let n = a.dim();
+    out.resize(n, 0.0);
+    let bound = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| {
+            let d = a.diagonal(i);
+            if !(d > 0.0 && d.is_finite()) {
+                return f64::NAN;
+            }
+            let row: f64 = a.value[a.row_start[i]..a.row_start[i + 1]]
+                .iter()
+                .map(|v| v.abs())
+                .sum();
+            row / d
+        })
+        .reduce(
+            || 0.0,
+            |x: f64, y: f64| {
+                if x.is_nan() || y.is_nan() {
+                    f64::NAN
+                } else {
+                    x.max(y)
+                }
+            },
+        );
+    if !bound.is_finite() || bound <= 0.0 {
+        return None;
+    }
+    let omega = 4.0 / (3.0 * bound);
+    out.par_iter_mut()
+        .enumerate()
+        .with_min_len(4096)
+        .for_each(|(i, s)| *s = omega / a.diagonal(i));
+    Some(bound)
+}
+
+/// The aggregate of every unknown.
+struct Aggregates {
+    of: Vec<u32>,
+    count: usize,
+}
+
+fn aggregate(a: &CsrMatrix) -> Aggregates {
+    const NONE: u32 = u32::MAX;
+    let n = a.dim();
+    let diagonal: Vec<f64> = (0..n).map(|i| a.diagonal(i)).collect();
+    let strong = |i: usize, k: usize| {
+        let j = a.column[k] as usize;
+        j != i && a.value[k].abs() >= STRENGTH * (diagonal[i] * diagonal[j]).sqrt()
+    };
+    let mut of = vec![NONE; n];
+    let mut count = 0u32;
+    // 1: roots whose strong neighbourhood is free.
+    for i in 0..n {
+        if of[i] != NONE {
+            continue;
+        }
+        let row = a.row_start[i]..a.row_start[i + 1];
+        if row
+            .clone()
+            .any(|k| strong(i, k) && of[a.column[k] as usize] != NONE)
+        {
+            continue;
+        }
+        of[i] = count;
+        for k in row {
+            if strong(i, k) {
+                of[a.column[k] as usize] = count;
+            }
+        }
+        count += 1;
+    }
+    // 2: join the strongest aggregated neighbour's aggregate.
+    let first_pass = of.clone();
+    for i in 0..n {
+        if of[i] != NONE {
+            continue;
+        }
+        let mut best = (0.0, NONE);
+        for k in a.row_start[i]..a.row_start[i + 1] {
+            let j = a.column[k] as usize;
+            if strong(i, k) && first_pass[j] != NONE && a.value[k].abs() > best.0 {
+                best = (a.value[k].abs(), first_pass[j]);
+            }
+        }
+        of[i] = best.1;
+    }
+    // 3: what is left forms new aggregates with its free strong neighbours.
+    for i in 0..n {
+        if of[i] != NONE {
+            continue;
+        }
+        of[i] = count;
+        for k in a.row_start[i]..a.row_start[i + 1] {
+            let j = a.column[k] as usize;
+            if strong(i, k) && of[j] == NONE {
+                of[j] = count;
+            }
+        }
+        count += 1;
+    }
+    Aggregates {
+        of,
+        count: count as usize,
+    }
+}
+
+/// A sparse accumulator for one row at a time: dense values over `width` columns and the list
+/// of the columns touched.
+struct RowAccumulator {
+    dense: Vec<f64>,
+    touched: Vec<bool>,
+    columns: Vec<u32>,
+}
+
+impl RowAccumulator {
+    fn new(width: usize) -> Self {
+        Self {
+            dense: vec![0.0; width],
+            touched: vec![false; width],
+            columns: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, column: u32, value: f64) {
+        let c = column as usize;
+        if !self.touched[c] {
+            self.touched[c] = true;
+            self.columns.push(column);
+        }
+        self.dense[c] += value;
+    }
+
+    /// Appends the row, columns sorted, and clears the accumulator.
+    fn drain_into(&mut self, columns: &mut Vec<u32>, values: &mut Vec<f64>) {
+        self.columns.sort_unstable();
+        for &c in &self.columns {
+            columns.push(c);
+            values.push(self.dense[c as usize]);
+            self.dense[c as usize] = 0.0;
+            self.touched[c as usize] = false;
+        }
+        self.columns.clear();
+    }
+}
+
+/// Row-parallel assembly of a CSR matrix with `width` columns whose row `i` is accumulated by
+/// `row(i, accumulator)`.
+fn build_rows(
+    n: usize,
+    out: &mut CsrMatrix,
+    row: impl Fn(usize, &mut RowAccumulator) + Sync,
+    width: usize,
+) {
+    let pieces: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..n.div_ceil(ROWS_PER_TASK))
+        .into_par_iter()
+        .map(|task| {
+            let rows = task * ROWS_PER_TASK..((task + 1) * ROWS_PER_TASK).min(n);
+            let (mut lengths, mut columns, mut values) = (Vec::new(), Vec::new(), Vec::new());
+            let mut accumulator = RowAccumulator::new(width);
+            for i in rows {
+                let before = columns.len();
+                row(i, &mut accumulator);
+                accumulator.drain_into(&mut columns, &mut values);
+                lengths.push(columns.len() - before);
+            }
+            (lengths, columns, values)
+        })
+        .collect();
+    out.row_start.clear();
+    out.column.clear();
+    out.value.clear();
+    out.row_start.push(0);
+    let mut running = 0;
+    for (lengths, columns, values) in pieces {
+        for l in lengths {
+            running += l;
+            out.row_start.push(running);
+        }
+        out.column.extend(columns);
+        out.value.extend(values);
+    }
+}
+
+/// `P = (I − ω D⁻¹ A) P₀`, `P₀` the aggregates' piecewise constants.
+fn smoothed_prolongation(a: &CsrMatrix, aggregates: &Aggregates, omega: f64, out: &mut CsrMatrix) {
+    let of = &aggregates.of;
+    build_rows(
+        a.dim(),
+        out,
+        |i, row| {
+            let scale = omega / a.diagonal(i);
+            row.add(of[i], 1.0);
+            for k in a.row_start[i]..a.row_start[i + 1] {
+                row.add(of[a.column[k] as usize], -scale * a.value[k]);
+            }
+        },
+        aggregates.count,
+    );
+}
+
+/// `out = aᵀ` for `a` with `columns` columns.
+fn transpose(a: &CsrMatrix, columns: usize, out: &mut CsrMatrix) {
+    out.row_start.clear();
+    out.row_start.resize(columns + 1, 0);
+    for &c in &a.column {
+        out.row_start[c as usize + 1] += 1;
+    }
+    for c in 0..columns {
+        out.row_start[c + 1] += out.row_start[c];
+    }
+    out.column.resize(a.nnz(), 0);
+    out.value.resize(a.nnz(), 0.0);
+    let mut cursor = out.row_start[..columns].to_vec();
+    // Rows in increasing order, so each row of the transpose comes out sorted.
+    for i in 0..a.dim() {
+        for k in a.row_start[i]..a.row_start[i + 1] {
+            let c = a.column[k] as usize;
+            out.column[cursor[c]] = i as u32;
+            out.value[cursor[c]] = a.value[k];
+            cursor[c] += 1;
+        }
+    }
+}
+
+/// `a b` for `b` with `width` columns (Gustavson, a dense accumulator per task).
+fn multiply(a: &CsrMatrix, b: &CsrMatrix, width: usize) -> CsrMatrix {
+    let mut out = CsrMatrix::default();
+    build_rows(
+        a.dim(),
+        &mut out,
+        |i, row| {
+            for k in a.row_start[i]..a.row_start[i + 1] {
+                let (j, v) = (a.column[k] as usize, a.value[k]);
+                for m in b.row_start[j]..b.row_start[j + 1] {
+                    row.add(b.column[m], v * b.value[m]);
+                }
+            }
+        },
+        width,
+    );
+    out
+}
+
+/// Dense Cholesky factor of `a` into `factor` (row-major lower triangle of an `n × n` array);
+/// `false` if `a` is not positive definite.
+fn dense_cholesky(a: &CsrMatrix, factor: &mut Vec<f64>) -> bool {
+    let n = a.dim();
+    factor.clear();
+    factor.resize(n * n, 0.0);
+    for i in 0..n {
+        for k in a.row_start[i]..a.row_start[i + 1] {
+            factor[i * n + a.column[k] as usize] = a.value[k];
+        }
+    }
+    for j in 0..n {
+        let mut d = factor[j * n + j];
+        for k in 0..j {
+            d -= factor[j * n + k] * factor[j * n + k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        factor[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = factor[i * n + j];
+            for k in 0..j {
+                s -= factor[i * n + k] * factor[j * n + k];
+            }
+            factor[i * n + j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves `L Lᵀ x = b` in place.
+fn cholesky_solve(factor: &[f64], n: usize, x: &mut [f64]) {
+    for i in 0..n {
+        let mut s = x[i];
+        for k in 0..i {
+            s -= factor[i * n + k] * x[k];
+        }
+        x[i] = s / factor[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = x[i];
+        for k in i + 1..n {
+            s -= factor[k * n + i] * x[k];
+        }
+        x[i] = s / factor[i * n + i];
+    }
+}
