@@ -44,7 +44,29 @@ fn kleefsman(l0: f64, preconditioner: Preconditioner, wall_surface: bool) -> Mps
     solver
 }
 
-fn bench_solver(c: &mut Criterion, label: &str, mut solver: MpsSolver<3>) {
+/// Whether the command line's filter may select `label` (so that the 20 warm-up steps of the
+/// other configurations are skipped; a filter with regex characters selects everything).
+fn wanted(label: &str) -> bool {
+    // Positional arguments: not flags, nor the values of options (`--profile-time 5`).
+    let args: Vec<String> = std::env::args().collect();
+    let filters: Vec<&String> = args
+        .windows(2)
+        .filter(|w| !w[1].starts_with('-') && (w[0] == "--bench" || !w[0].starts_with('-')))
+        .map(|w| &w[1])
+        .collect();
+    filters.is_empty()
+        || filters.iter().any(|f| {
+            f.contains(|c: char| "|^$()[]*+?.\\".contains(c))
+                || label.contains(f.as_str())
+                || f.contains(label)
+        })
+}
+
+fn bench_solver(c: &mut Criterion, label: &str, solver: impl FnOnce() -> MpsSolver<3>) {
+    if !wanted(label) {
+        return;
+    }
+    let mut solver = solver();
     let n = solver.particles().len();
     let fluid = solver.particles().count_of(ParticleKind::Fluid);
     let mut group = c.benchmark_group("mps_cpu_kleefsman");
@@ -76,23 +98,23 @@ fn mps(c: &mut Criterion) {
         sizes.push(0.0135);
     }
     for l0 in sizes {
-        bench_solver(c, "jacobi", kleefsman(l0, Preconditioner::Jacobi, false));
+        bench_solver(c, "jacobi", || kleefsman(l0, Preconditioner::Jacobi, false));
         for blocks in [1, 2] {
             let label = format!("ic0_{blocks}blocks");
             bench_solver(
                 c,
                 &label,
-                kleefsman(l0, Preconditioner::IncompleteCholesky { blocks }, false),
+                || kleefsman(l0, Preconditioner::IncompleteCholesky { blocks }, false),
             );
         }
         bench_solver(
             c,
             "multigrid",
-            kleefsman(l0, Preconditioner::Multigrid { sweeps: 1 }, false),
+            || kleefsman(l0, Preconditioner::Multigrid { sweeps: 1 }, false),
         );
         // The scenes' default: the collision also acts on the walls' geometric surface.
         let ic0 = Preconditioner::IncompleteCholesky { blocks: 2 };
-        bench_solver(c, "ic0_2blocks_wall_surface", kleefsman(l0, ic0, true));
+        bench_solver(c, "ic0_2blocks_wall_surface", || kleefsman(l0, ic0, true));
     }
 }
 

@@ -1,8 +1,11 @@
 //! Smoothed-aggregation algebraic multigrid (Vaněk, Mandel & Brezina 1996) as a preconditioner
 //! of the pressure Poisson equation, Eq. (13), behind faer's `Precond`.
 //!
-//! * **Aggregation**: unknowns `i`, `j` are strongly coupled when `|a_ij| ≥ θ √(a_ii a_jj)`
-//!   (`θ = 0.08`); greedy aggregation in the unknowns' order (particles are sorted by cell, so
+//! * **Aggregation**: unknown `j` is strongly coupled to `i` when `|a_ij| ≥ θ max_k |a_ik|`
+//!   over the off-diagonal entries of row `i` (`θ = 0.25`: in 3D on a lattice with
+//!   `r_e = 2.1 l0`, the 6 nearest and the 12 face-diagonal neighbours; the scaled criterion
+//!   `|a_ij| ≥ θ √(a_ii a_jj)` of Vaněk et al. with its usual `θ = 0.08` leaves no strong
+//!   coupling at all there, the diagonal being 13 times the largest off-diagonal entry); greedy aggregation in the unknowns' order (particles are sorted by cell, so
 //!   aggregates are spatially compact): a root and its strong neighbours when none of them is
 //!   taken, then the rest joined to a neighbouring aggregate, then what is left as new ones.
 //! * **Prolongation**: the piecewise-constant tentative prolongator (constants are the near
@@ -25,17 +28,21 @@ use std::sync::Mutex;
 /// At most this many unknowns on the coarsest level (dense Cholesky: `n³/3` flops per setup).
 pub const COARSEST: usize = 400;
 
-/// Strength-of-connection threshold `θ`.
-const STRENGTH: f64 = 0.08;
+/// Strength-of-connection threshold `θ`, relative to the row's largest off-diagonal entry.
+const STRENGTH: f64 = 0.25;
 
 /// Rows per parallel task in the setup products.
 const ROWS_PER_TASK: usize = 2048;
 
-/// One level of the hierarchy: its operator, the smoother's scaled inverse diagonal
-/// `ω / a_ii`, and the prolongator to it from the next coarser level (and its transpose).
+/// One level of the hierarchy: its operator (empty on the finest level, whose matrix is the
+/// caller's), the operator's values in f32 for the smoothing sweeps, the smoother's scaled
+/// inverse diagonal `ω / a_ii`, and the prolongator to it from the next coarser level (and its
+/// transpose).
 #[derive(Clone, Debug, Default)]
 struct Level {
     a: CsrMatrix,
+    values: Vec<f32>,
+    dim: usize,
     smoother: Vec<f64>,
     prolongation: CsrMatrix,
     restriction: CsrMatrix,
@@ -65,7 +72,7 @@ pub struct AlgebraicMultigrid {
 impl AlgebraicMultigrid {
     /// Size of the operator.
     pub fn dim(&self) -> usize {
-        self.levels.first().map_or(self.coarse_dim, |l| l.a.dim())
+        self.levels.first().map_or(self.coarse_dim, |l| l.dim)
     }
 
     /// Number of levels (the coarsest, solved directly, included).
@@ -77,7 +84,7 @@ impl AlgebraicMultigrid {
     pub fn level_sizes(&self) -> Vec<usize> {
         self.levels
             .iter()
-            .map(|l| l.a.dim())
+            .map(|l| l.dim)
             .chain(std::iter::once(self.coarse_dim))
             .collect()
     }
@@ -87,41 +94,46 @@ impl AlgebraicMultigrid {
     /// the coarsest operator is not positive definite (use another preconditioner).
     pub fn setup(&mut self, a: &CsrMatrix, sweeps: usize) -> bool {
         self.sweeps = sweeps.max(1);
-        let mut finest = std::mem::take(&mut self.levels);
-        let mut current = match finest.first_mut() {
-            Some(level) => std::mem::take(&mut level.a),
-            None => CsrMatrix::default(),
-        };
-        clone_into(a, &mut current);
-        let mut levels = Vec::new();
-        let mut spare = finest.into_iter();
-        while current.dim() > COARSEST {
+        let mut spare = std::mem::take(&mut self.levels).into_iter();
+        let mut levels: Vec<Level> = Vec::new();
+        // The operator of the level being built: the caller's matrix, then the Galerkin ones.
+        let mut coarse = CsrMatrix::default();
+        loop {
+            let operator = if levels.is_empty() { a } else { &coarse };
+            if operator.dim() <= COARSEST {
+                break;
+            }
             let mut level = spare.next().unwrap_or_default();
-            level.a = current;
-            let Some(bound) = smoother(&level.a, &mut level.smoother) else {
+            let Some(bound) = smoother(operator, &mut level.smoother) else {
                 return false;
             };
-            let aggregates = aggregate(&level.a);
-            if aggregates.count as f64 > 0.8 * level.a.dim() as f64 {
+            let aggregates = aggregate(operator);
+            if aggregates.count as f64 > 0.8 * operator.dim() as f64 {
                 // Coarsening stalled (e.g. no strong couplings): stop here.
-                current = std::mem::take(&mut level.a);
                 break;
             }
             smoothed_prolongation(
-                &level.a,
+                operator,
                 &aggregates,
                 4.0 / (3.0 * bound),
                 &mut level.prolongation,
             );
-            transpose(
-                &level.prolongation,
-                aggregates.count,
-                &mut level.restriction,
-            );
-            let ap = multiply(&level.a, &level.prolongation, aggregates.count);
-            current = multiply(&level.restriction, &ap, aggregates.count);
+            transpose(&level.prolongation, aggregates.count, &mut level.restriction);
+            let ap = multiply(operator, &level.prolongation, aggregates.count);
+            let next = multiply(&level.restriction, &ap, aggregates.count);
+            level.dim = operator.dim();
+            level.values.clear();
+            level.values.extend(operator.value.iter().map(|&v| v as f32));
+            // The level keeps its own operator's structure (the finest one is the caller's).
+            let own = std::mem::replace(&mut coarse, next);
+            level.a = if levels.is_empty() {
+                CsrMatrix::default()
+            } else {
+                own
+            };
             levels.push(level);
         }
+        let current = if levels.is_empty() { a.clone() } else { coarse };
         self.levels = levels;
         if current.dim() > 4 * COARSEST {
             // The stalled level is too large for a dense factorisation.
@@ -139,8 +151,18 @@ impl AlgebraicMultigrid {
         ok
     }
 
-    /// `z = M⁻¹ r`: one V-cycle from a zero guess.
-    pub fn solve(&self, r: &[f64], z: &mut [f64]) {
+    /// The preconditioner of the matrix `a` it was [`setup`](Self::setup) for, as faer's
+    /// `Precond`.
+    pub fn bind<'a>(&'a self, a: &'a CsrMatrix) -> BoundMultigrid<'a> {
+        BoundMultigrid {
+            multigrid: self,
+            finest: a,
+        }
+    }
+
+    /// `z = M⁻¹ r` for the matrix `a` of the last [`setup`](Self::setup): one V-cycle from a
+    /// zero guess.
+    pub fn solve(&self, a: &CsrMatrix, r: &[f64], z: &mut [f64]) {
         let mut vectors = self.vectors.lock().expect("not poisoned");
         if self.levels.is_empty() {
             z.copy_from_slice(r);
@@ -148,12 +170,12 @@ impl AlgebraicMultigrid {
             return;
         }
         vectors[0].rhs.copy_from_slice(r);
-        self.cycle(0, &mut vectors);
+        self.cycle(a, 0, &mut vectors);
         z.copy_from_slice(&vectors[0].x);
     }
 
     /// The V-cycle from level `l` down; `vectors[0]` holds level `l`'s vectors.
-    fn cycle(&self, l: usize, vectors: &mut [LevelVectors]) {
+    fn cycle(&self, finest: &CsrMatrix, l: usize, vectors: &mut [LevelVectors]) {
         if l == self.levels.len() {
             let v = &mut vectors[0];
             v.x.copy_from_slice(&v.rhs);
@@ -161,6 +183,7 @@ impl AlgebraicMultigrid {
             return;
         }
         let level = &self.levels[l];
+        let structure = if l == 0 { finest } else { &level.a };
         let (this, rest) = vectors.split_at_mut(1);
         let v = &mut this[0];
         // Pre-smoothing from x = 0: the first sweep is x = ω D⁻¹ b.
@@ -169,11 +192,11 @@ impl AlgebraicMultigrid {
             .with_min_len(4096)
             .for_each(|(x, (b, s))| *x = s * b);
         for _ in 1..self.sweeps {
-            jacobi_sweep(level, v);
+            jacobi_sweep(structure, level, v);
         }
-        residual(&level.a, &v.rhs, &v.x, &mut v.residual);
+        residual(structure, &level.values, &v.rhs, &v.x, &mut v.residual);
         level.restriction.multiply(&v.residual, &mut rest[0].rhs);
-        self.cycle(l + 1, rest);
+        self.cycle(finest, l + 1, rest);
         let coarse = &rest[0].x;
         let p = &level.prolongation;
         v.x.par_iter_mut()
@@ -187,38 +210,51 @@ impl AlgebraicMultigrid {
                 *x += sum;
             });
         for _ in 0..self.sweeps {
-            jacobi_sweep(level, v);
+            jacobi_sweep(structure, level, v);
         }
     }
 }
 
+/// [`AlgebraicMultigrid`] with the finest matrix it was set up for: faer's `Precond`.
+#[derive(Clone, Copy, Debug)]
+pub struct BoundMultigrid<'a> {
+    multigrid: &'a AlgebraicMultigrid,
+    finest: &'a CsrMatrix,
+}
+
+impl BoundMultigrid<'_> {
+    /// Size of the operator.
+    pub fn dim(&self) -> usize {
+        self.multigrid.dim()
+    }
+
+    /// `z = M⁻¹ r`.
+    pub fn solve(&self, r: &[f64], z: &mut [f64]) {
+        self.multigrid.solve(self.finest, r, z);
+    }
+}
+
 /// `x += ω D⁻¹ (b − A x)`.
-fn jacobi_sweep(level: &Level, v: &mut LevelVectors) {
-    residual(&level.a, &v.rhs, &v.x, &mut v.residual);
+fn jacobi_sweep(structure: &CsrMatrix, level: &Level, v: &mut LevelVectors) {
+    residual(structure, &level.values, &v.rhs, &v.x, &mut v.residual);
     v.x.par_iter_mut()
         .zip(v.residual.par_iter().zip(level.smoother.par_iter()))
         .with_min_len(4096)
         .for_each(|(x, (r, s))| *x += s * r);
 }
 
-/// `r = b − A x`.
-fn residual(a: &CsrMatrix, b: &[f64], x: &[f64], r: &mut [f64]) {
+/// `r = b − A x` with the sparsity of `a` and the (f32) values `values`, accumulated in f64.
+fn residual(a: &CsrMatrix, values: &[f32], b: &[f64], x: &[f64], r: &mut [f64]) {
     r.par_iter_mut()
         .enumerate()
         .with_min_len(2048)
         .for_each(|(i, ri)| {
             let mut sum = b[i];
             for k in a.row_start[i]..a.row_start[i + 1] {
-                sum -= a.value[k] * x[a.column[k] as usize];
+                sum -= f64::from(values[k]) * x[a.column[k] as usize];
             }
             *ri = sum;
         });
-}
-
-fn clone_into(a: &CsrMatrix, out: &mut CsrMatrix) {
-    out.row_start.clone_from(&a.row_start);
-    out.column.clone_from(&a.column);
-    out.value.clone_from(&a.value);
 }
 
 /// Writes `ω / a_ii` with `ω = 4/(3λ)` into `out` and returns `λ`, the Gershgorin bound
@@ -270,10 +306,21 @@ struct Aggregates {
 fn aggregate(a: &CsrMatrix) -> Aggregates {
     const NONE: u32 = u32::MAX;
     let n = a.dim();
-    let diagonal: Vec<f64> = (0..n).map(|i| a.diagonal(i)).collect();
+    let threshold: Vec<f64> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| {
+            let row = a.row_start[i]..a.row_start[i + 1];
+            let largest = row
+                .filter(|&k| a.column[k] as usize != i)
+                .map(|k| a.value[k].abs())
+                .fold(0.0, f64::max);
+            STRENGTH * largest
+        })
+        .collect();
     let strong = |i: usize, k: usize| {
         let j = a.column[k] as usize;
-        j != i && a.value[k].abs() >= STRENGTH * (diagonal[i] * diagonal[j]).sqrt()
+        j != i && a.value[k] != 0.0 && a.value[k].abs() >= threshold[i]
     };
     let mut of = vec![NONE; n];
     let mut count = 0u32;

@@ -170,7 +170,7 @@ pub struct MpsParameters<const D: usize> {
     pub tolerance: f64,
     /// Iteration cap of the pressure solve (default 2000).
     pub max_iterations: usize,
-    /// Preconditioner; IC(0) in 2 blocks by default.
+    /// Preconditioner; smoothed-aggregation multigrid with one sweep by default.
     pub preconditioner: Preconditioner,
     /// Remove fluid particles that leave the domain (and count them, see
     /// [`MpsSolver::escaped`](crate::MpsSolver::escaped)) instead of stopping with
@@ -234,7 +234,7 @@ impl<const D: usize> MpsParameters<D> {
             },
             tolerance: 1e-8,
             max_iterations: 2000,
-            preconditioner: Preconditioner::IncompleteCholesky { blocks: 2 },
+            preconditioner: Preconditioner::Multigrid { sweeps: 1 },
             remove_escaped: false,
             number_density_limit: Some(1.0),
             wall_guard: true,

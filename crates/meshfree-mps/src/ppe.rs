@@ -12,7 +12,7 @@ use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef, Par};
 use rayon::prelude::*;
 
-pub use crate::amg::AlgebraicMultigrid;
+pub use crate::amg::{AlgebraicMultigrid, BoundMultigrid};
 use crate::params::Preconditioner;
 
 /// A square sparse matrix in compressed sparse row form, columns sorted within each row. Its
@@ -299,10 +299,10 @@ macro_rules! impl_square_linop {
 impl_square_linop!(CsrMatrix, multiply);
 impl_square_linop!(Jacobi, solve);
 impl_square_linop!(IncompleteCholesky, solve);
-impl_square_linop!(AlgebraicMultigrid, solve);
+impl_square_linop!(BoundMultigrid<'_>, solve);
 impl Precond<f64> for Jacobi {}
 impl Precond<f64> for IncompleteCholesky {}
-impl Precond<f64> for AlgebraicMultigrid {}
+impl Precond<f64> for BoundMultigrid<'_> {}
 
 /// Which Krylov method and preconditioner a solve uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -392,7 +392,7 @@ impl PressureSolver {
         let (iterations, residual, converged) = match chosen {
             Preconditioner::Jacobi => run(&self.jacobi, workspace, x),
             Preconditioner::IncompleteCholesky { .. } => run(&self.cholesky, workspace, x),
-            Preconditioner::Multigrid { .. } => run(&self.multigrid, workspace, x),
+            Preconditioner::Multigrid { .. } => run(&self.multigrid.bind(a), workspace, x),
         };
         SolveReport {
             iterations,
