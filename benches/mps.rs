@@ -101,17 +101,13 @@ fn mps(c: &mut Criterion) {
         bench_solver(c, "jacobi", || kleefsman(l0, Preconditioner::Jacobi, false));
         for blocks in [1, 2] {
             let label = format!("ic0_{blocks}blocks");
-            bench_solver(
-                c,
-                &label,
-                || kleefsman(l0, Preconditioner::IncompleteCholesky { blocks }, false),
-            );
+            bench_solver(c, &label, || {
+                kleefsman(l0, Preconditioner::IncompleteCholesky { blocks }, false)
+            });
         }
-        bench_solver(
-            c,
-            "multigrid",
-            || kleefsman(l0, Preconditioner::Multigrid { sweeps: 1 }, false),
-        );
+        bench_solver(c, "multigrid", || {
+            kleefsman(l0, Preconditioner::Multigrid { sweeps: 1 }, false)
+        });
         // The scenes' default: the collision also acts on the walls' geometric surface.
         let ic0 = Preconditioner::IncompleteCholesky { blocks: 2 };
         bench_solver(c, "ic0_2blocks_wall_surface", || kleefsman(l0, ic0, true));

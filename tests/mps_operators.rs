@@ -215,7 +215,10 @@ fn pressure_solve_matches_direct_factorisations() {
         (Method::ConjugateGradient, Preconditioner::Jacobi),
         (Method::ConjugateGradient, ic(1)),
         (Method::ConjugateGradient, ic(4)),
-        (Method::ConjugateGradient, Preconditioner::Multigrid { sweeps: 1 }),
+        (
+            Method::ConjugateGradient,
+            Preconditioner::Multigrid { sweeps: 1 },
+        ),
         (Method::BiCgStab, Preconditioner::Jacobi),
         (Method::BiCgStab, ic(1)),
     ] {
@@ -293,7 +296,10 @@ fn multigrid_iterations_stay_flat_with_resolution() {
                 max_iterations: 20_000,
             };
             let report = PressureSolver::default().solve(a, b, &mut x, settings);
-            assert!(report.converged && !report.fell_back_to_jacobi, "{report:?}");
+            assert!(
+                report.converged && !report.fell_back_to_jacobi,
+                "{report:?}"
+            );
             (report.iterations, x)
         };
         let (_, x) = run(Preconditioner::Multigrid { sweeps: 1 }, 1e-12);
@@ -324,7 +330,10 @@ fn multigrid_iterations_stay_flat_with_resolution() {
         "multigrid iterations grew: {counts:?}"
     );
     assert!(3 * last.2 < last.4, "multigrid vs Jacobi: {counts:?}");
-    assert!(last.4 as f64 >= 1.5 * first.4 as f64, "Jacobi did not grow: {counts:?}");
+    assert!(
+        last.4 as f64 >= 1.5 * first.4 as f64,
+        "Jacobi did not grow: {counts:?}"
+    );
 }
 
 /// NPCD on a resting block in a tank: exactly the top layer of the fluid is surface.
@@ -383,6 +392,18 @@ fn invalid_parameters_give_typed_errors() {
     expect(&|p| p.nu = -1.0, "nu");
     expect(&|p| p.tolerance = 0.0, "tolerance");
     expect(&|p| p.max_iterations = 0, "max_iterations");
+    expect(
+        &|p| p.preconditioner = Preconditioner::Multigrid { sweeps: 0 },
+        "sweeps",
+    );
+    expect(
+        &|p| p.preconditioner = Preconditioner::IncompleteCholesky { blocks: 0 },
+        "blocks",
+    );
+    expect(
+        &|p| p.lambda = meshfree::mps::LaplacianLambda::PerParticle,
+        "preconditioner",
+    );
     let mut p = base.clone();
     p.relaxation = -0.5;
     let err = MpsSolver::new(particles.clone(), p).err().unwrap();
@@ -401,6 +422,8 @@ fn a_pressure_solve_that_does_not_converge_is_reported() {
     let (particles, mut params) = common::mps_tank::<2>(0.05, 0.3, 0.3);
     params.max_iterations = 1;
     params.tolerance = 1e-12;
+    // Multigrid solves a system this small (under 400 unknowns) directly, in one iteration.
+    params.preconditioner = Preconditioner::Jacobi;
     let mut solver = MpsSolver::new(particles, params).unwrap();
     match solver.advance() {
         Err(MpsError::PressureSolveFailed {

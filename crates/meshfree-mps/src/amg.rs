@@ -118,12 +118,18 @@ impl AlgebraicMultigrid {
                 4.0 / (3.0 * bound),
                 &mut level.prolongation,
             );
-            transpose(&level.prolongation, aggregates.count, &mut level.restriction);
+            transpose(
+                &level.prolongation,
+                aggregates.count,
+                &mut level.restriction,
+            );
             let ap = multiply(operator, &level.prolongation, aggregates.count);
             let next = multiply(&level.restriction, &ap, aggregates.count);
             level.dim = operator.dim();
             level.values.clear();
-            level.values.extend(operator.value.iter().map(|&v| v as f32));
+            level
+                .values
+                .extend(operator.value.iter().map(|&v| v as f32));
             // The level keeps its own operator's structure (the finest one is the caller's).
             let own = std::mem::replace(&mut coarse, next);
             level.a = if levels.is_empty() {
@@ -303,6 +309,8 @@ struct Aggregates {
     count: usize,
 }
 
+// The phases index rows and aggregates by the same unknown.
+#[allow(clippy::needless_range_loop)]
 fn aggregate(a: &CsrMatrix) -> Aggregates {
     const NONE: u32 = u32::MAX;
     let n = a.dim();

@@ -56,6 +56,16 @@ struct SlabWrites<T: Real, const D: usize>(*mut FluidPartial<T, D>);
 unsafe impl<T: Real, const D: usize> Send for SlabWrites<T, D> {}
 unsafe impl<T: Real, const D: usize> Sync for SlabWrites<T, D> {}
 
+impl<T: Real, const D: usize> SlabWrites<T, D> {
+    /// The partial sums of fluid particle `i` (a method, so that closures capture the whole
+    /// `Sync` wrapper rather than its raw pointer).
+    #[inline(always)]
+    fn at(self, i: usize) -> *mut FluidPartial<T, D> {
+        // SAFETY of the offset: `i` is below the length of the partials the pointer came from.
+        unsafe { self.0.add(i) }
+    }
+}
+
 impl<T: Real, const D: usize> Fields<T, D> {
     fn new(n: usize, integrator: Integrator) -> Self {
         let mut f = Self {
@@ -1037,7 +1047,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                 .step_by(2)
                 .with_max_len(1)
                 .for_each(|slab| {
-                    let writes = writes;
                     fluid_search.for_each_slab_range(slab, |range| {
                         for i in range {
                             let a = &sides[i];
@@ -1047,7 +1056,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                                     // SAFETY: `nb.index` is a forward neighbour of a particle
                                     // of this slab, which no other task of this colour writes
                                     // (see `SlabWrites`); no other reference to it is alive.
-                                    let other = unsafe { &mut *writes.0.add(nb.index) };
+                                    let other = unsafe { &mut *writes.at(nb.index) };
                                     fluid_pair_once(
                                         &c,
                                         &kernel,
@@ -1061,7 +1070,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
                                 }
                             });
                             // SAFETY: `i` is in this slab (as above).
-                            unsafe { (*writes.0.add(i)).add(&own) };
+                            unsafe { (*writes.at(i)).add(&own) };
                         }
                     });
                 });
