@@ -147,6 +147,16 @@ fn bad_scenes_name_the_field_and_the_problem() {
             "t_end = 0.01\n[mps]\npressure_gradient = \"smooth\"",
             "`mps.pressure_gradient`: `smooth`",
         ),
+        (
+            "t_end = 0.01",
+            "t_end = 0.01\n[mps]\npreconditioner = \"ilu\"",
+            "`mps.preconditioner`: `ilu` (expected multigrid",
+        ),
+        (
+            "t_end = 0.01",
+            "t_end = 0.01\n[sph]\npair_evaluation = \"twice\"",
+            "`sph.pair_evaluation`: `twice` (expected once",
+        ),
     ];
     for (from, to, expected) in cases {
         let message = error_of(from, to);

@@ -448,12 +448,7 @@ impl<T: Real, const D: usize> CellList<T, D> {
         i: usize,
         mut visit: F,
     ) {
-        debug_assert_eq!(
-            positions.len(),
-            self.sorted_cell.len(),
-            "positions do not match the last update"
-        );
-        let Some(&cell) = self.sorted_cell.get(i) else {
+        let Some(cell) = self.sorted_cell_of(positions, i) else {
             return;
         };
         let rows = self.forward_rows.iter().map(|&(offset, kind)| {
@@ -467,6 +462,18 @@ impl<T: Real, const D: usize> CellList<T, D> {
             start..self.cell_start[centre + self.reach + 1] as usize
         });
         self.scan(positions, &positions[i], rows, usize::MAX, &mut visit);
+    }
+
+    /// Cell of sorted particle `i`; `None` for a particle the last update did not see (or a
+    /// search never updated), which then has no neighbours rather than an out-of-bounds panic.
+    #[inline(always)]
+    fn sorted_cell_of(&self, positions: &[Vector<T, D>], i: usize) -> Option<usize> {
+        debug_assert_eq!(
+            positions.len(),
+            self.sorted_cell.len(),
+            "positions do not match the last update"
+        );
+        self.sorted_cell.get(i).map(|&c| c as usize)
     }
 
     /// Linear cell index of a position known to be finite, with ghost layers, clamped into the
@@ -670,17 +677,9 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellList<T, D> {
         i: usize,
         mut visit: F,
     ) {
-        debug_assert_eq!(
-            positions.len(),
-            self.sorted_cell.len(),
-            "positions do not match the last update"
-        );
-        // A particle the last update did not see (or a search never updated) has no
-        // neighbours, rather than an out-of-bounds panic.
-        let Some(&cell) = self.sorted_cell.get(i) else {
+        let Some(cell) = self.sorted_cell_of(positions, i) else {
             return;
         };
-        let cell = cell as usize;
         let rows = self.row_offsets.iter().map(|&offset| {
             let centre = (cell as isize + offset) as usize;
             self.cell_start[centre - self.reach] as usize

@@ -10,10 +10,12 @@ use meshfree_core::motion::LinearMotion;
 use meshfree_core::{BoundaryModel, ParticleSet, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_mps::{
-    MpsParameters, MpsSolver, PressureGradient, SourceTerm, SurfacePressure, TimeStep, WallAndDummy,
+    MpsParameters, MpsSolver, Preconditioner, PressureGradient, SourceTerm, SurfacePressure,
+    TimeStep, WallAndDummy,
 };
 use meshfree_sph::{
-    DensityDiffusion, DynamicBoundary, EscapePolicy, SphParameters, SphSolver, Viscosity,
+    DensityDiffusion, DynamicBoundary, EscapePolicy, PairEvaluation, SphParameters, SphSolver,
+    Viscosity,
 };
 
 /// The CPU SPH solver of a scene: Wendland C2 and the scene's boundary model.
@@ -94,6 +96,9 @@ impl Scene {
         }
         if s.laminar == Some(true) {
             p.viscosity = Viscosity::Laminar { nu: self.fluid.nu };
+        }
+        if s.pair_evaluation.as_deref() == Some("both_sides") {
+            p.pair_evaluation = PairEvaluation::BothSides;
         }
         let delta = s.delta.unwrap_or(0.1);
         p.density_diffusion = match s.diffusion.as_deref() {
@@ -218,6 +223,11 @@ impl Scene {
         }
         if let Some(v) = s.tolerance {
             p.tolerance = v;
+        }
+        match s.preconditioner.as_deref() {
+            Some("ic0") => p.preconditioner = Preconditioner::IncompleteCholesky { blocks: 2 },
+            Some("jacobi") => p.preconditioner = Preconditioner::Jacobi,
+            _ => {}
         }
         match s.source.as_deref() {
             Some("higher_order") => p.source = SourceTerm::HigherOrder,

@@ -185,6 +185,10 @@ pub struct SphSettings {
     /// et al.'s pair law) or `"nowhere"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_tension: Option<String>,
+    /// Fluid–fluid pairs: `"once"` (each pair once, default) or `"both_sides"` (every pair from
+    /// both particles; the same answers to rounding, slower).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pair_evaluation: Option<String>,
     /// mDBC: correct before every interaction (default true) or once per step (false, as
     /// DualSPHysics).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -238,6 +242,10 @@ pub struct MpsSettings {
     /// paper).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub surface_pressure: Option<String>,
+    /// PPE preconditioner: `"multigrid"` (smoothed aggregation, default), `"ic0"` (IC(0) in 2
+    /// blocks) or `"jacobi"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preconditioner: Option<String>,
 }
 
 /// Domain bounds, m; particles beyond them have escaped.

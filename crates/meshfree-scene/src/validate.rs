@@ -151,6 +151,16 @@ impl Scene {
             &["resolved", "everywhere", "nowhere"],
         )?;
         one_of(
+            "sph.pair_evaluation",
+            &self.sph.pair_evaluation,
+            &["once", "both_sides"],
+        )?;
+        one_of(
+            "mps.preconditioner",
+            &self.mps.preconditioner,
+            &["multigrid", "ic0", "jacobi"],
+        )?;
+        one_of(
             "mps.source",
             &self.mps.source,
             &["number_density", "higher_order", "error_compensating"],
