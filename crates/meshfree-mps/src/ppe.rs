@@ -383,16 +383,22 @@ impl PressureSolver {
         if chosen == Preconditioner::Jacobi {
             self.jacobi.factor(a);
         }
-        let workspace = &mut self.workspace;
-        let run = |precond: &dyn KrylovPrecond,
-                   workspace: &mut Option<(MemBuffer, StackReq)>,
-                   x: &mut [f64]| {
-            precond.run(a, b, x, method, tolerance, max_iterations, workspace)
+        let system = System {
+            a,
+            b,
+            method,
+            tolerance,
+            max_iterations,
         };
+        let workspace = &mut self.workspace;
         let (iterations, residual, converged) = match chosen {
-            Preconditioner::Jacobi => run(&self.jacobi, workspace, x),
-            Preconditioner::IncompleteCholesky { .. } => run(&self.cholesky, workspace, x),
-            Preconditioner::Multigrid { .. } => run(&self.multigrid.bind(a), workspace, x),
+            Preconditioner::Jacobi => krylov(&self.jacobi, &system, x, workspace),
+            Preconditioner::IncompleteCholesky { .. } => {
+                krylov(&self.cholesky, &system, x, workspace)
+            }
+            Preconditioner::Multigrid { .. } => {
+                krylov(&self.multigrid.bind(a), &system, x, workspace)
+            }
         };
         SolveReport {
             iterations,
@@ -403,49 +409,30 @@ impl PressureSolver {
     }
 }
 
-/// A preconditioner the Krylov solve can be run with (object-safe, so one call site serves all).
-trait KrylovPrecond {
-    #[allow(clippy::too_many_arguments)]
-    fn run(
-        &self,
-        a: &CsrMatrix,
-        b: &[f64],
-        x: &mut [f64],
-        method: Method,
-        tolerance: f64,
-        max_iterations: usize,
-        workspace: &mut Option<(MemBuffer, StackReq)>,
-    ) -> (usize, f64, bool);
-}
-
-impl<P: Precond<f64>> KrylovPrecond for P {
-    fn run(
-        &self,
-        a: &CsrMatrix,
-        b: &[f64],
-        x: &mut [f64],
-        method: Method,
-        tolerance: f64,
-        max_iterations: usize,
-        workspace: &mut Option<(MemBuffer, StackReq)>,
-    ) -> (usize, f64, bool) {
-        krylov(self, a, b, x, method, tolerance, max_iterations, workspace)
-    }
+/// What a Krylov solve is asked: the system `A x = b` and how to run it.
+struct System<'a> {
+    a: &'a CsrMatrix,
+    b: &'a [f64],
+    method: Method,
+    tolerance: f64,
+    max_iterations: usize,
 }
 
 /// Runs CG or BiCGSTAB (right-preconditioned) with `precond`; returns iterations, relative
 /// residual and convergence.
-#[allow(clippy::too_many_arguments)]
 fn krylov<P: Precond<f64>>(
     precond: &P,
-    a: &CsrMatrix,
-    b: &[f64],
+    system: &System<'_>,
     x: &mut [f64],
-    method: Method,
-    tolerance: f64,
-    max_iterations: usize,
     workspace: &mut Option<(MemBuffer, StackReq)>,
 ) -> (usize, f64, bool) {
+    let System {
+        a,
+        b,
+        method,
+        tolerance,
+        max_iterations,
+    } = *system;
     let n = a.dim();
     let identity = faer::matrix_free::IdentityPrecond { dim: n };
     let required = match method {
