@@ -62,6 +62,7 @@ fn kleefsman_on_both_backends(boundary: &str) {
         let options = RunOptions {
             progress: false,
             backend,
+            ..Default::default()
         };
         let summary = run(&scene, &options).unwrap();
         println!(

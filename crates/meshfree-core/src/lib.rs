@@ -34,12 +34,14 @@ pub mod motion;
 mod particles;
 mod permutation;
 mod real;
+pub mod state;
 pub mod traits;
 
 pub use error::{NeighbourError, ParameterError};
 pub use particles::{ParticleFieldsMut, ParticleKind, ParticleSet};
 pub use permutation::{Permutation, Reorder};
 pub use real::{Real, Vector};
+pub use state::{Checkpoint, StateError, StateRecord};
 pub use traits::{
     Backend, BoundaryError, BoundaryModel, Motion, MpsBoundary, MpsWeight, Neighbour,
     NeighbourSearch, PointQuery, Probe, ProbeContext, SolidDensity, Solver, SphBoundary, SphKernel,

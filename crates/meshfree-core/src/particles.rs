@@ -83,6 +83,28 @@ impl<T: Real, const D: usize> ParticleSet<T, D> {
         }
     }
 
+    /// A set from its fields (all of one length; the state reader checks that).
+    pub(crate) fn from_fields(
+        position: Vec<Vector<T, D>>,
+        velocity: Vec<Vector<T, D>>,
+        density: Vec<T>,
+        pressure: Vec<T>,
+        mass: Vec<T>,
+        kind: Vec<ParticleKind>,
+        id: Vec<u32>,
+    ) -> Self {
+        Self {
+            position,
+            velocity,
+            density,
+            pressure,
+            mass,
+            kind,
+            id,
+            ..Self::new()
+        }
+    }
+
     /// An empty set with room for `n` particles.
     pub fn with_capacity(n: usize) -> Self {
         let mut set = Self::new();

@@ -8,6 +8,7 @@ use crate::ppe::{CsrMatrix, Method, PressureSolver, SolveReport, SolveSettings};
 use meshfree_boundary::WallAndDummy;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
+use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
 use meshfree_core::MpsBoundary;
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
@@ -142,6 +143,8 @@ where
     /// The walls' geometric surface, for the wall collision (none unless
     /// [`MpsSolver::with_wall_surface`] was called).
     wall_surface: Option<Box<dyn WallSurface<D>>>,
+    /// No step passes this time ([`MpsSolver::set_end_time`]).
+    end_time: Option<f64>,
 }
 
 impl<const D: usize> MpsSolver<D> {
@@ -228,6 +231,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
             wall_guard: None,
             warnings: Vec::new(),
             wall_surface: None,
+            end_time: None,
         };
         solver.build_wall_guard();
         solver.refresh_neighbours()?;
@@ -251,6 +255,13 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     pub fn with_wall_surface(mut self, surface: impl WallSurface<D> + 'static) -> Self {
         self.wall_surface = Some(Box::new(surface));
         self
+    }
+
+    /// Makes no step pass `end` (s): the step that would is shortened to land on it exactly
+    /// (a shortened step is exempt from `dt_min`). `None` (the default) lets steps run past
+    /// any time.
+    pub fn set_end_time(&mut self, end: Option<f64>) {
+        self.end_time = end;
     }
 
     /// The particles, in the solver's current (cell-sorted) order.
@@ -1001,6 +1012,10 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
                 dt_min: self.params.dt_min,
             });
         }
+        let (dt, landing) = match self.end_time {
+            Some(end) if end > self.time && self.time + dt >= end => (end - self.time, Some(end)),
+            _ => (dt, None),
+        };
         self.apply_motion(self.time + dt);
         self.refresh_neighbours()?;
         self.viscous_and_gravity(dt);
@@ -1024,7 +1039,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
             fell_back_to_jacobi: report.fell_back_to_jacobi,
         };
         self.steps += 1;
-        self.time += dt;
+        self.time = landing.unwrap_or(self.time + dt);
         self.dt = dt;
         Ok(StepReport {
             step: self.steps,
@@ -1088,6 +1103,79 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Solver<f64, D> for Mp
 
     fn read_state(&mut self, out: &mut ParticleSet<f64, D>) -> Result<(), MpsError> {
         out.clone_from(&self.particles);
+        Ok(())
+    }
+}
+
+/// The state that carries from step to step: the particles in memory order (their pressures
+/// warm-start the next solve), the number density and free-surface flags, the moving solids'
+/// bodies and origins, the clock and counters. The cell list is rebuilt at the start of every
+/// step from the positions, so a restored run takes the same steps bit for bit.
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Checkpoint for MpsSolver<D, W, B> {
+    fn save_state(&self, record: &mut StateRecord) {
+        record.put_text("solver", "mps");
+        record.put_particles("particles", &self.particles);
+        record.put_f64("time", self.time);
+        record.put_f64("dt", self.dt);
+        record.put_u64("steps", self.steps);
+        record.put_u64("escaped", self.escaped as u64);
+        record.put_lines("warnings", &self.warnings);
+        let f = &self.fields;
+        record.put_f64s("number_density", f.number_density.clone());
+        record.put_bytes("surface", f.surface.iter().map(|&s| s as u8).collect());
+        if !f.body.is_empty() {
+            record.put_u32s("body", f.body.clone());
+            record.put_vectors("origin", &f.origin);
+        }
+    }
+
+    fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
+        let solver = record.text("solver")?;
+        if solver != "mps" {
+            return Err(StateError::Mismatch {
+                reason: format!("the state is of an `{solver}` solver, this one is MPS"),
+            });
+        }
+        let particles: ParticleSet<f64, D> = record.particles("particles")?;
+        let n = particles.len();
+        let solid_ids = |p: &ParticleSet<f64, D>| {
+            let mut ids: Vec<u32> = (0..p.len())
+                .filter(|&i| p.kinds()[i].is_solid())
+                .map(|i| p.ids()[i])
+                .collect();
+            ids.sort_unstable();
+            ids
+        };
+        if n > self.particles.len() || solid_ids(&particles) != solid_ids(&self.particles) {
+            return Err(StateError::Mismatch {
+                reason: format!(
+                    "{n} particles saved, {} here, or other solids",
+                    self.particles.len()
+                ),
+            });
+        }
+        let number_density = record.f64s("number_density")?;
+        state::check_length("number_density", n, number_density.len())?;
+        let surface = record.bytes("surface")?;
+        state::check_length("surface", n, surface.len())?;
+        let f = &mut self.fields;
+        f.number_density.clear();
+        f.number_density.extend_from_slice(number_density);
+        f.surface.clear();
+        f.surface.extend(surface.iter().map(|&s| s != 0));
+        f.velocity_change.clear();
+        f.velocity_change.resize(n, Vector::zeros());
+        if !f.body.is_empty() {
+            f.body = record.u32s("body")?.to_vec();
+            state::check_length("body", n, f.body.len())?;
+            f.origin = record.vectors("origin", n)?;
+        }
+        self.particles = particles;
+        self.time = record.f64("time")?;
+        self.dt = record.f64("dt")?;
+        self.steps = record.u64("steps")?;
+        self.escaped = record.u64("escaped")? as usize;
+        self.warnings = record.lines("warnings")?;
         Ok(())
     }
 }

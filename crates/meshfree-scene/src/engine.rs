@@ -269,6 +269,7 @@ impl Engine {
         backend: ComputeBackend,
     ) -> Result<(Self, SceneParticles), SceneError> {
         scene.validate()?;
+        scene.check_resources()?;
         if backend == ComputeBackend::Gpu {
             if scene.method == Method::Mps {
                 return Err(SceneError::Backend(
@@ -431,6 +432,42 @@ impl Engine {
         }
     }
 
+    /// Makes no step pass `end` (s): the last step is shortened to land on it. The GPU
+    /// backend's batches stop at the first step that reaches it (its clock is on the device).
+    pub fn set_end_time(&mut self, end: f64) {
+        match self {
+            Self::Sph(s) => s.set_end_time(Some(end)),
+            Self::Mps(s) => s.set_end_time(Some(end)),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(_) => {}
+        }
+    }
+
+    /// Adds the solver's state to `record` (see [`meshfree_core::Checkpoint`]). The GPU
+    /// backend has no checkpoint yet: a [`SceneError::Backend`].
+    pub fn save_state(&self, record: &mut meshfree_core::StateRecord) -> Result<(), SceneError> {
+        use meshfree_core::Checkpoint;
+        match self {
+            Self::Sph(s) => s.save_state(record),
+            Self::Mps(s) => s.save_state(record),
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(_) => return Err(no_gpu_checkpoint()),
+        }
+        Ok(())
+    }
+
+    /// Replaces the solver's state by the one saved in `record`.
+    pub fn restore_state(&mut self, record: &meshfree_core::StateRecord) -> Result<(), SceneError> {
+        use meshfree_core::Checkpoint;
+        match self {
+            Self::Sph(s) => s.restore_state(record)?,
+            Self::Mps(s) => s.restore_state(record)?,
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(_) => return Err(no_gpu_checkpoint()),
+        }
+        Ok(())
+    }
+
     /// Brings [`particles`](Self::particles) up to date (the GPU backend downloads its state
     /// here; the CPU solvers always are).
     pub fn sync(&mut self) -> Result<(), SceneError> {
@@ -537,4 +574,13 @@ impl Engine {
 
 fn linear(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, 3> {
     LinearMotion::new(vector(m.velocity), m.start, m.stop.unwrap_or(f64::MAX))
+}
+
+/// The refusal of checkpoints on the GPU backend.
+pub(crate) fn no_gpu_checkpoint() -> SceneError {
+    SceneError::Backend(
+        "the GPU backend has no checkpoints (its state and clock live on the device): run \
+         without `checkpoint_interval`, or with `--backend cpu`"
+            .into(),
+    )
 }

@@ -35,6 +35,45 @@ pub enum SceneError {
     /// The compute backend is not available for this scene (no GPU adapter, a build without
     /// the `gpu` feature, a method or setting the backend does not implement).
     Backend(String),
+    /// The scene would exceed a limit (particles, memory, probe rows, snapshots): refused
+    /// before anything is allocated.
+    Resources {
+        /// The field to change (a TOML path).
+        field: String,
+        /// What exceeds what.
+        problem: String,
+        /// The whole estimate, for people.
+        estimate: String,
+    },
+    /// Another run is writing the output folder.
+    Locked {
+        /// The folder.
+        dir: String,
+        /// The other run's process id.
+        pid: u32,
+    },
+    /// A checkpoint could not be read or does not fit the scene.
+    State(meshfree_core::StateError),
+    /// The run was asked to stop (SIGINT, SIGTERM): it finished its step, flushed every output
+    /// and wrote `summary.json` with `"status": "interrupted"`.
+    Interrupted {
+        /// Simulated time reached, s.
+        time: f64,
+        /// Steps taken.
+        steps: u64,
+        /// The output folder.
+        dir: String,
+        /// Whether a checkpoint is there to resume from.
+        resumable: bool,
+    },
+    /// A failure after the run had started writing: the outputs so far and `summary.json` are
+    /// in `dir`.
+    Run {
+        /// What failed.
+        error: Box<SceneError>,
+        /// The output folder.
+        dir: String,
+    },
 }
 
 impl SceneError {
@@ -64,6 +103,39 @@ impl std::fmt::Display for SceneError {
             Self::Sph(e) => write!(f, "SPH run: {e}"),
             Self::Mps(e) => write!(f, "MPS run: {e}"),
             Self::Backend(message) => write!(f, "backend: {message}"),
+            Self::Resources {
+                field,
+                problem,
+                estimate,
+            } => write!(
+                f,
+                "scene field `{field}`: {problem} (refused before allocating; estimate: {estimate})"
+            ),
+            Self::Locked { dir, pid } => write!(
+                f,
+                "{dir} is being written by another run (pid {pid}); choose another `--out`, or \
+                 remove {dir}/.lock if that process is not a meshfree run"
+            ),
+            Self::State(e) => write!(f, "checkpoint: {e}"),
+            Self::Interrupted {
+                time,
+                steps,
+                dir,
+                resumable,
+            } => {
+                write!(
+                    f,
+                    "interrupted at t = {time:.6} s after {steps} steps; outputs and summary.json are in {dir}"
+                )?;
+                if *resumable {
+                    write!(f, "; go on with `meshfree resume {dir}`")?;
+                }
+                Ok(())
+            }
+            Self::Run { error, dir } => write!(
+                f,
+                "{error} (files written before the failure are in {dir}; summary.json says how far it got)"
+            ),
         }
     }
 }
@@ -74,6 +146,8 @@ impl std::error::Error for SceneError {
             Self::Parameter(e) => Some(e),
             Self::Sph(e) => Some(e),
             Self::Mps(e) => Some(e),
+            Self::State(e) => Some(e),
+            Self::Run { error, .. } => Some(error.as_ref()),
             _ => None,
         }
     }
@@ -94,5 +168,11 @@ impl From<SphError> for SceneError {
 impl From<MpsError> for SceneError {
     fn from(e: MpsError) -> Self {
         Self::Mps(e)
+    }
+}
+
+impl From<meshfree_core::StateError> for SceneError {
+    fn from(e: meshfree_core::StateError) -> Self {
+        Self::State(e)
     }
 }

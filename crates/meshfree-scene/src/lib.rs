@@ -29,6 +29,7 @@
 pub mod cases;
 mod engine;
 mod error;
+pub mod estimate;
 mod generate;
 #[cfg(feature = "gpu")]
 mod gpu_engine;
@@ -41,10 +42,11 @@ mod validate;
 
 pub use engine::{ComputeBackend, Engine, SceneSphSolver};
 pub use error::SceneError;
+pub use estimate::{Limits, ResourceEstimate};
 pub use generate::{Owner, SceneParticles};
-pub use output::{ProbeCsv, Snapshots};
+pub use output::{write_atomic, ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
-pub use run::{run, RunOptions, RunSummary};
+pub use run::{resume, run, RunOptions, RunSummary, CHECKPOINT_FILE};
 pub use spec::{
     Comparison, Domain, Face, FluidBlock, FluidProperties, Guards, LinearMotionSpec, Method,
     MpsSettings, OutputSettings, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid, SphSettings,

@@ -7,11 +7,41 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so the
+/// file is always either the old version or the whole new one (never empty or half written,
+/// whatever stops the process).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SceneError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let temporary = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let written = File::create(&temporary)
+        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_data()))
+        .and_then(|_| std::fs::rename(&temporary, path));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&temporary);
+        return Err(SceneError::io(path, e));
+    }
+    Ok(())
+}
+
 /// `probes.csv`: `time_s,<probe>_<unit>,…`, one row per sample.
 pub struct ProbeCsv {
     path: PathBuf,
     out: BufWriter<File>,
     rows_since_flush: usize,
+    /// Bytes in the file once every buffered row is flushed.
+    bytes: u64,
+}
+
+fn header(columns: &[String]) -> String {
+    let mut header = String::from("time_s");
+    for c in columns {
+        header.push(',');
+        header.push_str(c);
+    }
+    header
 }
 
 impl ProbeCsv {
@@ -22,15 +52,49 @@ impl ProbeCsv {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
             rows_since_flush: 0,
+            bytes: 0,
         };
-        let mut header = String::from("time_s");
-        for c in columns {
-            header.push(',');
-            header.push_str(c);
-        }
-        writeln!(csv.out, "{header}").map_err(|e| SceneError::io(path, e))?;
+        csv.line(&header(columns))?;
         csv.flush()?;
         Ok(csv)
+    }
+
+    /// Reopens the `path` of an earlier run for appending, cut back to its first `keep` bytes
+    /// (what it held at a checkpoint); errors if it is shorter or its header differs.
+    pub fn resume(path: &Path, columns: &[String], keep: u64) -> Result<Self, SceneError> {
+        let io = |e: std::io::Error| SceneError::io(path, e);
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(path)
+            .map_err(io)?;
+        let length = file.metadata().map_err(io)?.len();
+        let mut first = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(&mut file), &mut first)
+            .map_err(io)?;
+        if length < keep || first.trim_end() != header(columns) {
+            return Err(SceneError::Io {
+                path: path.display().to_string(),
+                message: format!(
+                    "does not continue the checkpoint ({length} bytes, {keep} expected, header `{}`)",
+                    first.trim_end()
+                ),
+            });
+        }
+        file.set_len(keep).map_err(io)?;
+        std::io::Seek::seek(&mut file, std::io::SeekFrom::End(0)).map_err(io)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            out: BufWriter::new(file),
+            rows_since_flush: 0,
+            bytes: keep,
+        })
+    }
+
+    fn line(&mut self, line: &str) -> Result<(), SceneError> {
+        writeln!(self.out, "{line}").map_err(|e| SceneError::io(&self.path, e))?;
+        self.bytes += line.len() as u64 + 1;
+        Ok(())
     }
 
     /// Appends a row; flushes every 100 rows.
@@ -39,7 +103,7 @@ impl ProbeCsv {
         for v in values {
             line.push_str(&format!(",{v:.6e}"));
         }
-        writeln!(self.out, "{line}").map_err(|e| SceneError::io(&self.path, e))?;
+        self.line(&line)?;
         self.rows_since_flush += 1;
         if self.rows_since_flush >= 100 {
             self.flush()?;
@@ -51,6 +115,11 @@ impl ProbeCsv {
     pub fn flush(&mut self) -> Result<(), SceneError> {
         self.rows_since_flush = 0;
         self.out.flush().map_err(|e| SceneError::io(&self.path, e))
+    }
+
+    /// Bytes of the file once flushed (what a checkpoint records).
+    pub fn bytes(&self) -> u64 {
+        self.bytes
     }
 }
 
@@ -75,6 +144,20 @@ impl Snapshots {
             dir: dir.to_path_buf(),
             series: Vec::new(),
         }
+    }
+
+    /// Snapshots in `dir` that go on from `series` (time and file of each earlier one, as
+    /// [`series`](Self::series) returned it at a checkpoint).
+    pub fn resume(dir: &Path, series: Vec<(f64, String)>) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            series,
+        }
+    }
+
+    /// Time and file name of each snapshot written.
+    pub fn series(&self) -> &[(f64, String)] {
+        &self.series
     }
 
     /// Writes the particles at `time` (position, velocity, pressure, density, kind, id) as an
@@ -164,7 +247,7 @@ impl Snapshots {
             ));
         }
         xml.push_str("  </Collection>\n</VTKFile>\n");
-        std::fs::write(&path, xml).map_err(|e| SceneError::io(&path, e))
+        write_atomic(&path, xml.as_bytes())
     }
 }
 

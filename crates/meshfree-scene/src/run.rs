@@ -1,24 +1,44 @@
-//! The run loop: step the engine, sample probes and snapshots at their intervals, report
-//! progress, and write the summary and plots at the end (or the summary at a failure).
+//! The run loop: step the engine, sample probes, snapshots and checkpoints at their
+//! intervals, report progress, keep `summary.json` current, and write the plots at the end.
+//!
+//! What survives what: probe rows are flushed every 100 rows and at every checkpoint, stop
+//! and end; `summary.json` and `checkpoint.state` are replaced atomically (a temporary file and
+//! a rename), `summary.json` every [`RunOptions::summary_interval_s`] of wall time, so a killed
+//! run leaves the last one whole. A run asked to stop ([`RunOptions::stop`], which the command
+//! line sets on SIGINT and SIGTERM) finishes its step, writes a checkpoint when the scene keeps
+//! them, flushes everything and writes the summary with `"status": "interrupted"`. An output
+//! folder is locked (`DIR/.lock`, holding the process id) while a run writes it.
 
 use crate::engine::{ComputeBackend, Engine};
 use crate::error::SceneError;
-use crate::output::{ProbeCsv, Snapshots};
+use crate::estimate::ResourceEstimate;
+use crate::output::{write_atomic, ProbeCsv, Snapshots};
 use crate::plot::{line_plot, read_csv_columns, Series};
 use crate::probes::ProbeSet;
 use crate::spec::Scene;
+use meshfree_core::StateRecord;
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
-/// How a run reports itself.
-#[derive(Clone, Copy, Debug)]
+/// The file a run's checkpoints go to, in its output folder.
+pub const CHECKPOINT_FILE: &str = "checkpoint.state";
+
+/// How a run reports itself and when it stops early.
+#[derive(Clone, Debug)]
 pub struct RunOptions {
     /// Show a progress bar (simulated time, Δt, ETA, particles) on standard error; it stays
     /// hidden anyway when standard error is not a terminal.
     pub progress: bool,
     /// Where the solver runs (`cpu` by default; `gpu` for SPH with the `gpu` feature).
     pub backend: ComputeBackend,
+    /// Set to `true` (e.g. by a signal handler) to stop the run after its current step; the
+    /// run then ends with [`SceneError::Interrupted`] and everything written.
+    pub stop: Option<Arc<AtomicBool>>,
+    /// Wall seconds between rewrites of `summary.json` during the run (default 10).
+    pub summary_interval_s: f64,
 }
 
 impl Default for RunOptions {
@@ -26,6 +46,8 @@ impl Default for RunOptions {
         Self {
             progress: true,
             backend: ComputeBackend::Cpu,
+            stop: None,
+            summary_interval_s: 10.0,
         }
     }
 }
@@ -33,7 +55,8 @@ impl Default for RunOptions {
 /// What a run did, written to `summary.json`.
 #[derive(Clone, Debug, Serialize)]
 pub struct RunSummary {
-    /// `"completed"`, or `"failed: <error>"`.
+    /// `"running"` (a summary written during the run), `"completed"`, `"interrupted"`, or
+    /// `"failed: <error>"`.
     pub status: String,
     /// Scene name.
     pub scene: String,
@@ -55,7 +78,8 @@ pub struct RunSummary {
     pub simulated_time_s: f64,
     /// Mean time step, s.
     pub mean_dt_s: f64,
-    /// Wall-clock time of the step loop (probes and outputs included), s.
+    /// Wall-clock time of the step loop (probes and outputs included; summed over a run and
+    /// its resumptions), s.
     pub wall_time_s: f64,
     /// Σ (particles of each step) / wall time.
     pub particle_steps_per_s: f64,
@@ -65,8 +89,18 @@ pub struct RunSummary {
     pub threads: usize,
     /// The backend and its device, e.g. "cpu" or "gpu: NVIDIA H100 (DiscreteGpu, Vulkan)".
     pub backend: String,
+    /// What the scene was estimated to need before it started.
+    pub estimate: ResourceEstimate,
+    /// Simulated times the run was resumed from (`meshfree resume`), in order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub resumed_from_s: Vec<f64>,
+    /// Simulated time of the last checkpoint written, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_checkpoint_s: Option<f64>,
     /// Guards that tripped under `guards = "warn"` (the first 100).
     pub warnings: Vec<String>,
+    /// Outputs that could not be written, each with the system's reason.
+    pub write_errors: Vec<String>,
     /// The method's parameters as the solver runs them.
     pub parameters: String,
     /// The scene, as given.
@@ -76,14 +110,190 @@ pub struct RunSummary {
 }
 
 /// Runs `scene` to its `t_end`, writing into [`Scene::output_dir`]: `probes.csv` (if the scene
-/// has probes), VTU snapshots and `snapshots.pvd` (if it asks for them), `summary.json`, and a
-/// PNG per `[[output.compare]]` entry. Returns the summary; on a solver failure, writes the
-/// summary with the failure and returns the error (files written so far stay valid).
+/// has probes), VTU snapshots and `snapshots.pvd` (if it asks for them), `checkpoint.state`
+/// (if it has a `checkpoint_interval`), `summary.json`, and a PNG per `[[output.compare]]`
+/// entry. Returns the summary; PNGs that could not be written are listed in its
+/// `write_errors`. A solver failure, a failed probe or snapshot write, or a stop request ends
+/// the run with the summary written and an error ([`SceneError::Run`],
+/// [`SceneError::Interrupted`]); errors before the run starts ([`SceneError::Field`],
+/// [`SceneError::Resources`], [`SceneError::Locked`]…) write nothing.
 pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError> {
     scene.validate()?;
+    execute(scene, options, None)
+}
+
+/// Goes on with the run whose output folder is `dir`, from its last checkpoint
+/// (`DIR/checkpoint.state`), to `t_end` (the scene's, or a later one): the outputs are
+/// appended to, cut back to what they held at the checkpoint, so they end as an uninterrupted
+/// run's would.
+pub fn resume(
+    dir: &Path,
+    t_end: Option<f64>,
+    options: &RunOptions,
+) -> Result<RunSummary, SceneError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let bytes = std::fs::read(&path).map_err(|e| SceneError::io(&path, e))?;
+    let record = StateRecord::from_bytes(&bytes)?;
+    let mut scene = Scene::from_toml(record.text("run.scene")?)?;
+    scene.output.dir = Some(dir.display().to_string());
+    if let Some(t) = t_end {
+        scene.t_end = t;
+    }
+    scene.validate()?;
+    execute(&scene, options, Some(record))
+}
+
+/// `DIR/.lock` while a run writes `DIR`.
+struct OutputLock {
+    path: PathBuf,
+}
+
+impl OutputLock {
+    fn acquire(dir: &Path) -> Result<Self, SceneError> {
+        let path = dir.join(".lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut file) => {
+                    use std::io::Write;
+                    write!(file, "{}", std::process::id()).map_err(|e| SceneError::io(&path, e))?;
+                    return Ok(Self { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    match pid {
+                        // A lock whose process is gone (killed, crashed) is taken over.
+                        Some(pid) if !process_alive(pid) => {
+                            let _ = std::fs::remove_file(&path);
+                        }
+                        Some(pid) => {
+                            return Err(SceneError::Locked {
+                                dir: dir.display().to_string(),
+                                pid,
+                            })
+                        }
+                        // Being written this instant by another run, or unreadable.
+                        None => {
+                            return Err(SceneError::Locked {
+                                dir: dir.display().to_string(),
+                                pid: 0,
+                            })
+                        }
+                    }
+                }
+                Err(e) => return Err(SceneError::io(&path, e)),
+            }
+        }
+        Err(SceneError::Locked {
+            dir: dir.display().to_string(),
+            pid: 0,
+        })
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Whether process `pid` exists: `/proc/PID` on Linux; elsewhere every lock counts as held.
+fn process_alive(pid: u32) -> bool {
+    if Path::new("/proc/self").exists() {
+        Path::new(&format!("/proc/{pid}")).exists()
+    } else {
+        true
+    }
+}
+
+/// Sample times `k · interval`, `k = 0, 1, …`: the next one is computed, never counted up to,
+/// so any interval costs O(1) per sample.
+#[derive(Clone, Copy, Debug)]
+struct Schedule {
+    interval: f64,
+    next: u64,
+}
+
+impl Schedule {
+    /// Tolerance of "at or past a sample time", s.
+    const SLACK: f64 = 1e-12;
+
+    fn new(interval: f64) -> Self {
+        Self { interval, next: 0 }
+    }
+
+    fn time(&self) -> f64 {
+        self.next as f64 * self.interval
+    }
+
+    fn due(&self, t: f64) -> bool {
+        t >= self.time() - Self::SLACK
+    }
+
+    /// Moves to the first sample time after `t`.
+    fn passed(&mut self, t: f64) {
+        let k = ((t + Self::SLACK) / self.interval).floor();
+        let k = if k.is_finite() && k >= 0.0 {
+            k as u64
+        } else {
+            u64::MAX - 1
+        };
+        self.next = (k + 1).max(self.next.saturating_add(1));
+    }
+}
+
+/// Everything of a run that is not the solver: outputs, schedules, counters.
+struct RunState {
+    csv: Option<ProbeCsv>,
+    snapshots: Option<Snapshots>,
+    samples: Schedule,
+    snapshot_times: Option<Schedule>,
+    checkpoint_times: Option<Schedule>,
+    particle_steps: f64,
+    /// Wall seconds of earlier parts of a resumed run.
+    wall_before: f64,
+    resumed_from: Vec<f64>,
+    last_checkpoint: Option<f64>,
+    write_errors: Vec<String>,
+    files: Vec<String>,
+}
+
+fn schedule_record(record: &mut StateRecord, name: &str, schedule: &Option<Schedule>) {
+    if let Some(s) = schedule {
+        record.put_u64(name, s.next);
+    }
+}
+
+fn restore_schedule(
+    record: &StateRecord,
+    name: &str,
+    schedule: &mut Option<Schedule>,
+) -> Result<(), SceneError> {
+    if let Some(s) = schedule.as_mut() {
+        s.next = record.u64(name)?;
+    }
+    Ok(())
+}
+
+fn execute(
+    scene: &Scene,
+    options: &RunOptions,
+    resume_from: Option<StateRecord>,
+) -> Result<RunSummary, SceneError> {
+    if options.backend == ComputeBackend::Gpu && scene.output.checkpoint_interval.is_some() {
+        return Err(crate::engine::no_gpu_checkpoint());
+    }
+    let estimate = scene.check_resources()?;
     let dir = scene.output_dir();
     std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
+    let _lock = OutputLock::acquire(&dir)?;
     let (mut engine, generated) = Engine::build_on(scene, options.backend)?;
+    engine.set_end_time(scene.t_end);
     let probes = ProbeSet::new(scene, &generated, &engine)?;
     let total = generated.particles.len();
     let fluid = generated
@@ -91,16 +301,80 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
         .count_of(meshfree_core::ParticleKind::Fluid);
     // The solver holds its own copy; the generation's is only needed to set up the probes.
     drop(generated);
-    let mut files = Vec::new();
 
-    let mut csv = if probes.columns().is_empty() {
-        None
-    } else {
-        files.push("probes.csv".to_string());
-        Some(ProbeCsv::create(&dir.join("probes.csv"), probes.columns())?)
+    let csv_path = dir.join("probes.csv");
+    let mut failure: Option<SceneError> = None;
+    let mut state = RunState {
+        csv: None,
+        snapshots: scene.output.snapshot_interval.map(|_| Snapshots::new(&dir)),
+        samples: Schedule::new(scene.output.probe_interval),
+        snapshot_times: scene.output.snapshot_interval.map(Schedule::new),
+        checkpoint_times: scene.output.checkpoint_interval.map(Schedule::new),
+        particle_steps: 0.0,
+        wall_before: 0.0,
+        resumed_from: Vec::new(),
+        last_checkpoint: None,
+        write_errors: Vec::new(),
+        files: Vec::new(),
     };
-    let mut snapshots = scene.output.snapshot_interval.map(|_| Snapshots::new(&dir));
-    // Series kept in memory only for the probes a plot compares.
+    match &resume_from {
+        None => {
+            // A checkpoint left by an earlier run in this folder does not belong to this one.
+            let stale = dir.join(CHECKPOINT_FILE);
+            if stale.exists() {
+                std::fs::remove_file(&stale).map_err(|e| SceneError::io(&stale, e))?;
+            }
+            if !probes.columns().is_empty() {
+                // A file that cannot be created is a failed run with a summary, as a row that
+                // cannot be written is.
+                match ProbeCsv::create(&csv_path, probes.columns()) {
+                    Ok(csv) => state.csv = Some(csv),
+                    Err(e) => {
+                        state.write_errors.push(e.to_string());
+                        failure = Some(e);
+                    }
+                }
+            }
+            // A fresh run: the first checkpoint comes one interval in, not at t = 0.
+            if let Some(c) = state.checkpoint_times.as_mut() {
+                c.next = 1;
+            }
+        }
+        Some(record) => {
+            engine.restore_state(record)?;
+            if !probes.columns().is_empty() {
+                state.csv = Some(ProbeCsv::resume(
+                    &csv_path,
+                    probes.columns(),
+                    record.u64("run.csv_bytes")?,
+                )?);
+            }
+            state.samples.next = record.u64("run.next_sample")?;
+            restore_schedule(record, "run.next_snapshot", &mut state.snapshot_times)?;
+            restore_schedule(record, "run.next_checkpoint", &mut state.checkpoint_times)?;
+            if state.snapshots.is_some() {
+                let series = record
+                    .lines("run.snapshots")?
+                    .iter()
+                    .filter_map(|l| {
+                        let (t, name) = l.split_once('\t')?;
+                        Some((t.parse().ok()?, name.to_string()))
+                    })
+                    .collect();
+                state.snapshots = Some(Snapshots::resume(&dir, series));
+            }
+            state.particle_steps = record.f64("run.particle_steps")?;
+            state.wall_before = record.f64("run.wall_s")?;
+            state.resumed_from = record.f64s("run.resumed_from")?.to_vec();
+            state.resumed_from.push(engine.time());
+            state.last_checkpoint = Some(engine.time());
+        }
+    }
+    if state.csv.is_some() {
+        state.files.push("probes.csv".to_string());
+    }
+    // Series kept in memory only for the probes a plot compares; a resumed run reads back
+    // what the earlier part wrote.
     let compared: Vec<usize> = scene
         .output
         .compare
@@ -114,79 +388,125 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
         })
         .collect();
     let mut kept: Vec<Vec<(f64, f64)>> = vec![Vec::new(); compared.len()];
+    if resume_from.is_some() {
+        for (series, &p) in kept.iter_mut().zip(&compared) {
+            *series = read_csv_columns(&csv_path, "time_s", &probes.columns()[p])?;
+        }
+    }
     let mut values = vec![0.0; probes.columns().len()];
 
     let bar = progress_bar(scene, options);
-    let interval = scene.output.probe_interval;
-    let (mut next_sample, mut next_snapshot) = (0.0, 0.0);
-    let mut particle_steps = 0.0;
     let started = Instant::now();
-    let mut sample = |engine: &Engine,
-                      csv: &mut Option<ProbeCsv>,
-                      snapshots: &mut Option<Snapshots>,
-                      next_sample: &mut f64,
-                      next_snapshot: &mut f64|
-     -> Result<(), SceneError> {
-        let t = engine.time();
-        if let Some(csv) = csv.as_mut() {
-            if t >= *next_sample - 1e-12 {
-                probes.sample(engine, &mut values);
-                csv.row(t, &values)?;
-                for (series, &p) in kept.iter_mut().zip(&compared) {
-                    series.push((t, values[p]));
-                }
-                while *next_sample <= t + 1e-12 {
-                    *next_sample += interval;
-                }
-            }
-        }
-        if let (Some(s), Some(every)) = (snapshots.as_mut(), scene.output.snapshot_interval) {
-            if t >= *next_snapshot - 1e-12 {
-                s.write(t, engine.particles())?;
-                while *next_snapshot <= t + 1e-12 {
-                    *next_snapshot += every;
-                }
-            }
-        }
-        Ok(())
-    };
-
-    let mut failure = None;
+    let mut last_summary = Instant::now();
+    let mut interrupted = false;
     let mut last_progress = 0;
-    loop {
+    let summary_of = |engine: &Engine, state: &RunState, status: String| {
+        let wall = state.wall_before + started.elapsed().as_secs_f64();
+        let (steps, time) = (engine.steps(), engine.time());
+        RunSummary {
+            status,
+            scene: scene.name.clone(),
+            method: scene.method.name().into(),
+            dp: scene.dp,
+            particles: total,
+            fluid_particles: fluid,
+            solid_particles: total - fluid,
+            escaped: engine.escaped(),
+            steps,
+            simulated_time_s: time,
+            mean_dt_s: if steps > 0 { time / steps as f64 } else { 0.0 },
+            wall_time_s: wall,
+            particle_steps_per_s: state.particle_steps / wall.max(1e-9),
+            wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
+            threads: rayon::current_num_threads(),
+            backend: engine.backend_description(),
+            estimate: estimate.clone(),
+            resumed_from_s: state.resumed_from.clone(),
+            last_checkpoint_s: state.last_checkpoint,
+            warnings: engine.warnings().to_vec(),
+            write_errors: state.write_errors.clone(),
+            parameters: engine.parameters_description(),
+            scene_definition: scene.clone(),
+            files: state.files.clone(),
+        }
+    };
+    while failure.is_none() {
         let t = engine.time();
-        let sample_due = csv.is_some() && t >= next_sample - 1e-12;
-        let snapshot_due = snapshots.is_some() && t >= next_snapshot - 1e-12;
+        let sample_due = state.csv.is_some() && state.samples.due(t);
+        let snapshot_due = state.snapshot_times.is_some_and(|s| s.due(t));
+        let checkpoint_due = state.checkpoint_times.is_some_and(|s| s.due(t));
         if sample_due || snapshot_due {
             if let Err(e) = engine.sync() {
                 failure = Some(e);
                 break;
             }
         }
-        if let Err(e) = sample(
-            &engine,
-            &mut csv,
-            &mut snapshots,
-            &mut next_sample,
-            &mut next_snapshot,
-        ) {
-            failure = Some(e);
+        if sample_due {
+            probes.sample(&engine, &mut values);
+            let csv = state.csv.as_mut().expect("due only with a csv");
+            if let Err(e) = csv.row(t, &values) {
+                state.write_errors.push(e.to_string());
+                failure = Some(e);
+                break;
+            }
+            for (series, &p) in kept.iter_mut().zip(&compared) {
+                series.push((t, values[p]));
+            }
+            state.samples.passed(t);
+        }
+        if snapshot_due {
+            let s = state.snapshots.as_mut().expect("due only with snapshots");
+            if let Err(e) = s.write(t, engine.particles()) {
+                state.write_errors.push(e.to_string());
+                failure = Some(e);
+                break;
+            }
+            if let Some(s) = state.snapshot_times.as_mut() {
+                s.passed(t);
+            }
+        }
+        let finished = engine.time() >= scene.t_end;
+        let stop_asked = options
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed));
+        if checkpoint_due || (stop_asked && !finished && state.checkpoint_times.is_some()) {
+            if let Some(c) = state.checkpoint_times.as_mut() {
+                c.passed(t);
+            }
+            if let Err(e) = write_checkpoint(scene, &dir, &engine, &mut state, started) {
+                // A missed checkpoint costs a restart point, not the run.
+                state.write_errors.push(e.to_string());
+            }
+        }
+        if finished {
             break;
         }
-        if engine.time() >= scene.t_end {
+        if stop_asked {
+            interrupted = true;
             break;
+        }
+        if last_summary.elapsed().as_secs_f64() >= options.summary_interval_s {
+            last_summary = Instant::now();
+            let summary = summary_of(&engine, &state, "running".into());
+            if let Err(e) = write_summary(&dir, &summary) {
+                state.write_errors.push(e.to_string());
+            }
         }
         let n = engine.particle_count();
-        // The next time anything is read: a probe row, a snapshot, or the end.
+        // The next time anything is read: a probe row, a snapshot, a checkpoint or the end.
         let mut target = scene.t_end;
-        if csv.is_some() {
-            target = target.min(next_sample);
+        if state.csv.is_some() {
+            target = target.min(state.samples.time());
         }
-        if snapshots.is_some() {
-            target = target.min(next_snapshot);
+        for s in [state.snapshot_times, state.checkpoint_times]
+            .into_iter()
+            .flatten()
+        {
+            target = target.min(s.time());
         }
         match engine.advance_toward(target) {
-            Ok(steps) => particle_steps += (n as u64 * steps) as f64,
+            Ok(steps) => state.particle_steps += (n as u64 * steps) as f64,
             Err(e) => {
                 failure = Some(e);
                 break;
@@ -208,51 +528,24 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    let wall = started.elapsed().as_secs_f64();
-    if let Some(csv) = csv.as_mut() {
-        csv.flush()?;
+    if let Some(csv) = state.csv.as_mut() {
+        if let Err(e) = csv.flush() {
+            state.write_errors.push(e.to_string());
+            failure.get_or_insert(e);
+        }
     }
-    if snapshots.is_some() {
-        files.push("snapshots.pvd".to_string());
+    if state.snapshots.is_some() {
+        state.files.push("snapshots.pvd".to_string());
     }
-    let steps = engine.steps();
+    if state.checkpoint_times.is_some() {
+        state.files.push(CHECKPOINT_FILE.to_string());
+    }
     let time = engine.time();
-    let mut summary = RunSummary {
-        status: match &failure {
-            None => "completed".into(),
-            Some(e) => format!("failed: {e}"),
-        },
-        scene: scene.name.clone(),
-        method: scene.method.name().into(),
-        dp: scene.dp,
-        particles: total,
-        fluid_particles: fluid,
-        solid_particles: total - fluid,
-        escaped: engine.escaped(),
-        steps,
-        simulated_time_s: time,
-        mean_dt_s: if steps > 0 { time / steps as f64 } else { 0.0 },
-        wall_time_s: wall,
-        particle_steps_per_s: particle_steps / wall.max(1e-9),
-        wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
-        threads: rayon::current_num_threads(),
-        backend: engine.backend_description(),
-        warnings: engine.warnings().to_vec(),
-        parameters: engine.parameters_description(),
-        scene_definition: scene.clone(),
-        files,
-    };
-    if failure.is_none() {
-        for (c, series) in scene.output.compare.iter().zip(&kept) {
+    if failure.is_none() && !interrupted {
+        for ((c, series), &p) in scene.output.compare.iter().zip(&kept).zip(&compared) {
             let name = format!("{}.png", c.probe);
             let data = read_csv_columns(&PathBuf::from(&c.file), "time_s", &c.column);
-            let column = &scene.probes[scene
-                .probes
-                .iter()
-                .position(|p| p.name() == c.probe)
-                .expect("validated")]
-            .column();
-            let mut lines = Vec::with_capacity(2);
+            let column = &scene.probes[p].column();
             let data = match data {
                 // Measured data beyond the simulated time would only squeeze the plot.
                 Ok(d) => d
@@ -264,14 +557,16 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
                     continue;
                 }
             };
-            lines.push(Series {
-                label: "experiment",
-                points: &data,
-            });
-            lines.push(Series {
-                label: "meshfree",
-                points: series,
-            });
+            let lines = [
+                Series {
+                    label: "experiment",
+                    points: &data,
+                },
+                Series {
+                    label: "meshfree",
+                    points: series,
+                },
+            ];
             let title = format!(
                 "{} — {} ({}, dp = {} m)",
                 scene.name,
@@ -279,18 +574,77 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
                 scene.method.name(),
                 scene.dp
             );
-            line_plot(&dir.join(&name), &title, "time (s)", column, &lines, false)?;
-            summary.files.push(name);
+            match line_plot(&dir.join(&name), &title, "time (s)", column, &lines, false) {
+                Ok(()) => state.files.push(name),
+                Err(e) => state.write_errors.push(e.to_string()),
+            }
         }
     }
-    summary.files.push("summary.json".into());
-    let path = dir.join("summary.json");
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| SceneError::io(&path, e))?;
-    std::fs::write(&path, json).map_err(|e| SceneError::io(&path, e))?;
-    match failure {
-        None => Ok(summary),
-        Some(e) => Err(e),
+    state.files.push("summary.json".into());
+    let status = match (&failure, interrupted) {
+        (Some(e), _) => format!("failed: {e}"),
+        (None, true) => "interrupted".into(),
+        (None, false) => "completed".into(),
+    };
+    let summary = summary_of(&engine, &state, status);
+    let written = write_summary(&dir, &summary);
+    let dir_name = dir.display().to_string();
+    match (failure, interrupted) {
+        (Some(e), _) => Err(SceneError::Run {
+            error: Box::new(e),
+            dir: dir_name,
+        }),
+        (None, true) => Err(SceneError::Interrupted {
+            time,
+            steps: engine.steps(),
+            dir: dir_name,
+            resumable: summary.last_checkpoint_s.is_some(),
+        }),
+        (None, false) => written.map(|()| summary),
     }
+}
+
+fn write_summary(dir: &Path, summary: &RunSummary) -> Result<(), SceneError> {
+    let path = dir.join("summary.json");
+    let json = serde_json::to_string_pretty(summary).map_err(|e| SceneError::io(&path, e))?;
+    write_atomic(&path, json.as_bytes())
+}
+
+/// Saves the solver and the run's own state (schedules, output lengths, counters, the scene).
+fn write_checkpoint(
+    scene: &Scene,
+    dir: &Path,
+    engine: &Engine,
+    state: &mut RunState,
+    started: Instant,
+) -> Result<(), SceneError> {
+    let mut record = StateRecord::new();
+    engine.save_state(&mut record)?;
+    record.put_text("run.scene", scene.to_toml()?);
+    if let Some(csv) = state.csv.as_mut() {
+        csv.flush()?;
+        record.put_u64("run.csv_bytes", csv.bytes());
+    }
+    record.put_u64("run.next_sample", state.samples.next);
+    schedule_record(&mut record, "run.next_snapshot", &state.snapshot_times);
+    schedule_record(&mut record, "run.next_checkpoint", &state.checkpoint_times);
+    if let Some(s) = &state.snapshots {
+        let lines: Vec<String> = s
+            .series()
+            .iter()
+            .map(|(t, name)| format!("{t:?}\t{name}"))
+            .collect();
+        record.put_lines("run.snapshots", &lines);
+    }
+    record.put_f64("run.particle_steps", state.particle_steps);
+    record.put_f64(
+        "run.wall_s",
+        state.wall_before + started.elapsed().as_secs_f64(),
+    );
+    record.put_f64s("run.resumed_from", state.resumed_from.clone());
+    write_atomic(&dir.join(CHECKPOINT_FILE), &record.to_bytes())?;
+    state.last_checkpoint = Some(engine.time());
+    Ok(())
 }
 
 fn progress_bar(scene: &Scene, options: &RunOptions) -> Option<indicatif::ProgressBar> {

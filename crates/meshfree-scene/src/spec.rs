@@ -2,10 +2,23 @@
 //! (see [`Scene::from_toml`]), with one validation for both.
 
 use crate::error::SceneError;
-use serde::{Deserialize, Serialize};
+use crate::estimate::Limits;
+use serde::{Deserialize, Deserializer, Serialize};
 
 /// A point or vector in metres.
 pub type Point = [f64; 3];
+
+/// Reads a [`Point`] from exactly three numbers: a list of two or four is an error naming the
+/// count, never a point with a coordinate dropped or missing.
+fn point<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Point, D::Error> {
+    let values = Vec::<f64>::deserialize(deserializer)?;
+    <Point>::try_from(values.as_slice()).map_err(|_| {
+        serde::de::Error::custom(format!(
+            "expected a point of 3 numbers [x, y, z], found {} ({values:?})",
+            values.len()
+        ))
+    })
+}
 
 /// The particle method a scene runs with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -114,6 +127,9 @@ pub struct Scene {
     /// Outputs.
     #[serde(default)]
     pub output: OutputSettings,
+    /// What a run may use before it is refused (particles, memory, rows, snapshots).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub limits: Limits,
 }
 
 /// Fluid properties.
@@ -125,6 +141,7 @@ pub struct FluidProperties {
     /// Kinematic viscosity ν, m²/s (MPS; SPH uses its artificial viscosity unless `laminar`).
     pub nu: f64,
     /// Gravity, m/s².
+    #[serde(deserialize_with = "point")]
     pub gravity: Point,
 }
 
@@ -253,8 +270,10 @@ pub struct MpsSettings {
 #[serde(deny_unknown_fields)]
 pub struct Domain {
     /// Lower corner.
+    #[serde(deserialize_with = "point")]
     pub min: Point,
     /// Upper corner.
+    #[serde(deserialize_with = "point")]
     pub max: Point,
 }
 
@@ -263,8 +282,10 @@ pub struct Domain {
 #[serde(deny_unknown_fields)]
 pub struct Tank {
     /// Inner lower corner; the particle lattice is anchored here.
+    #[serde(deserialize_with = "point")]
     pub min: Point,
     /// Inner upper corner.
+    #[serde(deserialize_with = "point")]
     pub max: Point,
     /// No roof (default true).
     #[serde(default = "yes")]
@@ -282,13 +303,16 @@ pub enum Shape {
     /// An axis-aligned box.
     Cuboid {
         /// Lower corner.
+        #[serde(deserialize_with = "point")]
         min: Point,
         /// Upper corner.
+        #[serde(deserialize_with = "point")]
         max: Point,
     },
     /// A sphere.
     Ball {
         /// Centre.
+        #[serde(deserialize_with = "point")]
         centre: Point,
         /// Radius.
         radius: f64,
@@ -296,6 +320,7 @@ pub enum Shape {
     /// A vertical cylinder (axis along z).
     Cylinder {
         /// Centre of the bottom disc.
+        #[serde(deserialize_with = "point")]
         base: Point,
         /// Radius.
         radius: f64,
@@ -359,6 +384,7 @@ pub struct Solid {
 #[serde(deny_unknown_fields)]
 pub struct LinearMotionSpec {
     /// Velocity, m/s.
+    #[serde(deserialize_with = "point")]
     pub velocity: Point,
     /// Start time, s (default 0).
     #[serde(default)]
@@ -439,8 +465,10 @@ pub enum ProbeSpec {
         /// Name (the column is `<name>_Pa`).
         name: String,
         /// Point on the face.
+        #[serde(deserialize_with = "point")]
         position: Point,
         /// Unit normal of the face, pointing into the fluid.
+        #[serde(deserialize_with = "point")]
         normal: Point,
         /// SPH offset into the fluid, m (`reading = "shepard"` only).
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -514,6 +542,10 @@ pub struct OutputSettings {
     /// Plots of probes against data (`[[output.compare]]`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub compare: Vec<Comparison>,
+    /// Checkpoint interval, simulated s (none when absent): the whole state is saved to
+    /// `checkpoint.state` so that `meshfree resume DIR` can go on from it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint_interval: Option<f64>,
 }
 
 impl Default for OutputSettings {
@@ -523,6 +555,7 @@ impl Default for OutputSettings {
             probe_interval: 1e-3,
             snapshot_interval: None,
             compare: Vec::new(),
+            checkpoint_interval: None,
         }
     }
 }
@@ -577,6 +610,7 @@ impl Scene {
                 solids: Vec::new(),
                 probes: Vec::new(),
                 output: OutputSettings::default(),
+                limits: Limits::default(),
             },
         }
     }

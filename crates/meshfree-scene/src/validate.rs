@@ -117,11 +117,27 @@ impl Scene {
     /// inside the domain (and the tank), probes with unique names that refer to existing
     /// solids. Overlaps of water and solids are found when particles are generated.
     pub fn validate(&self) -> Result<(), SceneError> {
-        if self.name.trim().is_empty() {
-            return Err(SceneError::field("name", "is empty"));
+        check_file_name("name", &self.name)?;
+        if let Some(dir) = &self.output.dir {
+            if dir.trim().is_empty() || dir.chars().any(char::is_control) {
+                return Err(SceneError::field(
+                    "output.dir",
+                    format!("{dir:?} (expected a folder name: not empty, no control characters)"),
+                ));
+            }
         }
         positive("dp", self.dp)?;
         positive("t_end", self.t_end)?;
+        if let Some(c) = self.output.checkpoint_interval {
+            positive("output.checkpoint_interval", c)?;
+        }
+        positive("limits.max_particles", self.limits.max_particles)?;
+        positive("limits.max_probe_rows", self.limits.max_probe_rows)?;
+        positive("limits.max_snapshots", self.limits.max_snapshots)?;
+        if let Some(gb) = self.limits.max_memory_gb {
+            positive("limits.max_memory_gb", gb)?;
+        }
+        self.check_ratios()?;
         positive("fluid.rho0", self.fluid.rho0)?;
         if !(self.fluid.nu.is_finite() && self.fluid.nu >= 0.0) {
             return Err(SceneError::field(
@@ -226,6 +242,22 @@ impl Scene {
                 }
             }
         }
+        for (i, block) in self.fluid_blocks.iter().enumerate() {
+            let (a, b) = block.shape.bounds();
+            let thinnest = (0..3).map(|k| b[k] - a[k]).fold(f64::INFINITY, f64::min);
+            if thinnest < MIN_SPACINGS_ACROSS_WATER * self.dp {
+                return Err(SceneError::field(
+                    format!("fluid_block[{i}].shape"),
+                    format!(
+                        "its thinnest side, {thinnest} m, is {:.2} spacings of dp = {} m: water \
+                         needs at least {MIN_SPACINGS_ACROSS_WATER} spacings across (use dp ≤ {} m)",
+                        thinnest / self.dp,
+                        self.dp,
+                        thinnest / MIN_SPACINGS_ACROSS_WATER
+                    ),
+                ));
+            }
+        }
         for (i, solid) in self.solids.iter().enumerate() {
             let field = format!("solid[{i}]");
             if solid.name.trim().is_empty() || solid.name == "tank" {
@@ -244,6 +276,27 @@ impl Scene {
                 ));
             }
             check_shape(&format!("{field}.shape"), &solid.shape)?;
+            let (a, b) = solid.shape.bounds();
+            let overlaps = |lo: &Point, hi: &Point| (0..3).all(|k| b[k] > lo[k] && a[k] < hi[k]);
+            if !overlaps(&lo, &hi) {
+                return Err(SceneError::field(
+                    format!("{field}.shape"),
+                    format!(
+                        "the solid from {a:?} to {b:?} lies entirely outside the domain {lo:?} to {hi:?}"
+                    ),
+                ));
+            }
+            if let Some(tank) = &self.tank {
+                if !overlaps(&tank.min, &tank.max) {
+                    return Err(SceneError::field(
+                        format!("{field}.shape"),
+                        format!(
+                            "the solid from {a:?} to {b:?} lies entirely outside the tank {:?} to {:?}: no water can reach it",
+                            tank.min, tank.max
+                        ),
+                    ));
+                }
+            }
             if let Some(m) = &solid.motion {
                 finite_point(&format!("{field}.motion.velocity"), &m.velocity)?;
                 if !m.start.is_finite() || m.stop.is_some_and(|s| s.is_nan() || s < m.start) {
@@ -363,6 +416,145 @@ impl Scene {
                 return Err(SceneError::field(
                     format!("output.compare[{i}].probe"),
                     format!("no probe is named `{}`", c.probe),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Water thinner than this many spacings is refused: a block of one to three particles across
+/// has no interior for the kernel sums (and `--dp 1` on a 0.55 m column gives one particle).
+const MIN_SPACINGS_ACROSS_WATER: f64 = 4.0;
+
+/// A name that becomes a file or folder name: no path separators, no `..`, no control
+/// characters, not hidden.
+fn check_file_name(field: &str, name: &str) -> Result<(), SceneError> {
+    let bad = name.trim().is_empty()
+        || name.starts_with('.')
+        || name.len() > 100
+        || name
+            .chars()
+            .any(|c| c.is_control() || matches!(c, '/' | '\\' | ':'));
+    if bad {
+        return Err(SceneError::field(
+            field,
+            format!(
+                "{name:?} (expected a plain file name of at most 100 characters: no `/`, `\\`, \
+                 `:` or control characters, not starting with `.`)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `value`, when set, within `[low, high]`, with why in the message.
+fn within(
+    field: &str,
+    value: Option<f64>,
+    low: f64,
+    high: f64,
+    why: &str,
+) -> Result<(), SceneError> {
+    match value {
+        Some(v) if !(v.is_finite() && v >= low && v <= high) => Err(SceneError::field(
+            field,
+            format!("{v} (expected {low} to {high}: {why})"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+impl Scene {
+    /// The method settings that are ratios or coefficients, each within its physical range.
+    fn check_ratios(&self) -> Result<(), SceneError> {
+        let s = &self.sph;
+        within(
+            "sph.h_over_dp",
+            s.h_over_dp,
+            1.0,
+            4.0,
+            "a support 2h of 2 to 8 spacings",
+        )?;
+        within(
+            "sph.coef_sound",
+            s.coef_sound,
+            1.0,
+            200.0,
+            "c0 = coef_sound √(gH); 10–40 keeps density errors near 1 %",
+        )?;
+        within(
+            "sph.cfl",
+            s.cfl,
+            1e-3,
+            1.0,
+            "the Courant number of the time step",
+        )?;
+        within(
+            "sph.alpha",
+            s.alpha,
+            0.0,
+            1.0,
+            "artificial viscosity, 0.01 in the reference paper",
+        )?;
+        within(
+            "sph.delta",
+            s.delta,
+            0.0,
+            1.0,
+            "density diffusion, 0.1 in the reference paper",
+        )?;
+        if let Some(h) = s.reference_height {
+            positive("sph.reference_height", h)?;
+        }
+        let m = &self.mps;
+        within(
+            "mps.re_over_l0",
+            m.re_over_l0,
+            1.5,
+            5.0,
+            "an effective radius of 1.5 to 5 spacings",
+        )?;
+        within(
+            "mps.cfl",
+            m.cfl,
+            1e-3,
+            1.0,
+            "the Courant number of the time step",
+        )?;
+        within(
+            "mps.relaxation",
+            m.relaxation,
+            0.0,
+            1.0,
+            "the relaxation γ of the source term",
+        )?;
+        within(
+            "mps.compressibility",
+            m.compressibility,
+            0.0,
+            1e-3,
+            "the artificial compressibility α_c, 1e-8 by default",
+        )?;
+        within(
+            "mps.tolerance",
+            m.tolerance,
+            1e-15,
+            0.1,
+            "the relative residual of the pressure solve",
+        )?;
+        if let Some(dt) = m.max_dt {
+            positive("mps.max_dt", dt)?;
+        }
+        if self.method == Method::Sph {
+            let g = self.fluid.gravity.iter().map(|c| c * c).sum::<f64>().sqrt();
+            if !(g > 0.0) {
+                return Err(SceneError::field(
+                    "fluid.gravity",
+                    format!(
+                        "{:?}: SPH needs gravity, its sound speed is c0 = coef_sound √(|g| H)",
+                        self.fluid.gravity
+                    ),
                 ));
             }
         }

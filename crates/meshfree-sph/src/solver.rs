@@ -6,6 +6,7 @@ use crate::params::{EscapePolicy, Integrator, PairEvaluation, SphParameters, Vis
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
+use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
 use meshfree_core::{
     BoundaryError, Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
     Real, Reorder, SolidDensity, Solver, SphBoundary, SphKernel, SphSolidPass, StepReport, Vector,
@@ -351,6 +352,10 @@ where
     wall_guard: Option<WallGuard<T, D>>,
     /// Guards that tripped under `GuardAction::Warn` (the first 100).
     warnings: Vec<String>,
+    /// No step passes this time ([`SphSolver::set_end_time`]); the time a shortened step
+    /// lands on, until the step is counted.
+    end_time: Option<T>,
+    landing: Option<T>,
 }
 
 impl<T: Real, const D: usize> SphSolver<T, D> {
@@ -474,6 +479,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             fresh: true,
             wall_guard: None,
             warnings: Vec::new(),
+            end_time: None,
+            landing: None,
         };
         solver.build_wall_guard();
         // Sorts the particles and validates their positions against the domain at once, so the
@@ -481,6 +488,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         solver.refresh_neighbours()?;
         solver.fresh = true;
         Ok(solver)
+    }
+
+    /// Makes no step pass `end` (s): the step that would is shortened to land on it exactly
+    /// (its criteria still set the step before; a shortened step is exempt from `dt_min`).
+    /// `None` (the default) lets steps run past any time.
+    pub fn set_end_time(&mut self, end: Option<T>) {
+        self.end_time = end;
     }
 
     /// Switches how the fluid–fluid pairs are evaluated (the answers agree to rounding).
@@ -1125,6 +1139,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         let limits = self.stage(self.time, 0)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
+        let dt = self.clip_to_end(dt);
         let half = T::of(0.5) * dt;
         let (boundary_integrates, rho_min) = self.solid_density_rule();
 
@@ -1201,6 +1216,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         let limits = self.stage(self.time, 0)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
+        let dt = self.clip_to_end(dt);
         let euler = self.steps.is_multiple_of(euler_interval as u64);
         let (boundary_integrates, rho_min) = self.solid_density_rule();
         let (half_dt2, two_dt) = (T::of(0.5) * dt * dt, T::of(2.0) * dt);
@@ -1253,6 +1269,17 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         }
     }
 
+    /// The step `dt`, shortened to land on the end time if it would pass it.
+    fn clip_to_end(&mut self, dt: T) -> T {
+        match self.end_time {
+            Some(end) if end > self.time && self.time + dt >= end => {
+                self.landing = Some(end);
+                end - self.time
+            }
+            _ => dt,
+        }
+    }
+
     fn check_dt(&self, dt: T) -> Result<(), SphError> {
         if dt.finite() && dt >= self.params.dt_min {
             Ok(())
@@ -1274,13 +1301,116 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         };
         self.check_guards()?;
         self.steps += 1;
-        self.time += dt;
+        self.time = self.landing.take().unwrap_or(self.time + dt);
         self.dt = dt;
         Ok(StepReport {
             step: self.steps,
             time: self.time,
             dt,
         })
+    }
+}
+
+/// The state that carries from step to step: the particles in memory order, the clock and
+/// counters, the moving solids' bodies and origins, Verlet's previous velocity and density, and
+/// the walls' tension flags. The neighbour grids are rebuilt at the first stage after a
+/// restore, which is what every stage does under the default `rebuild_interval` of 1: a
+/// restored run then takes the same steps bit for bit (with a longer interval, the same to
+/// rounding).
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoint
+    for SphSolver<T, D, K, B>
+{
+    fn save_state(&self, record: &mut StateRecord) {
+        record.put_text("solver", "sph");
+        record.put_particles("particles", &self.particles);
+        record.put_f64("time", self.time.to_f64());
+        record.put_f64("dt", self.dt.to_f64());
+        record.put_u64("steps", self.steps);
+        record.put_u64("escaped", self.escaped as u64);
+        record.put_u64("solid_count", self.solid_count as u64);
+        record.put_lines("warnings", &self.warnings);
+        let f = &self.fields;
+        if !f.body.is_empty() {
+            record.put_u32s("body", f.body.clone());
+            record.put_vectors("origin", &f.origin);
+        }
+        if matches!(self.params.integrator, Integrator::Verlet { .. }) {
+            record.put_vectors("velocity_start", &f.velocity_start);
+            record.put_reals("density_start", &f.density_start);
+        }
+        if !f.solid_tension.is_empty() {
+            record.put_bytes(
+                "solid_tension",
+                f.solid_tension.iter().map(|&t| t as u8).collect(),
+            );
+        }
+    }
+
+    fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
+        let solver = record.text("solver")?;
+        if solver != "sph" {
+            return Err(StateError::Mismatch {
+                reason: format!("the state is of an `{solver}` solver, this one is SPH"),
+            });
+        }
+        let particles: ParticleSet<T, D> = record.particles("particles")?;
+        let (n, solid) = (particles.len(), self.solid_count);
+        if record.u64("solid_count")? != solid as u64 || n > self.particles.len() || n < solid {
+            return Err(StateError::Mismatch {
+                reason: format!(
+                    "{n} particles with {} solids saved, {} with {solid} solids here",
+                    record.u64("solid_count")?,
+                    self.particles.len()
+                ),
+            });
+        }
+        let mut saved_solids: Vec<u32> = particles.ids()[..solid].to_vec();
+        let mut own_solids: Vec<u32> = self.particles.ids()[..solid].to_vec();
+        saved_solids.sort_unstable();
+        own_solids.sort_unstable();
+        if saved_solids != own_solids
+            || particles.kinds()[..solid].iter().any(|k| k.is_fluid())
+            || particles.kinds()[solid..].iter().any(|k| k.is_solid())
+        {
+            return Err(StateError::Mismatch {
+                reason: "the saved solids are not this solver's".into(),
+            });
+        }
+        let mut fields = Fields::new(self.particles.len(), self.params.integrator);
+        fields.truncate(n);
+        if !self.fields.body.is_empty() {
+            fields.body = record.u32s("body")?.to_vec();
+            state::check_length("body", n, fields.body.len())?;
+            fields.origin = record.vectors("origin", n)?;
+        }
+        if matches!(self.params.integrator, Integrator::Verlet { .. }) {
+            fields.velocity_start = record.vectors("velocity_start", n)?;
+            fields.density_start = record.reals("density_start", n)?;
+        }
+        fields.interaction_velocity = std::mem::take(&mut self.fields.interaction_velocity);
+        fields.solid_tension = std::mem::take(&mut self.fields.solid_tension);
+        if !fields.solid_tension.is_empty() {
+            let tension = record.bytes("solid_tension")?;
+            state::check_length("solid_tension", solid, tension.len())?;
+            fields.solid_tension = tension.iter().map(|&t| t != 0).collect();
+        }
+        self.boundary
+            .solids_reordered(&particles.ids()[..solid])
+            .map_err(|e| StateError::Mismatch {
+                reason: format!("the boundary model refused the saved solids: {e}"),
+            })?;
+        self.particles = particles;
+        self.fields = fields;
+        self.time = T::of(record.f64("time")?);
+        self.dt = T::of(record.f64("dt")?);
+        self.steps = record.u64("steps")?;
+        self.escaped = record.u64("escaped")? as usize;
+        self.warnings = record.lines("warnings")?;
+        self.landing = None;
+        self.fresh = true;
+        self.passes_since_rebuild = 0;
+        self.drift_since_rebuild = T::zero();
+        Ok(())
     }
 }
 
