@@ -221,7 +221,7 @@ fn corpus() -> Vec<Case> {
         ),
         case("dp 1", base(), &["--dp", "1"], "fluid_block[0].shape"),
         case("dp 0.6", base(), &["--dp", "0.6"], "fluid_block[0].shape"),
-        case("dp 0.2", base(), &["--dp", "0.2"], "fluid_block[0].shape"),
+        case("dp 0.3", base(), &["--dp", "0.3"], "fluid_block[0].shape"),
         // Outputs outside their folder.
         case(
             "an absolute name",
@@ -380,6 +380,25 @@ fn every_bad_input_is_refused_with_its_field_without_panic_hang_or_abort() {
         "{} bad inputs refused; slowest {:.2} s",
         cases.len(),
         slowest.as_secs_f64()
+    );
+}
+
+#[test]
+fn coarse_water_runs_with_a_warning_kept_in_the_summary() {
+    // dp 0.2 on the 0.55 m column: 2.75 spacings, a coarse test's choice, not an error.
+    let dir = temp_dir("coarse");
+    let scene = write_scene(&dir, &base_scene());
+    let out = dir.join("out");
+    let output = wait_with_timeout(
+        start(&scene, &out, &["--dp", "0.2", "--t-end", "0.01"]),
+        TIMEOUT,
+    );
+    assert!(output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("warning: fluid_block[0].shape"));
+    let warnings = summary(&out)["scene_warnings"].clone();
+    assert!(
+        warnings[0].as_str().unwrap().contains("2.75 spacings"),
+        "{warnings}"
     );
 }
 

@@ -181,7 +181,12 @@ fn main() -> ExitCode {
         }
         Command::Run(scene, mut options) => {
             match scene.check_resources() {
-                Ok(estimate) => eprintln!("estimate: {}", estimate.describe()),
+                Ok(estimate) => {
+                    eprintln!("estimate: {}", estimate.describe());
+                    for w in scene.warnings() {
+                        eprintln!("warning: {w}");
+                    }
+                }
                 Err(e) => {
                     eprintln!("error: {e}");
                     return ExitCode::FAILURE;

@@ -97,6 +97,9 @@ pub struct RunSummary {
     /// Simulated time of the last checkpoint written, s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_checkpoint_s: Option<f64>,
+    /// What the scene may mean but probably does not ([`Scene::warnings`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub scene_warnings: Vec<String>,
     /// Guards that tripped under `guards = "warn"` (the first 100).
     pub warnings: Vec<String>,
     /// Outputs that could not be written, each with the system's reason.
@@ -423,6 +426,7 @@ fn execute(
             estimate: estimate.clone(),
             resumed_from_s: state.resumed_from.clone(),
             last_checkpoint_s: state.last_checkpoint,
+            scene_warnings: scene.warnings(),
             warnings: engine.warnings().to_vec(),
             write_errors: state.write_errors.clone(),
             parameters: engine.parameters_description(),

@@ -423,9 +423,12 @@ impl Scene {
     }
 }
 
-/// Water thinner than this many spacings is refused: a block of one to three particles across
-/// has no interior for the kernel sums (and `--dp 1` on a 0.55 m column gives one particle).
-const MIN_SPACINGS_ACROSS_WATER: f64 = 4.0;
+/// Water thinner than this many spacings is refused: a block of one particle across has no
+/// interior for the kernel sums (`--dp 1` on a 0.55 m column gives one particle).
+const MIN_SPACINGS_ACROSS_WATER: f64 = 2.0;
+/// Water thinner than this many spacings gets a warning ([`Scene::warnings`]): coarse tests
+/// may mean it, validation runs do not.
+const FEW_SPACINGS_ACROSS_WATER: f64 = 4.0;
 
 /// A name that becomes a file or folder name: no path separators, no `..`, no control
 /// characters, not hidden.
@@ -466,6 +469,26 @@ fn within(
 }
 
 impl Scene {
+    /// What a valid scene may mean but probably does not: water fewer than 4 spacings across
+    /// its thinnest side. `meshfree run` prints them and `summary.json` keeps them.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut warnings = Vec::new();
+        for (i, block) in self.fluid_blocks.iter().enumerate() {
+            let (a, b) = block.shape.bounds();
+            let thinnest = (0..3).map(|k| b[k] - a[k]).fold(f64::INFINITY, f64::min);
+            if thinnest < FEW_SPACINGS_ACROSS_WATER * self.dp {
+                warnings.push(format!(
+                    "fluid_block[{i}].shape: its thinnest side, {thinnest} m, is only {:.2} \
+                     spacings of dp = {} m (fewer than {FEW_SPACINGS_ACROSS_WATER}): expect \
+                     answers far from converged",
+                    thinnest / self.dp,
+                    self.dp
+                ));
+            }
+        }
+        warnings
+    }
+
     /// The method settings that are ratios or coefficients, each within its physical range.
     fn check_ratios(&self) -> Result<(), SceneError> {
         let s = &self.sph;
