@@ -212,7 +212,7 @@ impl Scene {
                 estimate: estimate.describe(),
             })
         };
-        if !(estimate.particles() <= limits.max_particles) {
+        if exceeds(estimate.particles(), limits.max_particles) {
             return refuse(
                 "limits.max_particles",
                 format!(
@@ -228,7 +228,7 @@ impl Scene {
             None => available_memory().map(|m| (0.9 * m, "90 % of the available memory")),
         };
         if let Some((limit, source)) = memory_limit {
-            if !(estimate.memory_bytes <= limit) {
+            if exceeds(estimate.memory_bytes, limit) {
                 return refuse(
                     "limits.max_memory_gb",
                     format!(
@@ -239,7 +239,7 @@ impl Scene {
                 );
             }
         }
-        if !(estimate.probe_rows <= limits.max_probe_rows) {
+        if exceeds(estimate.probe_rows, limits.max_probe_rows) {
             return refuse(
                 "output.probe_interval",
                 format!(
@@ -250,7 +250,7 @@ impl Scene {
         }
         if let Some(s) = self.output.snapshot_interval {
             let count = (self.t_end / s).floor() + 1.0;
-            if !(count <= limits.max_snapshots) {
+            if exceeds(count, limits.max_snapshots) {
                 return refuse(
                     "output.snapshot_interval",
                     format!(
@@ -262,4 +262,9 @@ impl Scene {
         }
         Ok(estimate)
     }
+}
+
+/// Whether an estimate is over its limit; a non-finite estimate (an overflowing count) is.
+fn exceeds(estimate: f64, limit: f64) -> bool {
+    estimate.is_nan() || estimate > limit
 }

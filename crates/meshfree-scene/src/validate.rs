@@ -571,7 +571,7 @@ impl Scene {
         }
         if self.method == Method::Sph {
             let g = self.fluid.gravity.iter().map(|c| c * c).sum::<f64>().sqrt();
-            if !(g > 0.0) {
+            if !(g.is_finite() && g > 0.0) {
                 return Err(SceneError::field(
                     "fluid.gravity",
                     format!(
