@@ -442,6 +442,17 @@ fn wait_for(what: &str, ready: impl Fn() -> bool) {
     }
 }
 
+/// Sends SIG`signal` to the child through the shell's `kill` builtin (no `kill` binary or
+/// libc binding needed).
+fn signal_child(child: &Child, signal: &str) {
+    let status = Command::new("sh")
+        .arg("-c")
+        .arg(format!("kill -{signal} {}", child.id()))
+        .status()
+        .unwrap();
+    assert!(status.success(), "kill -{signal}");
+}
+
 fn csv_rows(path: &Path) -> usize {
     std::fs::read_to_string(path)
         .map(|t| t.lines().count().saturating_sub(1))
@@ -485,12 +496,7 @@ fn sigint_and_sigterm_keep_every_row_and_the_summary() {
         let child = start(&scene, &out, &[]);
         // The first 100 rows are flushed after 0.1 s of simulated time.
         wait_for("rows", || csv_rows(&out.join("probes.csv")) >= 100);
-        let pid = child.id().to_string();
-        assert!(Command::new("kill")
-            .args([format!("-{signal}"), pid])
-            .status()
-            .unwrap()
-            .success());
+        signal_child(&child, signal);
         let output = wait_with_timeout(child, TIMEOUT);
         assert_eq!(output.status.code(), Some(130), "SIG{signal}");
         let s = summary(&out);
@@ -524,10 +530,7 @@ fn a_second_run_on_a_folder_in_use_is_refused() {
         message.contains(&format!("pid {}", first.id())),
         "{message}"
     );
-    Command::new("kill")
-        .args(["-TERM", &first.id().to_string()])
-        .status()
-        .unwrap();
+    signal_child(&first, "TERM");
     let output = wait_with_timeout(first, TIMEOUT);
     assert_eq!(output.status.code(), Some(130));
     check_csv(&out.join("probes.csv"));
