@@ -225,6 +225,23 @@ impl StateRecord {
         }
     }
 
+    /// Marks the record as the state of a `kind` of solver (`"sph"`, `"mps"`, …).
+    pub fn put_solver(&mut self, kind: &str) {
+        self.put_text("solver", kind);
+    }
+
+    /// [`StateError::Mismatch`] unless the record is the state of a `kind` solver.
+    pub fn expect_solver(&self, kind: &str) -> Result<(), StateError> {
+        let saved = self.text("solver")?;
+        if saved == kind {
+            Ok(())
+        } else {
+            Err(StateError::Mismatch {
+                reason: format!("the state is of an `{saved}` solver, this one is `{kind}`"),
+            })
+        }
+    }
+
     /// Stores lines of text (joined by `\n`; a line must not contain one).
     pub fn put_lines(&mut self, name: &str, lines: &[String]) {
         self.put_text(name, lines.join("\n"));
@@ -385,36 +402,9 @@ impl StateRecord {
                 .to_string();
             let tag = reader.take(1)?[0];
             let column = match tag {
-                1 => {
-                    let n = reader.length(8)?;
-                    Column::F64(
-                        reader
-                            .take(8 * n)?
-                            .chunks_exact(8)
-                            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-                            .collect(),
-                    )
-                }
-                2 => {
-                    let n = reader.length(8)?;
-                    Column::U64(
-                        reader
-                            .take(8 * n)?
-                            .chunks_exact(8)
-                            .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
-                            .collect(),
-                    )
-                }
-                3 => {
-                    let n = reader.length(4)?;
-                    Column::U32(
-                        reader
-                            .take(4 * n)?
-                            .chunks_exact(4)
-                            .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
-                            .collect(),
-                    )
-                }
+                1 => Column::F64(reader.words(f64::from_le_bytes)?),
+                2 => Column::U64(reader.words(u64::from_le_bytes)?),
+                3 => Column::U32(reader.words(u32::from_le_bytes)?),
                 4 => {
                     let n = reader.length(1)?;
                     Column::U8(reader.take(n)?.to_vec())
@@ -485,6 +475,16 @@ impl<'a> Reader<'a> {
         let slice = &self.bytes[self.at..end];
         self.at = end;
         Ok(slice)
+    }
+
+    /// A length-prefixed column of `N`-byte little-endian words.
+    fn words<const N: usize, X>(&mut self, decode: fn([u8; N]) -> X) -> Result<Vec<X>, StateError> {
+        let n = self.length(N)?;
+        Ok(self
+            .take(N * n)?
+            .chunks_exact(N)
+            .map(|c| decode(c.try_into().expect("N bytes")))
+            .collect())
     }
 
     fn u64(&mut self) -> Result<u64, StateError> {

@@ -1113,7 +1113,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Solver<f64, D> for Mp
 /// step from the positions, so a restored run takes the same steps bit for bit.
 impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Checkpoint for MpsSolver<D, W, B> {
     fn save_state(&self, record: &mut StateRecord) {
-        record.put_text("solver", "mps");
+        record.put_solver("mps");
         record.put_particles("particles", &self.particles);
         record.put_f64("time", self.time);
         record.put_f64("dt", self.dt);
@@ -1130,12 +1130,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Checkpoint for MpsSol
     }
 
     fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
-        let solver = record.text("solver")?;
-        if solver != "mps" {
-            return Err(StateError::Mismatch {
-                reason: format!("the state is of an `{solver}` solver, this one is MPS"),
-            });
-        }
+        record.expect_solver("mps")?;
         let particles: ParticleSet<f64, D> = record.particles("particles")?;
         let n = particles.len();
         let solid_ids = |p: &ParticleSet<f64, D>| {

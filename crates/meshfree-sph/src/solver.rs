@@ -1321,7 +1321,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoi
     for SphSolver<T, D, K, B>
 {
     fn save_state(&self, record: &mut StateRecord) {
-        record.put_text("solver", "sph");
+        record.put_solver("sph");
         record.put_particles("particles", &self.particles);
         record.put_f64("time", self.time.to_f64());
         record.put_f64("dt", self.dt.to_f64());
@@ -1347,12 +1347,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoi
     }
 
     fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
-        let solver = record.text("solver")?;
-        if solver != "sph" {
-            return Err(StateError::Mismatch {
-                reason: format!("the state is of an `{solver}` solver, this one is SPH"),
-            });
-        }
+        record.expect_solver("sph")?;
         let particles: ParticleSet<T, D> = record.particles("particles")?;
         let (n, solid) = (particles.len(), self.solid_count);
         if record.u64("solid_count")? != solid as u64 || n > self.particles.len() || n < solid {
