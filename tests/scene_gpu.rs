@@ -1,6 +1,6 @@
 //! `--backend gpu` through the scene layer: the Kleefsman dam break's probes on the GPU follow
 //! the CPU's, the Aureli flume's gate rises on the GPU, and scenes the GPU backend cannot run
-//! are refused with what to do instead.
+//! are refused with what to do instead; a killed GPU run resumes from its checkpoint.
 //! Skips (loudly) only where no GPU adapter exists at all.
 
 use meshfree::gpu::{GpuContext, GpuError};
@@ -167,5 +167,109 @@ fn the_aureli_gate_rises_on_the_gpu() {
         "{} gate particles lifted {lift:.4} m on {}",
         gate.len(),
         engine.backend_description()
+    );
+}
+
+/// A GPU run with checkpoints, killed (SIGKILL) after its first one and resumed, against the
+/// same run uninterrupted: the same rows, and values within f32 rounding. The resumed device
+/// starts in host order where the uninterrupted one had its own sorted order, so sums run in
+/// another order: seen on lavapipe, sample times 1e-6 s apart and H4 1e-7 m apart, pressures
+/// equal. Tolerance: 1e-4 s on times (a tenth of the probe interval), and per column 1e-3 of
+/// the column's largest magnitude (plus 1e-6 for columns that stay near zero).
+#[test]
+fn a_killed_gpu_run_resumes_from_its_checkpoint() {
+    if !adapter_exists() {
+        return;
+    }
+    let binary = env!("CARGO_BIN_EXE_meshfree");
+    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/kleefsman.toml");
+    let args = |out: &std::path::Path| {
+        let mut command = std::process::Command::new(binary);
+        command
+            .args([
+                "run",
+                scene.to_str().unwrap(),
+                "--quiet",
+                "--backend",
+                "gpu",
+            ])
+            .args([
+                "--dp",
+                "0.1",
+                "--t-end",
+                "0.1",
+                "--checkpoint-interval",
+                "0.03",
+            ])
+            .arg("--out")
+            .arg(out)
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
+        command
+    };
+    let whole = temp_dir("resume_whole");
+    assert!(args(&whole).status().unwrap().success());
+    let killed = temp_dir("resume_killed");
+    let mut child = args(&killed)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !killed.join("checkpoint.state").exists() {
+        assert!(started.elapsed().as_secs() < 300, "no checkpoint");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let resumed = std::process::Command::new(binary)
+        .args(["resume", killed.to_str().unwrap(), "--quiet"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let a = std::fs::read_to_string(whole.join("probes.csv")).unwrap();
+    let b = std::fs::read_to_string(killed.join("probes.csv")).unwrap();
+    assert_eq!(a.lines().count(), b.lines().count());
+    let header: Vec<&str> = a.lines().next().unwrap().split(',').collect();
+    for name in &header {
+        let (x, y) = (column(&a, name), column(&b, name));
+        let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let tolerance = if *name == "time_s" {
+            1e-4
+        } else {
+            1e-3 * scale + 1e-6
+        };
+        let worst = x
+            .iter()
+            .zip(&y)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= tolerance, "{name}: {worst} > {tolerance}");
+    }
+}
+
+/// The GPU's last step is shortened on the device to land on `t_end`, as the CPU's is (to the
+/// two-float clock's rounding: 1e-12 s is a thousand times what it shows).
+#[test]
+fn the_last_gpu_step_lands_on_t_end() {
+    if !adapter_exists() {
+        return;
+    }
+    let mut scene = cases::kleefsman(Method::Sph, 0.1, 0.0123).unwrap();
+    scene.output.dir = Some(temp_dir("t_end").display().to_string());
+    let options = RunOptions {
+        progress: false,
+        backend: ComputeBackend::Gpu,
+        ..Default::default()
+    };
+    let summary = run(&scene, &options).unwrap();
+    assert!(
+        (summary.simulated_time_s - 0.0123).abs() < 1e-12,
+        "{}",
+        summary.simulated_time_s
     );
 }

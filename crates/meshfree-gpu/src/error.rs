@@ -34,11 +34,14 @@ pub enum GpuError {
     /// The particles or parameters are invalid, or the run failed (non-finite state, escaped
     /// particles, a collapsed time step, a tripped guard): the same errors as the CPU solver.
     Sph(SphError),
+    /// A saved state that cannot be restored into this solver.
+    State(meshfree_core::StateError),
 }
 
 impl std::fmt::Display for GpuError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            Self::State(e) => write!(f, "GPU checkpoint: {e}"),
             Self::NoAdapter { tried, reason } => write!(
                 f,
                 "no GPU adapter found (backends tried: {tried}; wgpu: {reason}). On Linux without \
@@ -85,5 +88,11 @@ impl From<SphError> for GpuError {
 impl From<ParameterError> for GpuError {
     fn from(e: ParameterError) -> Self {
         Self::Sph(SphError::Parameter(e))
+    }
+}
+
+impl From<meshfree_core::StateError> for GpuError {
+    fn from(e: meshfree_core::StateError) -> Self {
+        Self::State(e)
     }
 }

@@ -4,6 +4,7 @@ use crate::status::{self, Status};
 use bytemuck::{Pod, Zeroable};
 use meshfree_core::guard::{GuardAction, WallGuard};
 use meshfree_core::motion::LinearMotion;
+use meshfree_core::state::{StateError, StateRecord};
 use meshfree_core::Motion;
 use meshfree_core::SphKernel;
 use meshfree_core::{ParticleKind, ParticleSet, Permutation, Reorder, Solver, StepReport, Vector};
@@ -581,6 +582,99 @@ impl GpuSphSolver {
             let entries = self.ghost_entries();
             queue.write_buffer(&self.buffers.ghost, 0, bytemuck::cast_slice(&entries));
         }
+    }
+
+    /// Makes no step pass `end` (s): the step that would is shortened on the device to land on
+    /// it (to the two-float clock's rounding, ~1e-15 s). `None` lets steps run past any time.
+    pub fn set_end_time(&mut self, end: Option<f64>) {
+        let end = end.unwrap_or(f32::MAX as f64).min(f32::MAX as f64);
+        let hi = end as f32;
+        self.status.set(status::END_HI, hi.to_bits());
+        self.status
+            .set(status::END_LO, ((end - hi as f64) as f32).to_bits());
+    }
+
+    /// Saves the state (downloaded first) into `record`: the particles in host order, the
+    /// removed ones, the two-float clock, the step and escape counters, the warnings. What
+    /// the set-up derives (motions, mDBC ghost nodes, the uniform block) is built again by
+    /// whoever builds the solver that [`restore_state`](Self::restore_state) is called on.
+    pub fn save_state(&mut self, record: &mut StateRecord) -> Result<(), GpuError> {
+        let removed = self.sync_host()?;
+        record.put_solver("sph-gpu");
+        record.put_particles("particles", &self.host);
+        record.put_u32s("removed", removed);
+        record.put_u32s(
+            "status",
+            [
+                status::TIME_HI,
+                status::TIME_LO,
+                status::DT,
+                status::ESCAPED,
+                status::FLUID_ALIVE,
+            ]
+            .map(|slot| self.status.get(slot))
+            .to_vec(),
+        );
+        record.put_f64("time", self.time);
+        record.put_u64("steps", self.steps);
+        record.put_lines("warnings", &self.warnings);
+        Ok(())
+    }
+
+    /// Replaces the state by one [`save_state`](Self::save_state) wrote from a solver built the
+    /// same way. The device order starts as the host order (the next step sorts it), so a
+    /// restored run agrees with an uninterrupted one to f32 rounding, as two GPU runs do.
+    pub fn restore_state(&mut self, record: &StateRecord) -> Result<(), GpuError> {
+        record.expect_solver("sph-gpu")?;
+        let particles: ParticleSet<f32, 3> = record.particles("particles")?;
+        if particles.ids() != self.host.ids() || particles.kinds() != self.host.kinds() {
+            return Err(StateError::Mismatch {
+                reason: format!(
+                    "{} particles saved, {} here, or in another order or of other kinds",
+                    particles.len(),
+                    self.host.len()
+                ),
+            }
+            .into());
+        }
+        let removed = record.u32s("removed")?;
+        if removed.iter().any(|&i| i as usize >= particles.len()) {
+            return Err(StateError::Corrupt {
+                reason: "a removed particle beyond the particle count".into(),
+            }
+            .into());
+        }
+        let slots = record.u32s("status")?;
+        meshfree_core::state::check_length("status", 5, slots.len())?;
+        self.host = particles;
+        self.upload_state();
+        let body = |i: usize| self.body_of.get(i).copied().unwrap_or(NO_BODY);
+        for &i in removed {
+            let entry = [i, DEAD, body(i as usize), 0];
+            self.context.queue.write_buffer(
+                &self.buffers.info,
+                16 * i as u64,
+                bytemuck::cast_slice(&entry),
+            );
+        }
+        for (slot, &value) in [
+            status::TIME_HI,
+            status::TIME_LO,
+            status::DT,
+            status::ESCAPED,
+            status::FLUID_ALIVE,
+        ]
+        .iter()
+        .zip(slots)
+        {
+            self.status.set(*slot, value);
+        }
+        self.time = record.f64("time")?;
+        self.steps = record.u64("steps")?;
+        self.status.set(status::STEPS, self.steps as u32);
+        self.dt = f32::from_bits(slots[2]);
+        self.warnings = record.lines("warnings")?;
+        Ok(())
     }
 
     /// Takes `steps` steps (in submissions of up to 256, reading back only the status between

@@ -123,6 +123,11 @@ const S_TIME_LO: u32 = 17u;
 const S_STEPS: u32 = 18u;
 const S_TARGET_HI: u32 = 19u;
 const S_TARGET_LO: u32 = 20u;
+// No step passes this time (two floats; f32::MAX when unset): the step that would is shortened.
+const S_END_HI: u32 = 36u;
+const S_END_LO: u32 = 37u;
+// 1 while the step is a shortened last one: it ends exactly on the end time.
+const S_LANDING: u32 = 38u;
 const S_BUDGET: u32 = 21u;
 const S_ESCAPED: u32 = 22u;
 const S_BATCH_STEPS: u32 = 23u;
@@ -770,6 +775,15 @@ fn time_step() {
         fail(E_TIME_STEP, 0u, 0u, dt, vec3<f32>(0.0));
         return;
     }
+    // A shortened last step is exempt from dt_min, as on the CPU.
+    let remaining = (load_f32(S_END_HI) - load_f32(S_TIME_HI))
+        + (load_f32(S_END_LO) - load_f32(S_TIME_LO));
+    var landing = 0u;
+    if (remaining > 0.0 && dt >= remaining) {
+        dt = remaining;
+        landing = 1u;
+    }
+    atomicStore(&status[S_LANDING], landing);
     store_f32(S_DT, dt);
 }
 
@@ -971,12 +985,19 @@ fn end_step() {
     if (!is_active()) {
         return;
     }
-    let dt = load_f32(S_DT);
-    let hi = load_f32(S_TIME_HI);
-    let y = dt + load_f32(S_TIME_LO);
-    let t = hi + y;
-    store_f32(S_TIME_LO, y - (t - hi));
-    store_f32(S_TIME_HI, t);
+    if (atomicLoad(&status[S_LANDING]) != 0u) {
+        // The clock takes the end time itself: an f32 difference added back could fall short
+        // by less than the clock resolves and leave steps too small to move it.
+        store_f32(S_TIME_HI, load_f32(S_END_HI));
+        store_f32(S_TIME_LO, load_f32(S_END_LO));
+    } else {
+        let dt = load_f32(S_DT);
+        let hi = load_f32(S_TIME_HI);
+        let y = dt + load_f32(S_TIME_LO);
+        let t = hi + y;
+        store_f32(S_TIME_LO, y - (t - hi));
+        store_f32(S_TIME_HI, t);
+    }
     atomicAdd(&status[S_STEPS], 1u);
     atomicAdd(&status[S_BATCH_STEPS], 1u);
 }

@@ -32,6 +32,9 @@ const WARN_X: usize = 30;
 const ERR_STEP: usize = 33;
 const ERR_TIME: usize = 34;
 pub(crate) const FLUID_ALIVE: usize = 35;
+/// The end time no step passes (two floats; `f32::MAX` when unset).
+pub(crate) const END_HI: usize = 36;
+pub(crate) const END_LO: usize = 37;
 
 const E_NON_FINITE: u32 = 1;
 const E_ESCAPED: u32 = 2;
@@ -61,6 +64,7 @@ impl Status {
     pub fn initial(fluid: u32) -> Self {
         let mut slots = [0; SLOTS];
         slots[FLUID_ALIVE] = fluid;
+        slots[END_HI] = f32::MAX.to_bits();
         Self { slots }
     }
 

@@ -432,26 +432,32 @@ impl Engine {
         }
     }
 
-    /// Makes no step pass `end` (s): the last step is shortened to land on it. The GPU
-    /// backend's batches stop at the first step that reaches it (its clock is on the device).
+    /// Makes no step pass `end` (s): the last step is shortened to land on it (on the GPU, to
+    /// its two-float clock's rounding).
     pub fn set_end_time(&mut self, end: f64) {
         match self {
             Self::Sph(s) => s.set_end_time(Some(end)),
             Self::Mps(s) => s.set_end_time(Some(end)),
             #[cfg(feature = "gpu")]
-            Self::SphGpu(_) => {}
+            Self::SphGpu(g) => g.solver.set_end_time(Some(end)),
         }
     }
 
-    /// Adds the solver's state to `record` (see [`meshfree_core::Checkpoint`]). The GPU
-    /// backend has no checkpoint yet: a [`SceneError::Backend`].
-    pub fn save_state(&self, record: &mut meshfree_core::StateRecord) -> Result<(), SceneError> {
+    /// Adds the solver's state to `record` (see [`meshfree_core::Checkpoint`]; the GPU
+    /// backend downloads its state first).
+    pub fn save_state(
+        &mut self,
+        record: &mut meshfree_core::StateRecord,
+    ) -> Result<(), SceneError> {
         use meshfree_core::Checkpoint;
         match self {
             Self::Sph(s) => s.save_state(record),
             Self::Mps(s) => s.save_state(record),
             #[cfg(feature = "gpu")]
-            Self::SphGpu(_) => return Err(no_gpu_checkpoint()),
+            Self::SphGpu(g) => g
+                .solver
+                .save_state(record)
+                .map_err(crate::gpu_engine::gpu_error)?,
         }
         Ok(())
     }
@@ -463,7 +469,7 @@ impl Engine {
             Self::Sph(s) => s.restore_state(record)?,
             Self::Mps(s) => s.restore_state(record)?,
             #[cfg(feature = "gpu")]
-            Self::SphGpu(_) => return Err(no_gpu_checkpoint()),
+            Self::SphGpu(g) => g.restore_state(record)?,
         }
         Ok(())
     }
@@ -574,13 +580,4 @@ impl Engine {
 
 fn linear(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, 3> {
     LinearMotion::new(vector(m.velocity), m.start, m.stop.unwrap_or(f64::MAX))
-}
-
-/// The refusal of checkpoints on the GPU backend.
-pub(crate) fn no_gpu_checkpoint() -> SceneError {
-    SceneError::Backend(
-        "the GPU backend has no checkpoints (its state and clock live on the device): run \
-         without `checkpoint_interval`, or with `--backend cpu`"
-            .into(),
-    )
 }

@@ -71,6 +71,16 @@ impl GpuEngine {
         self.sync()
     }
 
+    /// Replaces the device's state by a saved one and downloads it for the probes.
+    pub(crate) fn restore_state(
+        &mut self,
+        record: &meshfree_core::StateRecord,
+    ) -> Result<(), SceneError> {
+        self.solver.restore_state(record).map_err(gpu_error)?;
+        self.synced_steps = None;
+        self.sync()
+    }
+
     /// Downloads the state (once per step count) and sorts it for the probes.
     pub(crate) fn sync(&mut self) -> Result<(), SceneError> {
         if self.synced_steps == Some(self.solver.steps()) {

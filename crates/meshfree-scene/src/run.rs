@@ -126,7 +126,8 @@ pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError
 }
 
 /// Goes on with the run whose output folder is `dir`, from its last checkpoint
-/// (`DIR/checkpoint.state`), to `t_end` (the scene's, or a later one): the outputs are
+/// (`DIR/checkpoint.state`), on the backend that wrote it (`options.backend` is not used), to
+/// `t_end` (the scene's, or a later one): the outputs are
 /// appended to, cut back to what they held at the checkpoint, so they end as an uninterrupted
 /// run's would.
 pub fn resume(
@@ -143,7 +144,9 @@ pub fn resume(
         scene.t_end = t;
     }
     scene.validate()?;
-    execute(&scene, options, Some(record))
+    let mut options = options.clone();
+    options.backend = record.text("run.backend")?.parse()?;
+    execute(&scene, &options, Some(record))
 }
 
 /// `DIR/.lock` while a run writes `DIR`.
@@ -288,9 +291,6 @@ fn execute(
     options: &RunOptions,
     resume_from: Option<StateRecord>,
 ) -> Result<RunSummary, SceneError> {
-    if options.backend == ComputeBackend::Gpu && scene.output.checkpoint_interval.is_some() {
-        return Err(crate::engine::no_gpu_checkpoint());
-    }
     let estimate = scene.check_resources()?;
     let dir = scene.output_dir();
     std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
@@ -478,7 +478,7 @@ fn execute(
             if let Some(c) = state.checkpoint_times.as_mut() {
                 c.passed(t);
             }
-            if let Err(e) = write_checkpoint(scene, &dir, &engine, &mut state, started) {
+            if let Err(e) = write_checkpoint(scene, &dir, &mut engine, &mut state, started) {
                 // A missed checkpoint costs a restart point, not the run.
                 state.write_errors.push(e.to_string());
             }
@@ -618,13 +618,20 @@ fn write_summary(dir: &Path, summary: &RunSummary) -> Result<(), SceneError> {
 fn write_checkpoint(
     scene: &Scene,
     dir: &Path,
-    engine: &Engine,
+    engine: &mut Engine,
     state: &mut RunState,
     started: Instant,
 ) -> Result<(), SceneError> {
     let mut record = StateRecord::new();
     engine.save_state(&mut record)?;
     record.put_text("run.scene", scene.to_toml()?);
+    record.put_text(
+        "run.backend",
+        match engine.backend_description().as_str() {
+            "cpu" => "cpu",
+            _ => "gpu",
+        },
+    );
     if let Some(csv) = state.csv.as_mut() {
         csv.flush()?;
         record.put_u64("run.csv_bytes", csv.bytes());
