@@ -4,6 +4,8 @@
 //! write errors (through `/dev/full`); checkpoint → SIGKILL → resume equal to the
 //! uninterrupted run, bit for bit, for SPH and MPS.
 
+mod common;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -605,20 +607,8 @@ fn checkpoint_kill_resume(method: &str) {
     let done = wait_with_timeout(start(&scene, &whole, &args), TIMEOUT);
     assert!(done.status.success());
     let killed = dir.join("killed");
-    let mut child = start(&scene, &killed, &args);
-    wait_for("a checkpoint", || killed.join("checkpoint.state").exists());
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let resumed = Command::new(BINARY)
-        .args(["resume", killed.to_str().unwrap(), "--quiet"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
-    );
+    let child = start(&scene, &killed, &args);
+    common::kill_at_checkpoint_and_resume(BINARY, child, &killed, TIMEOUT);
     let a = std::fs::read(whole.join("probes.csv")).unwrap();
     let b = std::fs::read(killed.join("probes.csv")).unwrap();
     // SPH samples every millisecond; MPS, whose steps are longer, at every step.

@@ -3,6 +3,8 @@
 //! are refused with what to do instead; a killed GPU run resumes from its checkpoint.
 //! Skips (loudly) only where no GPU adapter exists at all.
 
+mod common;
+
 use meshfree::gpu::{GpuContext, GpuError};
 use meshfree::scene::{cases, run, ComputeBackend, Engine, Method, RunOptions, SceneError};
 
@@ -209,27 +211,16 @@ fn a_killed_gpu_run_resumes_from_its_checkpoint() {
     let whole = temp_dir("resume_whole");
     assert!(args(&whole).status().unwrap().success());
     let killed = temp_dir("resume_killed");
-    let mut child = args(&killed)
+    let child = args(&killed)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let started = std::time::Instant::now();
-    while !killed.join("checkpoint.state").exists() {
-        assert!(started.elapsed().as_secs() < 300, "no checkpoint");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let resumed = std::process::Command::new(binary)
-        .args(["resume", killed.to_str().unwrap(), "--quiet"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
+    common::kill_at_checkpoint_and_resume(
+        binary,
+        child,
+        &killed,
+        std::time::Duration::from_secs(300),
     );
     let a = std::fs::read_to_string(whole.join("probes.csv")).unwrap();
     let b = std::fs::read_to_string(killed.join("probes.csv")).unwrap();

@@ -121,3 +121,31 @@ pub fn assert_front_follows(
     println!("largest deviation {worst:.3} m");
     worst
 }
+
+/// Waits (at most `timeout`) until the run of `child` has written `dir/checkpoint.state`,
+/// kills it with SIGKILL, and resumes it with `meshfree resume dir`; panics with the resumed
+/// run's error output if that fails.
+pub fn kill_at_checkpoint_and_resume(
+    binary: &str,
+    mut child: std::process::Child,
+    dir: &std::path::Path,
+    timeout: std::time::Duration,
+) {
+    let started = std::time::Instant::now();
+    while !dir.join("checkpoint.state").exists() {
+        assert!(started.elapsed() < timeout, "no checkpoint in {timeout:?}");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let resumed = std::process::Command::new(binary)
+        .args(["resume", dir.to_str().unwrap(), "--quiet"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+}
