@@ -1,6 +1,6 @@
 //! 2D dam break of Koshizuka & Oka (1996): a 1 m × 2 m water column collapsing in a 4 m long
 //! tank. Writes the surge-front position every 0.01 s to `DIR/front.csv`
-//! (`time_s,front_x_m`, comparable with `../shared/data/koshizuka_oka_1996_front.csv`).
+//! (`time_s,front_x_m`, comparable with `data/koshizuka_oka_1996_front.csv`).
 //!
 //! ```text
 //! cargo run --release --example dambreak_2d -- [--method sph] [--dp 0.02] [--t-end 0.8]

@@ -84,8 +84,8 @@ struct Outcome {
 }
 
 fn front_data() -> Vec<(f64, f64)> {
-    let text = std::fs::read_to_string("../shared/data/koshizuka_oka_1996_front.csv")
-        .expect("../shared/data/koshizuka_oka_1996_front.csv (run from the repository root)");
+    let text = std::fs::read_to_string("data/koshizuka_oka_1996_front.csv")
+        .expect("data/koshizuka_oka_1996_front.csv (run from the repository root)");
     text.lines()
         .skip(1)
         .filter_map(|l| {

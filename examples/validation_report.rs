@@ -1,12 +1,12 @@
 //! Scores Kleefsman runs (outputs of `dambreak_kleefsman`) against
-//! `../shared/data/kleefsman_experiment.csv`: pressure impulses at P1 and P3 over 0–6 s (as in
+//! `data/kleefsman_experiment.csv`: pressure impulses at P1 and P3 over 0–6 s (as in
 //! Table 2 of the reference paper), RMSE of H2 and H4 over 0–6 s, the arrival time of the
 //! front at H2 and of the first P1 peak, with each run's cost. Prints a Markdown table and
 //! writes the speed-versus-accuracy plots.
 //!
 //! With `--aureli`, the run folders are Case 2 runs (`dambreak_aureli`): it prints the
-//! arrival and the peak of the force `Fx` and plots the series (no measured series is in
-//! `../shared/`).
+//! arrival and the peak of the force `Fx` and plots the series (no measured series of
+//! Case 2 is in `data/`).
 //!
 //! ```text
 //! cargo run --release --example validation_report -- --plots docs/img RUN_DIR...
@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-const EXPERIMENT: &str = "../shared/data/kleefsman_experiment.csv";
+const EXPERIMENT: &str = "data/kleefsman_experiment.csv";
 const T_END: f64 = 6.0;
 
 fn impulse(series: &[(f64, f64)]) -> f64 {

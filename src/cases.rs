@@ -20,7 +20,7 @@ pub struct DamBreak2d<T> {
 }
 
 impl<T: Real> DamBreak2d<T> {
-    /// The Koshizuka & Oka (1996) case as scaled in `../shared/data/koshizuka_oka_1996_front.csv`:
+    /// The Koshizuka & Oka (1996) case as scaled in `data/koshizuka_oka_1996_front.csv`:
     /// a 1 m × 2 m column in a 4 m long, 3 m high tank.
     pub fn koshizuka_oka() -> Self {
         Self {

@@ -16,7 +16,7 @@ use meshfree::mps::{MpsParameters, MpsSolver, WallAndDummy};
 /// by metres.
 #[test]
 fn mps_dam_break_front_follows_koshizuka_oka() {
-    let data = common::read_pairs(&common::shared_data("koshizuka_oka_1996_front.csv"));
+    let data = common::read_pairs(&common::measured_data("koshizuka_oka_1996_front.csv"));
     let l0 = 0.04;
     let case = DamBreak2d::<f64>::koshizuka_oka();
     let mut params =

@@ -26,13 +26,18 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// The Kleefsman scene at dp 0.1 m for 0.1 s (5,440 particles), as TOML text.
+/// The Kleefsman scene at dp 0.1 m for 0.1 s (5,440 particles), as TOML text that can live in
+/// any folder (its comparison data named by absolute path).
 fn base_scene() -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/kleefsman.toml");
     std::fs::read_to_string(path)
         .unwrap()
         .replace("dp = 0.05", "dp = 0.1")
         .replace("t_end = 6.0", "t_end = 0.1")
+        .replace(
+            "\"../data/",
+            &format!("\"{}/data/", env!("CARGO_MANIFEST_DIR")),
+        )
 }
 
 /// Runs the command with a memory limit (through the shell's `ulimit -v`) and waits at most

@@ -346,3 +346,41 @@ fn the_scene_documented_in_docs_scenes_md_is_valid() {
     );
     assert_eq!(scene.probes.len(), 3);
 }
+
+#[test]
+fn comparison_data_resolves_from_the_scene_file_and_ships_with_the_repository() {
+    // The shipped scene names `../data/…` relative to itself: it resolves to the repository's
+    // data folder whatever the working directory.
+    let scene = Scene::from_file(scene_file("kleefsman.toml")).unwrap();
+    assert_eq!(scene.output.compare.len(), 4);
+    for c in &scene.output.compare {
+        let path = std::path::Path::new(&c.file);
+        assert!(path.is_absolute() && path.exists(), "{}", c.file);
+        assert!(
+            path.ends_with("data/kleefsman_experiment.csv"),
+            "{}",
+            c.file
+        );
+    }
+    // A scene file elsewhere with its own data beside it.
+    let dir = temp_dir("relative_data");
+    std::fs::create_dir_all(dir.join("sub")).unwrap();
+    std::fs::write(dir.join("series.csv"), "time_s,H_m\n0,0.1\n1,0.2\n").unwrap();
+    let text = std::fs::read_to_string(scene_file("kleefsman.toml"))
+        .unwrap()
+        .replace("../data/kleefsman_experiment.csv", "../series.csv");
+    std::fs::write(dir.join("sub/scene.toml"), text).unwrap();
+    let moved = Scene::from_file(dir.join("sub/scene.toml")).unwrap();
+    let expected = std::fs::canonicalize(dir.join("series.csv")).unwrap();
+    assert_eq!(
+        std::path::PathBuf::from(&moved.output.compare[0].file),
+        expected
+    );
+    // Scenes from text keep their paths as written (relative to the working directory).
+    let from_text =
+        Scene::from_toml(&std::fs::read_to_string(scene_file("kleefsman.toml")).unwrap()).unwrap();
+    assert_eq!(
+        from_text.output.compare[0].file,
+        "../data/kleefsman_experiment.csv"
+    );
+}

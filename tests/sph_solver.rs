@@ -36,7 +36,7 @@ fn dam_break(dp: f64) -> (ParticleSet<f64, 2>, SphParameters<f64, 2>) {
 /// boundary term, which move the front by metres. See docs/validation-2d.md.
 #[test]
 fn dam_break_front_follows_koshizuka_oka() {
-    let data = common::read_pairs(&common::shared_data("koshizuka_oka_1996_front.csv"));
+    let data = common::read_pairs(&common::measured_data("koshizuka_oka_1996_front.csv"));
     let (particles, params) = dam_break(0.04);
     let mut solver = SphSolver::new(particles, params).unwrap();
     let mut front = Vec::new();

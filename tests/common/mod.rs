@@ -6,14 +6,15 @@ use meshfree::mps::MpsParameters;
 use meshfree::sph::SphParameters;
 use std::path::PathBuf;
 
-/// `../shared/data/NAME`, or a panic that says where the data was expected.
-pub fn shared_data(name: &str) -> PathBuf {
+/// `data/NAME` of the repository (the measured series, shipped with it; `data/README.md`
+/// names their sources), or a panic that says where the data was expected.
+pub fn measured_data(name: &str) -> PathBuf {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
+        .join("data")
         .join(name);
     assert!(
         path.exists(),
-        "reference data {} is missing: the tests need the shared/ folder beside the checkout",
+        "measured data {} is missing from the checkout",
         path.display()
     );
     path

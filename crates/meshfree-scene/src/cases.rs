@@ -3,9 +3,22 @@
 use crate::error::SceneError;
 use crate::spec::{Comparison, Face, LinearMotionSpec, Method, ProbeSpec, Scene, Shape};
 
+/// The absolute path of `name` in the repository's `data/` folder (the measured series the
+/// cases compare against, shipped with the project), as a string for [`Comparison::file`].
+pub fn data_file(name: &str) -> String {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(name);
+    std::fs::canonicalize(&path)
+        .unwrap_or(path)
+        .display()
+        .to_string()
+}
+
 /// Case 1: the MARIN dam break with a box (Kleefsman et al. 2005, SPHERIC Test 2), with the
 /// gauges H1–H4 and the pressure sensors P1–P8 of `cases.md`, compared with the measured H2,
-/// H4, P1 and P3 of `../shared/data/kleefsman_experiment.csv` (when that file is there).
+/// H4, P1 and P3 of the repository's `data/kleefsman_experiment.csv` ([`data_file`]; a plot
+/// whose data file is missing is skipped with a warning).
 pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneError> {
     let gauge = |name: &str, x: f64| ProbeSpec::Gauge {
         name: name.into(),
@@ -26,10 +39,10 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
         };
     let front = [1.0, 0.0, 0.0];
     let up = [0.0, 0.0, 1.0];
-    let data = "../shared/data/kleefsman_experiment.csv";
+    let data = data_file("kleefsman_experiment.csv");
     let compare = |probe: &str, column: &str| Comparison {
         probe: probe.into(),
-        file: data.into(),
+        file: data.clone(),
         column: column.into(),
     };
     Scene::builder("kleefsman", method, dp, t_end)

@@ -521,7 +521,9 @@ impl ProbeSpec {
 pub struct Comparison {
     /// The probe's name.
     pub probe: String,
-    /// CSV file with a `time_s` column (a path relative to the working directory).
+    /// CSV file with a `time_s` column. A relative path is relative to the scene file's folder
+    /// when the scene is read with [`Scene::from_file`] (which stores it resolved), and to the
+    /// working directory otherwise.
     pub file: String,
     /// The data column.
     pub column: String,
@@ -577,12 +579,24 @@ impl Scene {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;
-        Self::from_toml(&text).map_err(|e| match e {
+        let mut scene = Self::from_toml(&text).map_err(|e| match e {
             SceneError::Toml { message } => SceneError::Toml {
                 message: format!("{}: {message}", path.display()),
             },
             e => e,
-        })
+        })?;
+        let folder = path.parent().unwrap_or(std::path::Path::new("."));
+        let folder = std::fs::canonicalize(folder).unwrap_or_else(|_| folder.to_path_buf());
+        for c in &mut scene.output.compare {
+            if std::path::Path::new(&c.file).is_relative() {
+                let resolved = folder.join(&c.file);
+                c.file = std::fs::canonicalize(&resolved)
+                    .unwrap_or(resolved)
+                    .display()
+                    .to_string();
+            }
+        }
+        Ok(scene)
     }
 
     /// The scene as TOML text (what [`from_toml`](Self::from_toml) reads back).
