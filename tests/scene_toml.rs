@@ -384,3 +384,29 @@ fn comparison_data_resolves_from_the_scene_file_and_ships_with_the_repository() 
         "../data/kleefsman_experiment.csv"
     );
 }
+
+#[test]
+fn generation_reports_the_water_it_realised_and_warns_past_a_quarter_spacing() {
+    // The Kleefsman column (0.55 m) at dp 0.1: six layers, 0.60 m; the block's far end (3.22 m,
+    // not a multiple of dp from the tank's corner) ends at 3.2 m.
+    let scene = cases::kleefsman(Method::Sph, 0.1, 0.01).unwrap();
+    let (_, generated) = Engine::build(&scene).unwrap();
+    let w = &generated.water[0];
+    assert!((w.realised_max[2] - 0.6).abs() < 1e-9, "{w:?}");
+    assert!((w.realised_max[0] - 3.2).abs() < 1e-9, "{w:?}");
+    let fluid = generated.particles.count_of(ParticleKind::Fluid) as f64;
+    assert!((w.realised_volume_m3 - fluid * 1e-3).abs() < 1e-12);
+    assert!((w.requested_volume_m3 - 1.228 * 0.55).abs() < 1e-12);
+    let warnings = generated.warnings();
+    assert_eq!(warnings.len(), 1);
+    assert!(warnings[0].contains("0.050 m"), "{}", warnings[0]);
+    // A block whose faces lie on the lattice: nothing moves, no warning.
+    let exact = Scene::builder("exact", Method::Sph, 0.05, 0.01)
+        .tank([0.0; 3], [1.0, 0.5, 0.6])
+        .fluid_block(meshfree::scene::Shape::cuboid([0.0; 3], [0.4, 0.5, 0.3]))
+        .build()
+        .unwrap();
+    let (_, generated) = Engine::build(&exact).unwrap();
+    assert!(generated.water[0].largest_face_shift() < 1e-9);
+    assert!(generated.warnings().is_empty());
+}

@@ -99,7 +99,7 @@ pub fn available_memory() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
-fn volume(shape: &Shape) -> f64 {
+pub(crate) fn volume(shape: &Shape) -> f64 {
     match *shape {
         Shape::Cuboid { min, max } => (0..3).map(|k| max[k] - min[k]).product(),
         Shape::Ball { radius, .. } => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),

@@ -81,10 +81,44 @@ pub struct SceneParticles {
     pub owner: Vec<Owner>,
     /// Particle spacing.
     pub dp: f64,
+    /// The water as generated against the water asked for, per fluid block.
+    pub water: Vec<GeneratedWater>,
     /// Top of the water column over each lattice column, for hydrostatic initial states.
     column_top: HashMap<(i64, i64), f64>,
     origin: Point,
     layers: usize,
+}
+
+/// One fluid block as the lattice realised it: its particles' volume (`n dp³`) and the box
+/// their cells span (each particle's cell reaches half a spacing around its centre), next to
+/// the block's own volume and bounds.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct GeneratedWater {
+    /// Volume of the block, m³.
+    pub requested_volume_m3: f64,
+    /// `n dp³` of its particles, m³.
+    pub realised_volume_m3: f64,
+    /// The block's bounds, m.
+    pub requested_min: Point,
+    /// The block's bounds, m.
+    pub requested_max: Point,
+    /// The bounds of its particles' cells, m.
+    pub realised_min: Point,
+    /// The bounds of its particles' cells, m.
+    pub realised_max: Point,
+}
+
+impl GeneratedWater {
+    /// The largest distance between a requested and a realised face, m.
+    pub fn largest_face_shift(&self) -> f64 {
+        (0..3)
+            .map(|k| {
+                (self.realised_min[k] - self.requested_min[k])
+                    .abs()
+                    .max((self.realised_max[k] - self.requested_max[k]).abs())
+            })
+            .fold(0.0, f64::max)
+    }
 }
 
 /// Lattice index range covering `[a, b]` on an axis with centres at `origin + (k + ½) dp`.
@@ -130,10 +164,12 @@ impl Scene {
         let mut owner = Vec::new();
         let mut taken = HashSet::new();
         let mut column_top: HashMap<(i64, i64), f64> = HashMap::new();
+        let mut water = Vec::with_capacity(self.fluid_blocks.len());
 
         for (b, block) in self.fluid_blocks.iter().enumerate() {
             let shape = ParryShape::new(&block.shape);
             let (lo, hi) = block.shape.bounds();
+            let first = particles.len();
             for ix in index_range(lo[0], hi[0], origin[0], dp) {
                 for iy in index_range(lo[1], hi[1], origin[1], dp) {
                     for iz in index_range(lo[2], hi[2], origin[2], dp) {
@@ -157,6 +193,21 @@ impl Scene {
                     }
                 }
             }
+            let (mut realised_min, mut realised_max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for x in &particles.positions()[first..] {
+                for k in 0..3 {
+                    realised_min[k] = realised_min[k].min(x[k] - 0.5 * dp);
+                    realised_max[k] = realised_max[k].max(x[k] + 0.5 * dp);
+                }
+            }
+            water.push(GeneratedWater {
+                requested_volume_m3: crate::estimate::volume(&block.shape),
+                realised_volume_m3: (particles.len() - first) as f64 * dp * dp * dp,
+                requested_min: lo,
+                requested_max: hi,
+                realised_min,
+                realised_max,
+            });
         }
 
         if let Some(tank) = &self.tank {
@@ -225,6 +276,7 @@ impl Scene {
             particles,
             owner,
             dp,
+            water,
             column_top,
             origin,
             layers: layer_kinds.len(),
@@ -233,6 +285,32 @@ impl Scene {
 }
 
 impl SceneParticles {
+    /// Warnings for water the lattice realised more than a quarter spacing away from where the
+    /// scene put it (e.g. the Kleefsman column, 0.55 m, at dp 0.1: six layers, 0.60 m).
+    pub fn warnings(&self) -> Vec<String> {
+        self.water
+            .iter()
+            .enumerate()
+            // A shift of exactly a quarter spacing (dp 0.04 on 0.55 m) is not over it.
+            .filter(|(_, w)| w.largest_face_shift() > 0.25 * self.dp * (1.0 + 1e-9))
+            .map(|(i, w)| {
+                format!(
+                    "fluid_block[{i}]: dp = {} m fills {:.4?} to {:.4?} ({:.4} m³) where the scene \
+                     asks for {:.4?} to {:.4?} ({:.4} m³): a face moves {:.3} m, over a quarter \
+                     spacing (a dp that divides the block's sides and offsets avoids it)",
+                    self.dp,
+                    w.realised_min,
+                    w.realised_max,
+                    w.realised_volume_m3,
+                    w.requested_min,
+                    w.requested_max,
+                    w.requested_volume_m3,
+                    w.largest_face_shift()
+                )
+            })
+            .collect()
+    }
+
     /// Depth of still water above `x` at t = 0: under a water column, its top minus the height
     /// of `x`; solids beside water (within the layer thickness) take the nearest column's; 0
     /// elsewhere. SPH turns it into a hydrostatic initial density.

@@ -43,7 +43,7 @@ mod validate;
 pub use engine::{ComputeBackend, Engine, SceneSphSolver};
 pub use error::SceneError;
 pub use estimate::{Limits, ResourceEstimate};
-pub use generate::{Owner, SceneParticles};
+pub use generate::{GeneratedWater, Owner, SceneParticles};
 pub use output::{write_atomic, ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
 pub use run::{resume, run, RunOptions, RunSummary, CHECKPOINT_FILE};

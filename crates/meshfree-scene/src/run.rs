@@ -97,9 +97,12 @@ pub struct RunSummary {
     /// Simulated time of the last checkpoint written, s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_checkpoint_s: Option<f64>,
-    /// What the scene may mean but probably does not ([`Scene::warnings`]).
+    /// What the scene may mean but probably does not ([`Scene::warnings`], and water the
+    /// lattice realised away from where the scene put it, [`crate::SceneParticles::warnings`]).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub scene_warnings: Vec<String>,
+    /// Each fluid block as generated, against the scene's.
+    pub generated_water: Vec<crate::generate::GeneratedWater>,
     /// Guards that tripped under `guards = "warn"` (the first 100).
     pub warnings: Vec<String>,
     /// Outputs that could not be written, each with the system's reason.
@@ -299,6 +302,12 @@ fn execute(
     engine.set_end_time(scene.t_end);
     let probes = ProbeSet::new(scene, &generated, &engine)?;
     let total = generated.particles.len();
+    let generated_water = generated.water.clone();
+    let mut scene_warnings = scene.warnings();
+    for w in generated.warnings() {
+        eprintln!("warning: {w}");
+        scene_warnings.push(w);
+    }
     let fluid = generated
         .particles
         .count_of(meshfree_core::ParticleKind::Fluid);
@@ -426,7 +435,8 @@ fn execute(
             estimate: estimate.clone(),
             resumed_from_s: state.resumed_from.clone(),
             last_checkpoint_s: state.last_checkpoint,
-            scene_warnings: scene.warnings(),
+            scene_warnings: scene_warnings.clone(),
+            generated_water: generated_water.clone(),
             warnings: engine.warnings().to_vec(),
             write_errors: state.write_errors.clone(),
             parameters: engine.parameters_description(),
