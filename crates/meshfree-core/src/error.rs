@@ -8,6 +8,7 @@ use std::fmt;
 /// assert_eq!(err.to_string(), "invalid parameter `h` = -0.1: expected a finite value > 0");
 /// ```
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum ParameterError {
     /// The value is NaN, infinite, or outside the stated range.
     Invalid {
@@ -116,6 +117,7 @@ impl std::error::Error for ParameterError {}
 
 /// Why a neighbour search could not be built.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum NeighbourError {
     /// A construction parameter (radius, cell size, bounds) is invalid.
     Parameter(ParameterError),

@@ -6,6 +6,7 @@ use crate::real::{all_finite, Real, Vector};
 /// MPS dummies only complete the number density of the walls.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[repr(u8)]
+#[non_exhaustive]
 pub enum ParticleKind {
     /// A fluid particle: moves, carries mass and momentum.
     Fluid = 0,

@@ -67,6 +67,7 @@ impl Column {
 
 /// What can be wrong with a saved state.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum StateError {
     /// The record has no column of this name.
     Missing {

@@ -3,6 +3,7 @@ use meshfree_sph::SphError;
 
 /// Why the GPU backend could not be set up or a step failed.
 #[derive(Debug)]
+#[non_exhaustive]
 pub enum GpuError {
     /// No adapter was found on any backend that this build of wgpu can use.
     NoAdapter {

@@ -3,6 +3,7 @@ use std::fmt;
 
 /// Why an MPS solver could not be built or could not take a step.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum MpsError {
     /// A parameter is out of range; the message names it and its value.
     Parameter(ParameterError),

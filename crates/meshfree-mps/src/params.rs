@@ -132,6 +132,7 @@ pub struct Collision {
 /// Parameters of the MPS solver. [`MpsParameters::new`] fills in the reference paper's
 /// defaults (Section 2.3 and Table 1).
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct MpsParameters<const D: usize> {
     /// Initial particle spacing `l0` (m).
     pub l0: f64,

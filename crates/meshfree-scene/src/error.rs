@@ -5,6 +5,7 @@ use meshfree_sph::SphError;
 /// What can go wrong with a scene: reading it, checking it, building its particles, running it
 /// or writing its outputs. Messages name the field (as a TOML path) and the problem.
 #[derive(Debug)]
+#[non_exhaustive]
 pub enum SceneError {
     /// The TOML text does not parse into a scene (unknown key, missing field, wrong type); the
     /// message is the parser's, with line and column.

@@ -67,6 +67,7 @@ impl ResourceEstimate {
 /// allocates, with the estimate in the message.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[non_exhaustive]
 pub struct Limits {
     /// Most particles (default 50 million: about 30 GB for SPH).
     pub max_particles: f64,

@@ -158,6 +158,7 @@ impl Default for FluidProperties {
 /// SPH settings; `None` keeps the default of [`meshfree_sph::SphParameters::new`].
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[non_exhaustive]
 pub struct SphSettings {
     /// Artificial viscosity α of Eq. (4) (default 0.01).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -219,6 +220,7 @@ pub const DEFAULT_SPH_BOUNDARY: &str = "mdbc";
 /// MPS settings; `None` keeps the default of [`meshfree_mps::MpsParameters::new`].
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[non_exhaustive]
 pub struct MpsSettings {
     /// `r_e / l0` (default 2.1, Table 1).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -532,6 +534,7 @@ pub struct Comparison {
 /// What a run writes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[non_exhaustive]
 pub struct OutputSettings {
     /// Output folder (default `out/<scene name>`).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -96,6 +96,7 @@ pub enum EscapePolicy {
 /// Parameters of the SPH solver. [`SphParameters::new`] fills in the reference paper's
 /// defaults (Section 3 and Table 1); every field can be changed before building the solver.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SphParameters<T: Real, const D: usize> {
     /// Initial particle spacing `dp` (m).
     pub dp: T,
