@@ -662,6 +662,21 @@ fn a_checkpoint_of_another_method_or_a_corrupt_one_is_refused() {
     let message = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{message}");
     assert!(message.contains("corrupt"), "{message}");
+    // Restore the checkpoint: a t_end before it is refused, naming the field.
+    std::fs::write(&path, &bytes).unwrap();
+    let output = Command::new(BINARY)
+        .args([
+            "resume",
+            out.to_str().unwrap(),
+            "--quiet",
+            "--t-end",
+            "0.01",
+        ])
+        .output()
+        .unwrap();
+    let message = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{message}");
+    assert!(message.contains("`t_end`"), "{message}");
     let missing = Command::new(BINARY)
         .args(["resume", dir.join("nowhere").to_str().unwrap()])
         .output()

@@ -147,8 +147,22 @@ pub fn resume(
         scene.t_end = t;
     }
     scene.validate()?;
+    let saved = record.f64("time")?;
+    if scene.t_end < saved {
+        return Err(SceneError::field(
+            "t_end",
+            format!(
+                "{} s is before the checkpoint's time, {saved} s: a resumed run can only go on",
+                scene.t_end
+            ),
+        ));
+    }
     let mut options = options.clone();
-    options.backend = record.text("run.backend")?.parse()?;
+    // Checkpoints written before the backend was recorded are all of the CPU backend.
+    options.backend = match record.text("run.backend") {
+        Err(meshfree_core::StateError::Missing { .. }) => ComputeBackend::Cpu,
+        backend => backend?.parse()?,
+    };
     execute(&scene, &options, Some(record))
 }
 
