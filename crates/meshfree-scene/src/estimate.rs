@@ -100,31 +100,6 @@ pub fn available_memory() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
-pub(crate) fn volume(shape: &Shape) -> f64 {
-    match *shape {
-        Shape::Cuboid { min, max } => (0..3).map(|k| max[k] - min[k]).product(),
-        Shape::Ball { radius, .. } => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
-        Shape::Cylinder { radius, height, .. } => std::f64::consts::PI * radius * radius * height,
-    }
-}
-
-/// The shape shrunk by `depth` on every side (empty when it vanishes).
-fn shrunk_volume(shape: &Shape, depth: f64) -> f64 {
-    match *shape {
-        Shape::Cuboid { min, max } => (0..3)
-            .map(|k| (max[k] - min[k] - 2.0 * depth).max(0.0))
-            .product(),
-        Shape::Ball { radius, .. } => {
-            4.0 / 3.0 * std::f64::consts::PI * (radius - depth).max(0.0).powi(3)
-        }
-        Shape::Cylinder { radius, height, .. } => {
-            std::f64::consts::PI
-                * (radius - depth).max(0.0).powi(2)
-                * (height - 2.0 * depth).max(0.0)
-        }
-    }
-}
-
 /// Lattice points of a box, `Π round(L_k / dp)` (a box gets a lattice fitted to its faces).
 fn box_count(extent: [f64; 3], dp: f64) -> f64 {
     extent.iter().map(|l| (l / dp).round().max(0.0)).product()
@@ -149,7 +124,7 @@ impl Scene {
             .iter()
             .map(|b| match b.shape {
                 Shape::Cuboid { min, max } => box_count([0, 1, 2].map(|k| max[k] - min[k]), dp),
-                ref other => volume(other) / cell_volume,
+                ref other => other.volume() / cell_volume,
             })
             .sum();
         let layers = self.boundary_layers() as f64;
@@ -167,7 +142,7 @@ impl Scene {
         let solids: f64 = self
             .solids
             .iter()
-            .map(|s| (volume(&s.shape) - shrunk_volume(&s.shape, wall)) / cell_volume)
+            .map(|s| (s.shape.volume() - s.shape.volume_inset(wall)) / cell_volume)
             .sum();
         let particles = fluid + tank + solids;
         let support = self.support_over_dp();

@@ -201,7 +201,7 @@ impl Scene {
                 }
             }
             water.push(GeneratedWater {
-                requested_volume_m3: crate::estimate::volume(&block.shape),
+                requested_volume_m3: block.shape.volume(),
                 realised_volume_m3: (particles.len() - first) as f64 * dp * dp * dp,
                 requested_min: lo,
                 requested_max: hi,

@@ -337,6 +337,31 @@ impl Shape {
         Self::Cuboid { min, max }
     }
 
+    /// Volume, m³.
+    pub fn volume(&self) -> f64 {
+        self.volume_inset(0.0)
+    }
+
+    /// Volume of the shape shrunk by `depth` on every side (0 once it vanishes), m³.
+    pub fn volume_inset(&self, depth: f64) -> f64 {
+        use std::f64::consts::PI;
+        match *self {
+            Self::Cuboid { min, max } => (0..3)
+                .map(|k| (max[k] - min[k] - 2.0 * depth).max(0.0))
+                .product(),
+            Self::Ball { radius, .. } => 4.0 / 3.0 * PI * (radius - depth).max(0.0).powi(3),
+            Self::Cylinder { radius, height, .. } => {
+                PI * (radius - depth).max(0.0).powi(2) * (height - 2.0 * depth).max(0.0)
+            }
+        }
+    }
+
+    /// The smallest side of the axis-aligned bounds, m.
+    pub fn thinnest_side(&self) -> f64 {
+        let (a, b) = self.bounds();
+        (0..3).map(|k| b[k] - a[k]).fold(f64::INFINITY, f64::min)
+    }
+
     /// Axis-aligned bounds.
     pub fn bounds(&self) -> (Point, Point) {
         match *self {

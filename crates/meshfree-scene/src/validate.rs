@@ -243,8 +243,7 @@ impl Scene {
             }
         }
         for (i, block) in self.fluid_blocks.iter().enumerate() {
-            let (a, b) = block.shape.bounds();
-            let thinnest = (0..3).map(|k| b[k] - a[k]).fold(f64::INFINITY, f64::min);
+            let thinnest = block.shape.thinnest_side();
             if thinnest < MIN_SPACINGS_ACROSS_WATER * self.dp {
                 return Err(SceneError::field(
                     format!("fluid_block[{i}].shape"),
@@ -474,8 +473,7 @@ impl Scene {
     pub fn warnings(&self) -> Vec<String> {
         let mut warnings = Vec::new();
         for (i, block) in self.fluid_blocks.iter().enumerate() {
-            let (a, b) = block.shape.bounds();
-            let thinnest = (0..3).map(|k| b[k] - a[k]).fold(f64::INFINITY, f64::min);
+            let thinnest = block.shape.thinnest_side();
             if thinnest < FEW_SPACINGS_ACROSS_WATER * self.dp {
                 warnings.push(format!(
                     "fluid_block[{i}].shape: its thinnest side, {thinnest} m, is only {:.2} \
