@@ -28,6 +28,15 @@ const STORAGE_BUFFERS: u32 = 13;
 const CELL_WIDENING: f32 = 1.0 + 1e-4;
 /// Steps recorded into one submission at most.
 const MAX_BATCH: u32 = 256;
+/// The status slots a checkpoint keeps: the two-float clock, the last step, the escape and
+/// alive counters (the step count is saved as the host's `u64`).
+const SAVED_STATUS: [usize; 5] = [
+    status::TIME_HI,
+    status::TIME_LO,
+    status::DT,
+    status::ESCAPED,
+    status::FLUID_ALIVE,
+];
 
 /// The uniform block of the shader (`Params` in `sph.wgsl`; the layouts match field by field).
 #[repr(C)]
@@ -605,15 +614,7 @@ impl GpuSphSolver {
         record.put_u32s("removed", removed);
         record.put_u32s(
             "status",
-            [
-                status::TIME_HI,
-                status::TIME_LO,
-                status::DT,
-                status::ESCAPED,
-                status::FLUID_ALIVE,
-            ]
-            .map(|slot| self.status.get(slot))
-            .to_vec(),
+            SAVED_STATUS.map(|slot| self.status.get(slot)).to_vec(),
         );
         record.put_f64("time", self.time);
         record.put_u64("steps", self.steps);
@@ -645,7 +646,7 @@ impl GpuSphSolver {
             .into());
         }
         let slots = record.u32s("status")?;
-        meshfree_core::state::check_length("status", 5, slots.len())?;
+        meshfree_core::state::check_length("status", SAVED_STATUS.len(), slots.len())?;
         self.host = particles;
         self.upload_state();
         let body = |i: usize| self.body_of.get(i).copied().unwrap_or(NO_BODY);
@@ -657,22 +658,13 @@ impl GpuSphSolver {
                 bytemuck::cast_slice(&entry),
             );
         }
-        for (slot, &value) in [
-            status::TIME_HI,
-            status::TIME_LO,
-            status::DT,
-            status::ESCAPED,
-            status::FLUID_ALIVE,
-        ]
-        .iter()
-        .zip(slots)
-        {
-            self.status.set(*slot, value);
+        for (&slot, &value) in SAVED_STATUS.iter().zip(slots) {
+            self.status.set(slot, value);
         }
         self.time = record.f64("time")?;
         self.steps = record.u64("steps")?;
         self.status.set(status::STEPS, self.steps as u32);
-        self.dt = f32::from_bits(slots[2]);
+        self.dt = self.status.f32(status::DT);
         self.warnings = record.lines("warnings")?;
         Ok(())
     }
