@@ -180,18 +180,8 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         Command::Run(scene, mut options) => {
-            match scene.check_resources() {
-                Ok(estimate) => {
-                    eprintln!("estimate: {}", estimate.describe());
-                    for w in scene.warnings() {
-                        eprintln!("warning: {w}");
-                    }
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::FAILURE;
-                }
-            }
+            // The run refuses what exceeds the limits (with this estimate in the message).
+            eprintln!("estimate: {}", scene.estimate().describe());
             options.stop = Some(stop_flag());
             (run(&scene, &options), scene.output_dir())
         }

@@ -42,6 +42,16 @@ pub enum ComputeBackend {
     Gpu,
 }
 
+impl ComputeBackend {
+    /// `"cpu"` or `"gpu"`, as [`FromStr`](std::str::FromStr) reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cpu => "cpu",
+            Self::Gpu => "gpu",
+        }
+    }
+}
+
 impl std::str::FromStr for ComputeBackend {
     type Err = SceneError;
     fn from_str(s: &str) -> Result<Self, SceneError> {
@@ -481,6 +491,15 @@ impl Engine {
             #[cfg(feature = "gpu")]
             Self::SphGpu(g) => g.sync(),
             _ => Ok(()),
+        }
+    }
+
+    /// Where the solver runs.
+    pub fn backend(&self) -> ComputeBackend {
+        match self {
+            #[cfg(feature = "gpu")]
+            Self::SphGpu(_) => ComputeBackend::Gpu,
+            _ => ComputeBackend::Cpu,
         }
     }
 

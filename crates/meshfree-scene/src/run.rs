@@ -174,6 +174,12 @@ struct OutputLock {
 impl OutputLock {
     fn acquire(dir: &Path) -> Result<Self, SceneError> {
         let path = dir.join(".lock");
+        // pid 0: a lock being written this instant by another run, or unreadable.
+        let locked = |pid: u32| SceneError::Locked {
+            dir: dir.display().to_string(),
+            pid,
+        };
+        // A second try after taking over a stale lock.
         for _ in 0..2 {
             match std::fs::OpenOptions::new()
                 .write(true)
@@ -194,28 +200,13 @@ impl OutputLock {
                         Some(pid) if !process_alive(pid) => {
                             let _ = std::fs::remove_file(&path);
                         }
-                        Some(pid) => {
-                            return Err(SceneError::Locked {
-                                dir: dir.display().to_string(),
-                                pid,
-                            })
-                        }
-                        // Being written this instant by another run, or unreadable.
-                        None => {
-                            return Err(SceneError::Locked {
-                                dir: dir.display().to_string(),
-                                pid: 0,
-                            })
-                        }
+                        other => return Err(locked(other.unwrap_or(0))),
                     }
                 }
                 Err(e) => return Err(SceneError::io(&path, e)),
             }
         }
-        Err(SceneError::Locked {
-            dir: dir.display().to_string(),
-            pid: 0,
-        })
+        Err(locked(0))
     }
 }
 
@@ -273,9 +264,9 @@ impl Schedule {
 /// Everything of a run that is not the solver: outputs, schedules, counters.
 struct RunState {
     csv: Option<ProbeCsv>,
-    snapshots: Option<Snapshots>,
     samples: Schedule,
-    snapshot_times: Option<Schedule>,
+    /// The snapshot series and its times (when the scene asks for snapshots).
+    snapshots: Option<(Snapshots, Schedule)>,
     checkpoint_times: Option<Schedule>,
     particle_steps: f64,
     /// Wall seconds of earlier parts of a resumed run.
@@ -286,21 +277,72 @@ struct RunState {
     files: Vec<String>,
 }
 
-fn schedule_record(record: &mut StateRecord, name: &str, schedule: &Option<Schedule>) {
-    if let Some(s) = schedule {
-        record.put_u64(name, s.next);
+impl RunState {
+    /// Adds the run's own state to a checkpoint: output lengths, schedules, counters. Probe
+    /// rows are flushed first, so the recorded length is what the file holds.
+    fn save_into(&mut self, record: &mut StateRecord, wall_s: f64) -> Result<(), SceneError> {
+        if let Some(csv) = self.csv.as_mut() {
+            csv.flush()?;
+            record.put_u64("run.csv_bytes", csv.bytes());
+        }
+        record.put_u64("run.next_sample", self.samples.next);
+        if let Some((series, times)) = &self.snapshots {
+            record.put_u64("run.next_snapshot", times.next);
+            let lines: Vec<String> = series
+                .series()
+                .iter()
+                .map(|(t, name)| format!("{t:?}\t{name}"))
+                .collect();
+            record.put_lines("run.snapshots", &lines);
+        }
+        if let Some(times) = &self.checkpoint_times {
+            record.put_u64("run.next_checkpoint", times.next);
+        }
+        record.put_f64("run.particle_steps", self.particle_steps);
+        record.put_f64("run.wall_s", wall_s);
+        record.put_f64s("run.resumed_from", self.resumed_from.clone());
+        Ok(())
     }
-}
 
-fn restore_schedule(
-    record: &StateRecord,
-    name: &str,
-    schedule: &mut Option<Schedule>,
-) -> Result<(), SceneError> {
-    if let Some(s) = schedule.as_mut() {
-        s.next = record.u64(name)?;
+    /// Takes back what [`save_into`](Self::save_into) recorded, the probe file cut back to its
+    /// recorded length, for a run resumed at `time`.
+    fn restore_from(
+        &mut self,
+        record: &StateRecord,
+        dir: &Path,
+        csv_columns: &[String],
+        time: f64,
+    ) -> Result<(), SceneError> {
+        if !csv_columns.is_empty() {
+            self.csv = Some(ProbeCsv::resume(
+                &dir.join("probes.csv"),
+                csv_columns,
+                record.u64("run.csv_bytes")?,
+            )?);
+        }
+        self.samples.next = record.u64("run.next_sample")?;
+        if let Some((series, times)) = self.snapshots.as_mut() {
+            times.next = record.u64("run.next_snapshot")?;
+            let saved = record
+                .lines("run.snapshots")?
+                .iter()
+                .filter_map(|l| {
+                    let (t, name) = l.split_once('\t')?;
+                    Some((t.parse().ok()?, name.to_string()))
+                })
+                .collect();
+            *series = Snapshots::resume(dir, saved);
+        }
+        if let Some(times) = self.checkpoint_times.as_mut() {
+            times.next = record.u64("run.next_checkpoint")?;
+        }
+        self.particle_steps = record.f64("run.particle_steps")?;
+        self.wall_before = record.f64("run.wall_s")?;
+        self.resumed_from = record.f64s("run.resumed_from")?.to_vec();
+        self.resumed_from.push(time);
+        self.last_checkpoint = Some(time);
+        Ok(())
     }
-    Ok(())
 }
 
 fn execute(
@@ -318,9 +360,9 @@ fn execute(
     let total = generated.particles.len();
     let generated_water = generated.water.clone();
     let mut scene_warnings = scene.warnings();
-    for w in generated.warnings() {
+    scene_warnings.extend(generated.warnings());
+    for w in &scene_warnings {
         eprintln!("warning: {w}");
-        scene_warnings.push(w);
     }
     let fluid = generated
         .particles
@@ -332,9 +374,11 @@ fn execute(
     let mut failure: Option<SceneError> = None;
     let mut state = RunState {
         csv: None,
-        snapshots: scene.output.snapshot_interval.map(|_| Snapshots::new(&dir)),
         samples: Schedule::new(scene.output.probe_interval),
-        snapshot_times: scene.output.snapshot_interval.map(Schedule::new),
+        snapshots: scene
+            .output
+            .snapshot_interval
+            .map(|every| (Snapshots::new(&dir), Schedule::new(every))),
         checkpoint_times: scene.output.checkpoint_interval.map(Schedule::new),
         particle_steps: 0.0,
         wall_before: 0.0,
@@ -368,32 +412,7 @@ fn execute(
         }
         Some(record) => {
             engine.restore_state(record)?;
-            if !probes.columns().is_empty() {
-                state.csv = Some(ProbeCsv::resume(
-                    &csv_path,
-                    probes.columns(),
-                    record.u64("run.csv_bytes")?,
-                )?);
-            }
-            state.samples.next = record.u64("run.next_sample")?;
-            restore_schedule(record, "run.next_snapshot", &mut state.snapshot_times)?;
-            restore_schedule(record, "run.next_checkpoint", &mut state.checkpoint_times)?;
-            if state.snapshots.is_some() {
-                let series = record
-                    .lines("run.snapshots")?
-                    .iter()
-                    .filter_map(|l| {
-                        let (t, name) = l.split_once('\t')?;
-                        Some((t.parse().ok()?, name.to_string()))
-                    })
-                    .collect();
-                state.snapshots = Some(Snapshots::resume(&dir, series));
-            }
-            state.particle_steps = record.f64("run.particle_steps")?;
-            state.wall_before = record.f64("run.wall_s")?;
-            state.resumed_from = record.f64s("run.resumed_from")?.to_vec();
-            state.resumed_from.push(engine.time());
-            state.last_checkpoint = Some(engine.time());
+            state.restore_from(record, &dir, probes.columns(), engine.time())?;
         }
     }
     if state.csv.is_some() {
@@ -461,7 +480,7 @@ fn execute(
     while failure.is_none() {
         let t = engine.time();
         let sample_due = state.csv.is_some() && state.samples.due(t);
-        let snapshot_due = state.snapshot_times.is_some_and(|s| s.due(t));
+        let snapshot_due = state.snapshots.as_ref().is_some_and(|(_, s)| s.due(t));
         let checkpoint_due = state.checkpoint_times.is_some_and(|s| s.due(t));
         if sample_due || snapshot_due {
             if let Err(e) = engine.sync() {
@@ -482,16 +501,13 @@ fn execute(
             }
             state.samples.passed(t);
         }
-        if snapshot_due {
-            let s = state.snapshots.as_mut().expect("due only with snapshots");
-            if let Err(e) = s.write(t, engine.particles()) {
+        if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
+            if let Err(e) = series.write(t, engine.particles()) {
                 state.write_errors.push(e.to_string());
                 failure = Some(e);
                 break;
             }
-            if let Some(s) = state.snapshot_times.as_mut() {
-                s.passed(t);
-            }
+            times.passed(t);
         }
         let finished = engine.time() >= scene.t_end;
         let stop_asked = options
@@ -527,9 +543,12 @@ fn execute(
         if state.csv.is_some() {
             target = target.min(state.samples.time());
         }
-        for s in [state.snapshot_times, state.checkpoint_times]
-            .into_iter()
-            .flatten()
+        for s in [
+            state.snapshots.as_ref().map(|(_, s)| *s),
+            state.checkpoint_times,
+        ]
+        .into_iter()
+        .flatten()
         {
             target = target.min(s.time());
         }
@@ -649,34 +668,11 @@ fn write_checkpoint(
     let mut record = StateRecord::new();
     engine.save_state(&mut record)?;
     record.put_text("run.scene", scene.to_toml()?);
-    record.put_text(
-        "run.backend",
-        match engine.backend_description().as_str() {
-            "cpu" => "cpu",
-            _ => "gpu",
-        },
-    );
-    if let Some(csv) = state.csv.as_mut() {
-        csv.flush()?;
-        record.put_u64("run.csv_bytes", csv.bytes());
-    }
-    record.put_u64("run.next_sample", state.samples.next);
-    schedule_record(&mut record, "run.next_snapshot", &state.snapshot_times);
-    schedule_record(&mut record, "run.next_checkpoint", &state.checkpoint_times);
-    if let Some(s) = &state.snapshots {
-        let lines: Vec<String> = s
-            .series()
-            .iter()
-            .map(|(t, name)| format!("{t:?}\t{name}"))
-            .collect();
-        record.put_lines("run.snapshots", &lines);
-    }
-    record.put_f64("run.particle_steps", state.particle_steps);
-    record.put_f64(
-        "run.wall_s",
+    record.put_text("run.backend", engine.backend().name());
+    state.save_into(
+        &mut record,
         state.wall_before + started.elapsed().as_secs_f64(),
-    );
-    record.put_f64s("run.resumed_from", state.resumed_from.clone());
+    )?;
     write_atomic(&dir.join(CHECKPOINT_FILE), &record.to_bytes())?;
     state.last_checkpoint = Some(engine.time());
     Ok(())
