@@ -66,12 +66,17 @@ fn bench(c: &mut Criterion) {
                 }
             };
             // Start from a moving flow, not from rest.
-            engine.advance_steps(5).unwrap();
-            let n = engine.particles().len();
+            for _ in 0..5 {
+                engine.step().unwrap();
+            }
+            let n = engine.particles().unwrap().len();
             // Steps per timed batch: about a second of work at the rate of a first batch.
             let probe = Instant::now();
-            engine.advance_steps(2).unwrap();
-            let per_step = probe.elapsed().as_secs_f64() / 2.0;
+            let (t0, s0) = (engine.time(), engine.steps());
+            engine.advance_to(t0 + 1e-12).unwrap();
+            engine.advance_to(engine.time() + 1e-12).unwrap();
+            let per_step = probe.elapsed().as_secs_f64() / (engine.steps() - s0) as f64;
+            let dt = (engine.time() - t0) / (engine.steps() - s0) as f64;
             let batch = ((1.0 / per_step) as u64).clamp(1, 2000);
             let (mut steps, mut simulated, mut wall) = (0u64, 0.0f64, 0.0f64);
             group
@@ -83,11 +88,16 @@ fn bench(c: &mut Criterion) {
                 b.iter_custom(|iterations| {
                     let t0 = engine.time();
                     let start = Instant::now();
+                    let s0 = engine.steps();
                     for _ in 0..iterations {
-                        engine.advance_steps(batch).unwrap();
+                        // About `batch` steps at the mean step so far (the variable Δt makes
+                        // it approximate; the line printed below counts the steps taken).
+                        engine
+                            .advance_to(engine.time() + batch as f64 * dt)
+                            .unwrap();
                     }
                     let elapsed = start.elapsed();
-                    steps += iterations * batch;
+                    steps += engine.steps() - s0;
                     simulated += engine.time() - t0;
                     wall += elapsed.as_secs_f64();
                     elapsed

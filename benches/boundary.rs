@@ -23,7 +23,7 @@ fn engine(dp: f64, model: &str) -> Engine {
     scene.sph.mdbc_every_stage = Some(every_stage);
     let (mut engine, _) = Engine::build(&scene).unwrap();
     for _ in 0..5 {
-        engine.advance().unwrap();
+        engine.step().unwrap();
     }
     engine
 }
@@ -42,12 +42,10 @@ fn boundary(c: &mut Criterion) {
     for dp in sizes {
         for model in ["dbc", "mdbc", "mdbc_once_per_step"] {
             let mut e = engine(dp, model);
-            let n = e.particle_count();
+            let n = e.particles().unwrap().len();
             println!("{model} dp {dp}: {n} particles, {threads} threads");
             group.throughput(Throughput::Elements(n as u64));
-            group.bench_function(BenchmarkId::new(model, n), |b| {
-                b.iter(|| e.advance().unwrap())
-            });
+            group.bench_function(BenchmarkId::new(model, n), |b| b.iter(|| e.step().unwrap()));
         }
     }
     group.finish();

@@ -39,7 +39,7 @@ fn kleefsman(l0: f64, preconditioner: Preconditioner, wall_surface: bool) -> Mps
     }
     // Start from a moving flow, not from rest.
     for _ in 0..20 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     solver
 }
@@ -78,7 +78,7 @@ fn bench_solver(c: &mut Criterion, label: &str, solver: impl FnOnce() -> MpsSolv
     let (mut steps, mut iterations) = (0usize, 0usize);
     group.bench_function(BenchmarkId::new(label, n), |b| {
         b.iter(|| {
-            solver.advance().unwrap();
+            solver.step().unwrap();
             steps += 1;
             iterations += solver.last_step_info().iterations;
         })

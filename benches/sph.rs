@@ -34,7 +34,7 @@ fn kleefsman<T: Real>(dp: f64, h_over_dp: f64, diffusion: DensityDiffusion<T>) -
     let mut solver = SphSolver::new(particles, params).unwrap();
     // Start from a moving flow, not from rest.
     for _ in 0..5 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     solver
 }
@@ -59,7 +59,7 @@ fn bench_solver<T: Real>(
         .measurement_time(Duration::from_secs(if n > 500_000 { 40 } else { 10 }))
         .throughput(Throughput::Elements(n as u64));
     group.bench_function(BenchmarkId::new(label, n), |b| {
-        b.iter(|| solver.advance().unwrap())
+        b.iter(|| solver.step().unwrap())
     });
     group.finish();
 }

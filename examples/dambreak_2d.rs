@@ -108,7 +108,7 @@ fn run_sph(args: &Args) -> Result<(), Box<dyn Error>> {
         if solver.time() >= args.t_end {
             break;
         }
-        solver.advance()?;
+        solver.step()?;
     }
     let wall = started.elapsed().as_secs_f64();
     let steps = solver.steps();
@@ -164,7 +164,7 @@ fn run_mps(args: &Args) -> Result<(), Box<dyn Error>> {
         if solver.time() >= args.t_end {
             break;
         }
-        solver.advance()?;
+        solver.step()?;
         iterations += solver.last_step_info().iterations;
     }
     let wall = started.elapsed().as_secs_f64();

@@ -203,7 +203,7 @@ fn march<S: Solver<f64, 2>>(
     (out, front)
 }
 
-fn run_sph_case<K: SphKernel<f64, 2>>(
+fn run_sph_case<K: SphKernel<f64, 2> + 'static>(
     c: &SphChange,
     dam: bool,
     kernel: impl Fn(f64) -> K,

@@ -32,9 +32,9 @@ fn one_driver_runs_both_methods() {
         Vector::from([0.3, 0.3]),
         Vector::from([0.3, 0.5]),
     );
-    let (sph_steps, _) = drive(&meshfree::sph::CpuBackend, particles, &params, 0.05);
+    let (sph_steps, _) = drive(&meshfree::sph::SphCpuBackend, particles, &params, 0.05);
     let (particles, params) = common::mps_tank::<2>(0.05, 0.3, 0.3);
-    let (mps_steps, _) = drive(&meshfree::mps::CpuBackend, particles, &params, 0.05);
+    let (mps_steps, _) = drive(&meshfree::mps::MpsCpuBackend, particles, &params, 0.05);
     // MPS steps are limited by the flow speed, SPH's by the speed of sound: far fewer MPS steps.
     assert!(
         mps_steps * 3 < sph_steps,

@@ -37,7 +37,7 @@ fn mps_dam_break_front_follows_koshizuka_oka() {
             ));
             next += 0.01;
         }
-        solver.advance().unwrap();
+        solver.step().unwrap();
         assert!(solver.last_step_info().residual < 1e-8);
     }
     common::assert_front_follows("MPS", &front, &data, 0.6, 0.35);

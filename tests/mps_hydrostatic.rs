@@ -23,7 +23,7 @@ fn hydrostatic<const D: usize>(
     let mut iterations = 0;
     let mut sums = std::collections::HashMap::<u32, (f64, f64, usize)>::new();
     while solver.time() < t_end {
-        solver.advance().unwrap();
+        solver.step().unwrap();
         iterations += solver.last_step_info().iterations;
         if solver.time() >= 0.75 * t_end {
             let p = solver.particles();

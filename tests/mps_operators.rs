@@ -196,7 +196,7 @@ fn pressure_solve_matches_direct_factorisations() {
     let (particles, params) = common::mps_tank::<2>(0.05, 0.5, 0.4);
     let mut solver = MpsSolver::new(particles, params).unwrap();
     for _ in 0..5 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let (a, b) = solver.last_pressure_system();
     let n = a.dim();
@@ -283,7 +283,7 @@ fn multigrid_iterations_stay_flat_with_resolution() {
         params.preconditioner = Preconditioner::Multigrid { sweeps: 1 };
         let mut solver = MpsSolver::new(particles, params).unwrap();
         for _ in 0..3 {
-            solver.advance().unwrap();
+            solver.step().unwrap();
         }
         let (a, b) = solver.last_pressure_system();
         let n = a.dim();
@@ -425,7 +425,7 @@ fn a_pressure_solve_that_does_not_converge_is_reported() {
     // Multigrid solves a system this small (under 400 unknowns) directly, in one iteration.
     params.preconditioner = Preconditioner::Jacobi;
     let mut solver = MpsSolver::new(particles, params).unwrap();
-    match solver.advance() {
+    match solver.step() {
         Err(MpsError::PressureSolveFailed {
             step: 1,
             iterations,
@@ -462,7 +462,7 @@ fn a_closed_box_without_free_surface_is_solvable() {
         params.compressibility = compressibility;
         let mut solver = MpsSolver::new(particles, params).unwrap();
         for _ in 0..30 {
-            solver.advance().unwrap();
+            solver.step().unwrap();
         }
         let info = solver.last_step_info();
         let p = solver.particles();
@@ -500,7 +500,7 @@ fn per_particle_lambda_runs_with_bicgstab() {
     params.preconditioner = meshfree::mps::Preconditioner::Jacobi;
     let mut solver = MpsSolver::new(particles, params).unwrap();
     while solver.time() < 0.3 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
         assert!(solver.last_step_info().residual <= 1e-8);
     }
     let p = solver.particles();

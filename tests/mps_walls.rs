@@ -18,9 +18,9 @@ fn kleefsman_mps(surface_collision: bool) -> Scene {
 }
 
 /// How deep the deepest fluid particle lies inside the box (m; 0 when none is inside).
-fn deepest_inside_the_box(engine: &Engine) -> f64 {
+fn deepest_inside_the_box(engine: &mut Engine) -> f64 {
     let (min, max) = ([0.6635, 0.2955, 0.0], [0.8245, 0.6985, 0.161]);
-    let p = engine.particles();
+    let p = engine.particles().unwrap();
     (0..p.len())
         .filter(|&i| p.kinds()[i].is_fluid())
         .map(|i| {
@@ -49,10 +49,10 @@ fn the_kleefsman_box_keeps_the_water_out_at_the_default_spacing() {
         t += 0.05;
         while engine.time() < t {
             engine
-                .advance()
+                .step()
                 .unwrap_or_else(|e| panic!("t = {}: {e}", engine.time()));
         }
-        deepest = deepest.max(deepest_inside_the_box(&engine));
+        deepest = deepest.max(deepest_inside_the_box(&mut engine));
     }
     assert!(
         deepest < 0.35 * l0,
@@ -62,7 +62,7 @@ fn the_kleefsman_box_keeps_the_water_out_at_the_default_spacing() {
     let (mut engine, _) = Engine::build(&kleefsman_mps(false)).unwrap();
     let mut outcome = Ok(());
     while outcome.is_ok() && engine.time() < T_END {
-        outcome = engine.advance();
+        outcome = engine.step().map(|_| ());
     }
     match outcome {
         Err(SceneError::Mps(MpsError::WallPenetration { .. })) => {}

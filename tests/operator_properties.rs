@@ -55,7 +55,7 @@ proptest! {
         let scale = |p: &ParticleSet<f64, 2>| (0..p.len()).map(|i| p.velocities()[i].norm() * p.masses()[i]).sum::<f64>();
         let mut solver = SphSolver::new(particles, params).unwrap();
         let before = momentum(solver.particles());
-        let report = solver.advance().unwrap();
+        let report = solver.step().unwrap();
         let total_mass: f64 = solver.particles().masses().iter().sum();
         let after = momentum(solver.particles());
         let expected = before + Vector::from([0.0, -9.81]) * (total_mass * report.dt);

@@ -149,13 +149,12 @@ fn the_aureli_gate_rises_on_the_gpu() {
     let (mut engine, generated) = Engine::build_on(&scene, ComputeBackend::Gpu).unwrap();
     let gate = generated.solid_ids(0);
     while engine.time() < scene.t_end {
-        engine.advance_toward(scene.t_end).unwrap();
+        engine.advance_to(scene.t_end).unwrap();
     }
-    engine.sync().unwrap();
-    let p = engine.particles();
+    let lift = 1.25 * engine.time().min(0.24);
+    let p = engine.particles().unwrap();
     let index: std::collections::HashMap<u32, usize> =
         (0..p.len()).map(|i| (p.ids()[i], i)).collect();
-    let lift = 1.25 * engine.time().min(0.24);
     for &id in &gate {
         let z0 = generated.particles.positions()[id as usize].z;
         let z = p.positions()[index[&id]].z;
@@ -165,9 +164,9 @@ fn the_aureli_gate_rises_on_the_gpu() {
             "gate particle {id}: z {z} from {z0}, lift {lift}"
         );
     }
+    let n = gate.len();
     println!(
-        "{} gate particles lifted {lift:.4} m on {}",
-        gate.len(),
+        "{n} gate particles lifted {lift:.4} m on {}",
         engine.backend_description()
     );
 }

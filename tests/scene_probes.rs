@@ -74,14 +74,14 @@ fn tank(method: Method, dp: f64, t_end: f64) -> Scene {
 /// Mean of each probe over `t ∈ [t_end / 2, t_end]`.
 fn mean_readings(scene: &Scene) -> Vec<f64> {
     let (mut engine, generated) = Engine::build(scene).unwrap();
-    let probes = ProbeSet::new(scene, &generated, &engine).unwrap();
+    let mut probes = ProbeSet::new(scene, &generated).unwrap();
     let mut values = vec![0.0; probes.columns().len()];
     let mut sums = vec![0.0; values.len()];
     let mut samples = 0;
     while engine.time() < scene.t_end {
-        engine.advance().unwrap();
+        engine.step().unwrap();
         if engine.time() >= 0.5 * scene.t_end {
-            probes.sample(&engine, &mut values);
+            probes.sample(&engine.probe_context().unwrap(), &mut values);
             for (s, v) in sums.iter_mut().zip(&values) {
                 *s += v;
             }

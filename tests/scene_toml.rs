@@ -230,12 +230,12 @@ fn the_gate_follows_its_imposed_motion_in_both_methods() {
             .map(|&id| generated.particles.positions()[id as usize].z)
             .collect();
         while engine.time() < scene.t_end {
-            engine.advance().unwrap();
+            engine.step().unwrap();
         }
-        let p = engine.particles();
+        let rise = 1.25 * engine.time();
+        let p = engine.particles().unwrap();
         let index_of: std::collections::HashMap<u32, usize> =
             p.ids().iter().enumerate().map(|(i, &id)| (id, i)).collect();
-        let rise = 1.25 * engine.time();
         for (&id, z0) in gate.iter().zip(&start) {
             let z = p.positions()[index_of[&id]].z;
             assert!(

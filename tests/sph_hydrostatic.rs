@@ -27,7 +27,7 @@ fn hydrostatic<T: Real, const D: usize>(
     let speed_bound = 0.05 * (9.81 * depth).sqrt();
     let mut fastest = 0.0f64;
     while solver.time().to_f64() < 1.0 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
         let p = solver.particles();
         let v = (0..p.len())
             .filter(|&i| p.kinds()[i].is_fluid())
@@ -112,7 +112,7 @@ fn kinetic_energy_of_a_released_column_decays() {
     let mut solver = SphSolver::new(particles, params).unwrap();
     let mut energies = Vec::new();
     while solver.time() < 1.0 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
         energies.push((solver.time(), solver.kinetic_energy()));
     }
     let peak = energies.iter().map(|e| e.1).fold(0.0, f64::max);

@@ -70,7 +70,7 @@ fn run_still<B: SphBoundary<f64, 2>>(
         SphSolver::with_kernel_and_boundary(particles, params, kernel, boundary).unwrap();
     let (mut sums, mut samples, mut fastest) = (vec![0.0; sensors.len()], 0, 0.0f64);
     while solver.time() < t_end {
-        solver.advance().unwrap();
+        solver.step().unwrap();
         let p = solver.particles();
         let solid = solver.solid_count();
         let (_, vmax) = p.velocities()[solid..]
@@ -200,7 +200,7 @@ fn dbc_opens_a_gap_after_impacts_and_mdbc_does_not() {
             SphSolver::with_kernel_and_boundary(particles.clone(), params.clone(), kernel, wall)
                 .unwrap();
         while solver.time() < 2.0 {
-            solver.advance().unwrap();
+            solver.step().unwrap();
         }
         floor_clearance(solver.fluid_positions(), width, dp)
     };
@@ -361,7 +361,7 @@ fn mdbc_runs_a_gate_that_lifts_and_follows_it_exactly() {
     solver.set_motion(&gate_ids, lift).unwrap();
     let mut front = 0.0f64;
     while solver.time() < 0.3 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let p = solver.particles();
     for i in 0..p.len() {
@@ -443,7 +443,7 @@ fn a_boundary_model_from_outside_the_library_runs_in_the_solver() {
     };
     let mut solver = SphSolver::with_kernel_and_boundary(particles, params, kernel, wall).unwrap();
     for _ in 0..200 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     // Two passes per symplectic step, each before its interaction.
     assert_eq!(solver.boundary().passes, 400);
@@ -481,7 +481,7 @@ fn one_mdbc_step(
     let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
     let mut solver =
         SphSolver::with_kernel_and_boundary(particles, params.clone(), kernel, mdbc).unwrap();
-    solver.advance().unwrap();
+    solver.step().unwrap();
     let p = solver.particles();
     let i = (0..p.len()).find(|&i| p.ids()[i] == id).unwrap();
     (p.velocities()[i], p.densities()[i])

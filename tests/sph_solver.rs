@@ -47,7 +47,7 @@ fn dam_break_front_follows_koshizuka_oka() {
             front.push((solver.time(), x));
             next += 0.01;
         }
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     common::assert_front_follows("SPH", &front, &data, 0.6, 0.25);
 }
@@ -59,7 +59,7 @@ fn mass_is_conserved_exactly() {
     let count_before = particles.len();
     let mut solver = SphSolver::new(particles, params).unwrap();
     for _ in 0..300 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let p = solver.particles();
     assert_eq!(p.len(), count_before);
@@ -123,7 +123,7 @@ fn mirror_symmetric_collapse_stays_symmetric() {
 
     let mut solver = SphSolver::new(particles, params).unwrap();
     for _ in 0..200 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let p = solver.particles();
     let mut position_of = vec![Vector::zeros(); p.len()];
@@ -259,7 +259,7 @@ fn any_kernel_plugs_in() {
     // A column at rest stays at rest with the cubic spline too (same bound as the hydrostatic
     // tests: 5 % of sqrt(g H)).
     for _ in 0..300 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let p = solver.particles();
     let fastest = (0..p.len())
@@ -300,7 +300,7 @@ fn escaped_particles_stop_the_run_or_are_removed() {
     let (particles, params) = scene(EscapePolicy::Stop);
     let mut solver = SphSolver::new(particles, params).unwrap();
     let err = loop {
-        if let Err(e) = solver.advance() {
+        if let Err(e) = solver.step() {
             break e;
         }
         assert!(solver.time() < 1.0, "the block never left the domain");
@@ -322,7 +322,7 @@ fn escaped_particles_stop_the_run_or_are_removed() {
     let n = particles.len();
     let mut solver = SphSolver::new(particles, params).unwrap();
     let err = loop {
-        match solver.advance() {
+        match solver.step() {
             Ok(_) => assert!(solver.particles().len() + solver.escaped() == n),
             Err(e) => break e,
         }
@@ -336,7 +336,7 @@ fn a_collapsing_time_step_is_reported() {
     let (particles, mut params) = small_scene();
     params.dt_min = 1.0; // far above the acoustic step
     let mut solver = SphSolver::new(particles, params).unwrap();
-    match solver.advance() {
+    match solver.step() {
         Err(SphError::TimeStepCollapsed {
             step: 1,
             dt,
@@ -397,7 +397,7 @@ fn boundary_particles_follow_an_imposed_motion() {
         "a particle moves only once"
     );
     while solver.time() < 0.2 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let t = solver.time();
     let p = solver.particles();
@@ -436,7 +436,7 @@ fn rebuilding_every_few_passes_with_a_skin_gives_the_same_flow() {
         params.neighbour_skin = skin;
         let mut solver = SphSolver::new(particles, params).unwrap();
         for _ in 0..150 {
-            solver.advance().unwrap();
+            solver.step().unwrap();
         }
         let p = solver.particles();
         let mut by_id = vec![Vector::zeros(); p.len()];
@@ -464,7 +464,7 @@ fn laminar_viscosity_keeps_a_column_at_rest_and_limits_the_step() {
     params.viscosity = Viscosity::Laminar { nu: 1e-4 };
     let mut solver = SphSolver::new(particles, params.clone()).unwrap();
     for _ in 0..300 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let p = solver.particles();
     let fastest = (0..p.len())
@@ -476,7 +476,7 @@ fn laminar_viscosity_keeps_a_column_at_rest_and_limits_the_step() {
     let nu = 0.5;
     params.viscosity = Viscosity::Laminar { nu };
     let mut solver = SphSolver::new(particles, params.clone()).unwrap();
-    let dt = solver.advance().unwrap().dt;
+    let dt = solver.step().unwrap().dt;
     let h = params.smoothing_length();
     assert!(dt <= 0.125 * h * h / nu * (1.0 + 1e-12), "dt = {dt}");
 }
@@ -525,7 +525,7 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
             params.pair_evaluation = evaluation;
             let mut solver = SphSolver::new(particles, params).unwrap();
             for _ in 0..400 {
-                solver.advance().unwrap();
+                solver.step().unwrap();
             }
             (positions_by_id(&solver), solver.time())
         };
@@ -559,7 +559,7 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
         }
         let mut solver = SphSolver::new(particles, params).unwrap();
         for _ in 0..40 {
-            solver.advance().unwrap();
+            solver.step().unwrap();
         }
         positions_by_id(&solver)
     };

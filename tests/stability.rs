@@ -41,7 +41,7 @@ fn sph_just_inside_the_stable_range_stays_at_rest() {
     params.cfl = 0.4;
     let mut solver = SphSolver::new(particles, params).unwrap();
     while solver.time() < 0.3 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let share = kinetic_share(solver.particles(), 0.5, 0.5);
     assert!(share < 1e-3, "kinetic energy share {share}");
@@ -66,7 +66,7 @@ fn sph_well_outside_the_stable_range_is_stopped_by_a_guard() {
     }
     let mut solver = SphSolver::new(particles, params).unwrap();
     let error = loop {
-        match solver.advance() {
+        match solver.step() {
             Ok(_) if solver.time() < 2.0 => {}
             Ok(_) => panic!("coef_sound = 2 ran to 2 s without tripping a guard"),
             Err(e) => break e,
@@ -100,7 +100,7 @@ fn mps_just_inside_the_stable_range_stays_at_rest() {
     }
     let mut solver = MpsSolver::new(particles, params).unwrap();
     while solver.time() < 1.0 {
-        solver.advance().unwrap();
+        solver.step().unwrap();
     }
     let share = kinetic_share(solver.particles(), 0.5, 0.5);
     assert!(share < 1e-2, "kinetic energy share {share}");
@@ -121,7 +121,7 @@ fn mps_well_outside_the_stable_range_is_stopped_by_a_guard() {
     params.time_step = TimeStep::Fixed(0.05);
     let mut solver = MpsSolver::new(particles, params).unwrap();
     let error = loop {
-        match solver.advance() {
+        match solver.step() {
             Ok(_) if solver.time() < 5.0 => {}
             Ok(_) => panic!("Δt = 0.05 s ran to 5 s without tripping a guard"),
             Err(e) => break e,
@@ -184,7 +184,7 @@ fn degenerate_sph_scenes_run_or_fail_cleanly() {
         let mut outcome = Ok(());
         // Free fall leaves the 1 m domain after ~0.3 s: Escaped is the expected end.
         for _ in 0..3000 {
-            if let Err(e) = solver.advance() {
+            if let Err(e) = solver.step() {
                 outcome = Err(e);
                 break;
             }
@@ -205,7 +205,7 @@ fn degenerate_mps_scenes_run_or_fail_cleanly() {
         let mut solver = MpsSolver::new(particles, params).unwrap();
         let mut outcome = Ok(());
         for _ in 0..1000 {
-            if let Err(e) = solver.advance() {
+            if let Err(e) = solver.step() {
                 outcome = Err(e);
                 break;
             }

@@ -43,7 +43,7 @@ pub use permutation::{Permutation, Reorder};
 pub use real::{Real, Vector};
 pub use state::{Checkpoint, StateError, StateRecord};
 pub use traits::{
-    Backend, BoundaryError, BoundaryModel, Motion, MpsBoundary, MpsWeight, Neighbour,
-    NeighbourSearch, PointQuery, Probe, ProbeContext, SolidDensity, Solver, SphBoundary, SphKernel,
-    SphSolidPass, StepReport, WallSurface, WallTension,
+    boxed, Backend, BoundaryError, BoundaryModel, DynSolver, Motion, MpsBoundary, MpsWeight,
+    Neighbour, NeighbourSearch, PointQuery, Probe, ProbeContext, SolidDensity, Solver, SolverError,
+    SphBoundary, SphKernel, SphSolidPass, StepReport, WallSurface, WallTension,
 };

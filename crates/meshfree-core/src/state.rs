@@ -103,6 +103,11 @@ pub enum StateError {
         /// What differs.
         reason: String,
     },
+    /// The solver could not produce or take its state (a GPU transfer failed).
+    Unavailable {
+        /// Why.
+        reason: String,
+    },
 }
 
 impl std::fmt::Display for StateError {
@@ -122,6 +127,9 @@ impl std::fmt::Display for StateError {
             Self::Corrupt { reason } => write!(f, "saved state is corrupt: {reason}"),
             Self::Mismatch { reason } => {
                 write!(f, "saved state does not match this solver: {reason}")
+            }
+            Self::Unavailable { reason } => {
+                write!(f, "the solver's state is unavailable: {reason}")
             }
         }
     }
@@ -514,8 +522,8 @@ impl<'a> Reader<'a> {
 /// The solver restored into is built the way the saved one was (same particles at t = 0,
 /// parameters, kernel, boundary model, motions); `restore_state` then replaces what evolved.
 pub trait Checkpoint {
-    /// Adds the solver's state to `record`.
-    fn save_state(&self, record: &mut StateRecord);
+    /// Adds the solver's state to `record` (a GPU backend downloads it first, which can fail).
+    fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError>;
 
     /// Replaces the solver's state by the one in `record`; errors if the record is not of this
     /// kind of solver or of another set-up (other solids, another particle count).

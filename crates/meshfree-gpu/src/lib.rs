@@ -25,7 +25,7 @@
 //! }
 //! // Fails with a clear message (and a hint to use the CPU backend) where no adapter exists.
 //! let mut solver = GpuBackend::new().build(particles, &params)?;
-//! solver.advance_until(0.1)?;
+//! solver.advance_to(0.1)?;
 //! let mut state = ParticleSet::new();
 //! solver.read_state(&mut state)?;
 //! # Ok::<(), Box<dyn std::error::Error>>(())

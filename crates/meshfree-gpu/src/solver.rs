@@ -4,11 +4,15 @@ use crate::status::{self, Status};
 use bytemuck::{Pod, Zeroable};
 use meshfree_core::guard::{GuardAction, WallGuard};
 use meshfree_core::motion::LinearMotion;
-use meshfree_core::state::{StateError, StateRecord};
+use meshfree_core::state::{Checkpoint, StateError, StateRecord};
 use meshfree_core::Motion;
 use meshfree_core::SphKernel;
-use meshfree_core::{ParticleKind, ParticleSet, Permutation, Reorder, Solver, StepReport, Vector};
+use meshfree_core::{
+    NeighbourSearch, ParticleKind, ParticleSet, Permutation, ProbeContext, Reorder, Solver,
+    StepReport, Vector,
+};
 use meshfree_kernels::WendlandC2;
+use meshfree_neighbours::CellList;
 use meshfree_sph::{
     DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, Power, SolidDensity, SphBoundary,
     SphError, SphParameters, Tension, Viscosity,
@@ -149,7 +153,7 @@ struct Buffers {
 /// Every stage rebuilds the cell list on the GPU (cell index and an atomic histogram, an
 /// exclusive prefix scan, a scatter that sorts the particle state by cell) and then runs the
 /// interaction; a one-thread kernel reduces the time-step criteria. The state stays on the GPU:
-/// [`advance_until`](Self::advance_until) records many steps into one submission, the GPU itself
+/// [`advance_to`](Self::advance_to) records many steps into one submission, the GPU itself
 /// stops at the target time or at the first error, and only a 256-byte status comes back per
 /// batch. [`read_state`](Solver::read_state) downloads the particles (for probes and snapshots).
 ///
@@ -193,6 +197,15 @@ pub struct GpuSphSolver {
     /// mDBC: whether each solid, by id (as `ghost_by_id`), may pull the fluid at the last
     /// download (empty when every solid may).
     pulls_by_id: Vec<bool>,
+    /// What [`Solver::probe_context`] downloaded and sorted, kept for the next call.
+    probe_view: Option<ProbeView>,
+}
+
+/// The downloaded state sorted by cell, with the cell list the probes query.
+#[derive(Default)]
+struct ProbeView {
+    particles: ParticleSet<f32, 3>,
+    search: Option<CellList<f32, 3>>,
 }
 
 impl GpuSphSolver {
@@ -338,6 +351,7 @@ impl GpuSphSolver {
             ghost_by_id: Vec::new(),
             mdbc_flags: 0,
             pulls_by_id: Vec::new(),
+            probe_view: None,
         };
         solver.upload_state();
         Ok(solver)
@@ -392,7 +406,7 @@ impl GpuSphSolver {
     /// Advances until the simulated time reaches `t_end` (or the first error), recording up to
     /// 256 steps per submission and reading back only the status between submissions. Returns
     /// the number of steps taken.
-    pub fn advance_until(&mut self, t_end: f64) -> Result<u64, GpuError> {
+    pub fn advance_to(&mut self, t_end: f64) -> Result<u64, GpuError> {
         let first = self.steps;
         while self.time < t_end {
             let remaining = if self.dt > 0.0 {
@@ -601,85 +615,6 @@ impl GpuSphSolver {
         self.status.set(status::END_HI, hi.to_bits());
         self.status
             .set(status::END_LO, ((end - hi as f64) as f32).to_bits());
-    }
-
-    /// Saves the state (downloaded first) into `record`: the particles in host order, the
-    /// removed ones, the two-float clock, the step and escape counters, the warnings. What
-    /// the set-up derives (motions, mDBC ghost nodes, the uniform block) is built again by
-    /// whoever builds the solver that [`restore_state`](Self::restore_state) is called on.
-    pub fn save_state(&mut self, record: &mut StateRecord) -> Result<(), GpuError> {
-        let removed = self.sync_host()?;
-        record.put_solver("sph-gpu");
-        record.put_particles("particles", &self.host);
-        record.put_u32s("removed", removed);
-        record.put_u32s(
-            "status",
-            SAVED_STATUS.map(|slot| self.status.get(slot)).to_vec(),
-        );
-        record.put_f64("time", self.time);
-        record.put_u64("steps", self.steps);
-        record.put_lines("warnings", &self.warnings);
-        Ok(())
-    }
-
-    /// Replaces the state by one [`save_state`](Self::save_state) wrote from a solver built the
-    /// same way. The device order starts as the host order (the next step sorts it), so a
-    /// restored run agrees with an uninterrupted one to f32 rounding, as two GPU runs do.
-    pub fn restore_state(&mut self, record: &StateRecord) -> Result<(), GpuError> {
-        record.expect_solver("sph-gpu")?;
-        let particles: ParticleSet<f32, 3> = record.particles("particles")?;
-        if particles.ids() != self.host.ids() || particles.kinds() != self.host.kinds() {
-            return Err(StateError::Mismatch {
-                reason: format!(
-                    "{} particles saved, {} here, or in another order or of other kinds",
-                    particles.len(),
-                    self.host.len()
-                ),
-            }
-            .into());
-        }
-        let removed = record.u32s("removed")?;
-        if removed.iter().any(|&i| i as usize >= particles.len()) {
-            return Err(StateError::Corrupt {
-                reason: "a removed particle beyond the particle count".into(),
-            }
-            .into());
-        }
-        let slots = record.u32s("status")?;
-        meshfree_core::state::check_length("status", SAVED_STATUS.len(), slots.len())?;
-        self.host = particles;
-        self.upload_state();
-        let body = |i: usize| self.body_of.get(i).copied().unwrap_or(NO_BODY);
-        for &i in removed {
-            let entry = [i, DEAD, body(i as usize), 0];
-            self.context.queue.write_buffer(
-                &self.buffers.info,
-                16 * i as u64,
-                bytemuck::cast_slice(&entry),
-            );
-        }
-        for (&slot, &value) in SAVED_STATUS.iter().zip(slots) {
-            self.status.set(slot, value);
-        }
-        self.time = record.f64("time")?;
-        self.steps = record.u64("steps")?;
-        self.status.set(status::STEPS, self.steps as u32);
-        self.dt = self.status.f32(status::DT);
-        self.warnings = record.lines("warnings")?;
-        Ok(())
-    }
-
-    /// Takes `steps` steps (in submissions of up to 256, reading back only the status between
-    /// them). Returns the steps taken.
-    pub fn advance_steps(&mut self, steps: u64) -> Result<u64, GpuError> {
-        let first = self.steps;
-        let mut left = steps;
-        while left > 0 {
-            let batch = left.min(MAX_BATCH as u64) as u32;
-            self.run_batch(f64::INFINITY, batch)?;
-            left -= batch as u64;
-        }
-        Ok(self.steps - first)
     }
 
     /// Runs at most `budget` steps, stopping on the GPU once the time reaches `target`.
@@ -1047,6 +982,78 @@ impl std::fmt::Debug for GpuSphSolver {
     }
 }
 
+/// Checkpoints: [`save_state`](Checkpoint::save_state) downloads the state first; what the
+/// set-up derives (motions, mDBC ghost nodes, the uniform block) is built again by whoever
+/// builds the solver that [`restore_state`](Checkpoint::restore_state) is called on.
+impl Checkpoint for GpuSphSolver {
+    /// Saves the state (downloaded first) into `record`: the particles in host order, the
+    /// removed ones, the two-float clock, the step and escape counters, the warnings. What
+    /// the set-up derives (motions, mDBC ghost nodes, the uniform block) is built again by
+    /// whoever builds the solver that [`restore_state`](Checkpoint::restore_state) is called on.
+    fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
+        let removed = self.sync_host().map_err(|e| StateError::Unavailable {
+            reason: e.to_string(),
+        })?;
+        record.put_solver("sph-gpu");
+        record.put_particles("particles", &self.host);
+        record.put_u32s("removed", removed);
+        record.put_u32s(
+            "status",
+            SAVED_STATUS.map(|slot| self.status.get(slot)).to_vec(),
+        );
+        record.put_f64("time", self.time);
+        record.put_u64("steps", self.steps);
+        record.put_lines("warnings", &self.warnings);
+        Ok(())
+    }
+
+    /// Replaces the state by one [`save_state`](Checkpoint::save_state) wrote from a solver built the
+    /// same way. The device order starts as the host order (the next step sorts it), so a
+    /// restored run agrees with an uninterrupted one to f32 rounding, as two GPU runs do.
+    fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
+        record.expect_solver("sph-gpu")?;
+        let particles: ParticleSet<f32, 3> = record.particles("particles")?;
+        if particles.ids() != self.host.ids() || particles.kinds() != self.host.kinds() {
+            return Err(StateError::Mismatch {
+                reason: format!(
+                    "{} particles saved, {} here, or in another order or of other kinds",
+                    particles.len(),
+                    self.host.len()
+                ),
+            });
+        }
+        let removed = record.u32s("removed")?;
+        if removed.iter().any(|&i| i as usize >= particles.len()) {
+            return Err(StateError::Corrupt {
+                reason: "a removed particle beyond the particle count".into(),
+            });
+        }
+        let slots = record.u32s("status")?;
+        meshfree_core::state::check_length("status", SAVED_STATUS.len(), slots.len())?;
+        self.host = particles;
+        self.upload_state();
+        let body = |i: usize| self.body_of.get(i).copied().unwrap_or(NO_BODY);
+        for &i in removed {
+            let entry = [i, DEAD, body(i as usize), 0];
+            self.context.queue.write_buffer(
+                &self.buffers.info,
+                16 * i as u64,
+                bytemuck::cast_slice(&entry),
+            );
+        }
+        for (&slot, &value) in SAVED_STATUS.iter().zip(slots) {
+            self.status.set(slot, value);
+        }
+        self.time = record.f64("time")?;
+        self.steps = record.u64("steps")?;
+        self.status.set(status::STEPS, self.steps as u32);
+        self.dt = self.status.f32(status::DT);
+        self.probe_view = None;
+        self.warnings = record.lines("warnings")?;
+        Ok(())
+    }
+}
+
 impl Solver<f32, 3> for GpuSphSolver {
     type Error = GpuError;
 
@@ -1056,6 +1063,15 @@ impl Solver<f32, 3> for GpuSphSolver {
 
     fn time(&self) -> f32 {
         self.time as f32
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// In batches of up to 256 steps per submission ([`GpuSphSolver::advance_to`]).
+    fn advance_to(&mut self, target: f32) -> Result<u64, GpuError> {
+        GpuSphSolver::advance_to(self, f64::from(target))
     }
 
     fn step(&mut self) -> Result<StepReport<f32>, GpuError> {
@@ -1084,10 +1100,56 @@ impl Solver<f32, 3> for GpuSphSolver {
         }
         Ok(())
     }
+
+    /// Downloads the state, sets each pressure from its density (Eq. (6)) and sorts the
+    /// particles into a cell list of radius `2h` over all of them (kept between calls).
+    fn probe_context(&mut self) -> Result<ProbeContext<'_, f32, 3>, GpuError> {
+        let mut view = self.probe_view.take().unwrap_or_default();
+        let built = (|| {
+            self.read_state(&mut view.particles)?;
+            let p = &self.params;
+            for i in 0..view.particles.len() {
+                let rho = view.particles.densities()[i];
+                view.particles.pressures_mut()[i] = p.pressure(rho);
+            }
+            let search = match view.search.as_mut() {
+                Some(search) => search,
+                None => view.search.insert(
+                    CellList::new(p.domain_min, p.domain_max, 2.0 * p.smoothing_length())
+                        .map_err(|e| GpuError::Runtime(format!("probe search: {e}")))?,
+                ),
+            };
+            let order = search
+                .update(view.particles.positions())
+                .map_err(|e| GpuError::Runtime(format!("probe search over the GPU state: {e}")))?;
+            view.particles.reorder(order);
+            Ok::<(), GpuError>(())
+        })();
+        let view = self.probe_view.insert(view);
+        built?;
+        let search = view.search.as_ref().expect("built above");
+        Ok(ProbeContext::new(self.time as f32, &view.particles, search))
+    }
+
+    fn set_end_time(&mut self, end: Option<f32>) {
+        GpuSphSolver::set_end_time(self, end.map(f64::from))
+    }
+
+    fn escaped(&self) -> usize {
+        GpuSphSolver::escaped(self)
+    }
+
+    fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    fn checkpoint(&mut self) -> Option<&mut dyn Checkpoint> {
+        Some(self)
+    }
 }
 
 /// The GPU backend of the SPH method: builds a [`GpuSphSolver`] from the same particles and
-/// [`SphParameters`] as [`meshfree_sph::CpuBackend`] (in f32, 3D).
+/// [`SphParameters`] as [`meshfree_sph::SphCpuBackend`] (in f32, 3D).
 #[derive(Clone, Debug, Default)]
 pub struct GpuBackend {
     context: Option<GpuContext>,

@@ -85,12 +85,12 @@ fn one_mdbc_step_matches_the_cpu_model_in_f32() {
     let (particles, params, mdbc) = dam_break(0.02);
     let mut warm = cpu_solver(particles, params.clone(), mdbc.clone());
     for _ in 0..300 {
-        warm.advance().unwrap();
+        warm.step().unwrap();
     }
     let state = warm.particles().clone();
     let mut cpu = cpu_solver(state.clone(), params.clone(), mdbc.clone());
     let mut gpu = gpu_solver(ctx, state, params.clone(), &mdbc);
-    let cpu_dt = cpu.advance().unwrap().dt;
+    let cpu_dt = cpu.step().unwrap().dt;
     let gpu_dt = gpu.step().unwrap().dt;
     let mut after = ParticleSet::new();
     gpu.read_state(&mut after).unwrap();
@@ -195,7 +195,7 @@ fn mdbc_dam_break_agrees_with_the_cpu_over_200_steps() {
     };
     for _ in 0..10 {
         for _ in 0..20 {
-            cpu.advance().unwrap();
+            cpu.step().unwrap();
             gpu.step().unwrap();
         }
         gpu.read_state(&mut state).unwrap();

@@ -98,7 +98,7 @@ fn dam_break_state(dp: f32, steps: usize) -> (ParticleSet<f32, 3>, SphParameters
     let (particles, params) = dam_break(dp);
     let mut cpu = SphSolver::new(particles, params.clone()).unwrap();
     for _ in 0..steps {
-        cpu.advance().unwrap();
+        cpu.step().unwrap();
     }
     (cpu.particles().clone(), params)
 }
@@ -132,7 +132,7 @@ fn one_step_case(label: &str, configure: impl Fn(&mut SphParameters<f32, 3>)) {
     configure(&mut params);
     let mut cpu = SphSolver::new(state.clone(), params.clone()).unwrap();
     let mut gpu = GpuSphSolver::with_context(ctx, state, params).unwrap();
-    let cpu_dt = cpu.advance().unwrap().dt;
+    let cpu_dt = cpu.step().unwrap().dt;
     let gpu_dt = gpu.step().unwrap().dt;
     let mut after = ParticleSet::new();
     gpu.read_state(&mut after).unwrap();
@@ -236,7 +236,7 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
     let mut state = ParticleSet::new();
     for _ in 0..10 {
         for _ in 0..20 {
-            cpu.advance().unwrap();
+            cpu.step().unwrap();
             gpu.step().unwrap();
         }
         gpu.read_state(&mut state).unwrap();
@@ -285,7 +285,7 @@ fn hydrostatic_tank_on_the_gpu() {
     let mut state = ParticleSet::new();
     let mut fastest = 0.0f32;
     for k in 1..=10 {
-        gpu.advance_until(0.1 * k as f64).unwrap();
+        gpu.advance_to(0.1 * k as f64).unwrap();
         gpu.read_state(&mut state).unwrap();
         let v = (0..state.len())
             .filter(|&i| state.kinds()[i].is_fluid())
@@ -400,7 +400,7 @@ fn run_failures_name_step_time_and_particle() {
     params.escape = EscapePolicy::Remove;
     let mut gpu =
         GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
-    gpu.advance_until(0.01).unwrap();
+    gpu.advance_to(0.01).unwrap();
     let mut state = ParticleSet::new();
     gpu.read_state(&mut state).unwrap();
     assert_eq!((gpu.escaped(), state.len()), (1, particles.len() - 1));
@@ -410,7 +410,7 @@ fn run_failures_name_step_time_and_particle() {
     let (mut particles, params) = dam_break(0.04);
     particles.velocities_mut()[victim].x = f32::MAX;
     let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles, params.clone()).unwrap();
-    let e = gpu.advance_until(0.01).unwrap_err();
+    let e = gpu.advance_to(0.01).unwrap_err();
     println!("{e}");
     assert!(
         matches!(
@@ -430,11 +430,11 @@ fn run_failures_name_step_time_and_particle() {
     warn.guard_action = meshfree_sph::GuardAction::Warn;
     warn.escape = EscapePolicy::Remove;
     let mut gpu = GpuSphSolver::with_context(ctx.clone(), particles.clone(), warn).unwrap();
-    gpu.advance_until(0.3).unwrap();
+    gpu.advance_to(0.3).unwrap();
     assert!(!gpu.warnings().is_empty(), "no guard warning recorded");
     println!("warned: {}", gpu.warnings()[0]);
     let mut gpu = GpuSphSolver::with_context(ctx, particles, soft).unwrap();
-    let e = gpu.advance_until(1.0).unwrap_err();
+    let e = gpu.advance_to(1.0).unwrap_err();
     println!("{e}");
     match e {
         GpuError::Sph(SphError::DensityRunaway {
@@ -481,7 +481,7 @@ fn a_moving_gate_follows_its_motion_and_the_flow_follows_the_cpu() {
     let mut scale = [0.0f32; 2];
     for _ in 0..10 {
         for _ in 0..20 {
-            cpu.advance().unwrap();
+            cpu.step().unwrap();
             gpu.step().unwrap();
         }
         gpu.read_state(&mut state).unwrap();

@@ -30,4 +30,4 @@ pub use params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, PressureGradient,
     SourceTerm, SurfacePressure, TimeStep,
 };
-pub use solver::{CpuBackend, MpsSolver, MpsStepInfo};
+pub use solver::{MpsCpuBackend, MpsSolver, MpsStepInfo};

@@ -12,7 +12,7 @@ use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
 use meshfree_core::MpsBoundary;
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
-    Reorder, Solver, StepReport, Vector, WallSurface,
+    ProbeContext, Reorder, Solver, StepReport, Vector, WallSurface,
 };
 use meshfree_kernels::StandardWeight;
 use meshfree_neighbours::CellList;
@@ -1001,7 +1001,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     }
 
     /// Advances one time step.
-    pub fn advance(&mut self) -> Result<StepReport<f64>, MpsError> {
+    pub fn step(&mut self) -> Result<StepReport<f64>, MpsError> {
         let dt = self.time_step();
         let cfl_rule = matches!(self.params.time_step, TimeStep::Cfl { .. });
         if !(dt.is_finite() && (dt >= self.params.dt_min || !cfl_rule)) {
@@ -1064,12 +1064,12 @@ fn sort_row(columns: &mut [u32], values: &mut [f64]) {
     }
 }
 
-/// The CPU backend: builds an [`MpsSolver`] with the weight of Eq. (8) and wall + dummy
+/// The CPU backend of MPS: builds an [`MpsSolver`] with the weight of Eq. (8) and wall + dummy
 /// particles from a particle set and [`MpsParameters`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct CpuBackend;
+pub struct MpsCpuBackend;
 
-impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for CpuBackend {
+impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for MpsCpuBackend {
     type Solver = MpsSolver<D>;
     type Error = MpsError;
 
@@ -1086,7 +1086,11 @@ impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for CpuBac
     }
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Solver<f64, D> for MpsSolver<D, W, B> {
+/// The probe context is over all particles, through the solver's cell list (radius `r_e`); it
+/// carries the solver itself.
+impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static> Solver<f64, D>
+    for MpsSolver<D, W, B>
+{
     type Error = MpsError;
 
     fn name(&self) -> &str {
@@ -1097,13 +1101,38 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Solver<f64, D> for Mp
         self.time
     }
 
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
     fn step(&mut self) -> Result<StepReport<f64>, MpsError> {
-        self.advance()
+        MpsSolver::step(self)
     }
 
     fn read_state(&mut self, out: &mut ParticleSet<f64, D>) -> Result<(), MpsError> {
         out.clone_from(&self.particles);
         Ok(())
+    }
+
+    fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, D>, MpsError> {
+        let this: &Self = self;
+        Ok(ProbeContext::new(this.time, &this.particles, &this.search).with_solver(this))
+    }
+
+    fn set_end_time(&mut self, end: Option<f64>) {
+        MpsSolver::set_end_time(self, end)
+    }
+
+    fn escaped(&self) -> usize {
+        self.escaped
+    }
+
+    fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    fn checkpoint(&mut self) -> Option<&mut dyn Checkpoint> {
+        Some(self)
     }
 }
 
@@ -1112,7 +1141,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Solver<f64, D> for Mp
 /// bodies and origins, the clock and counters. The cell list is rebuilt at the start of every
 /// step from the positions, so a restored run takes the same steps bit for bit.
 impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Checkpoint for MpsSolver<D, W, B> {
-    fn save_state(&self, record: &mut StateRecord) {
+    fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
         record.put_solver("mps");
         record.put_particles("particles", &self.particles);
         record.put_f64("time", self.time);
@@ -1127,6 +1156,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> Checkpoint for MpsSol
             record.put_u32s("body", f.body.clone());
             record.put_vectors("origin", &f.origin);
         }
+        Ok(())
     }
 
     fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {

@@ -7,7 +7,7 @@ use meshfree_boundary::{
     ModifiedDynamicBoundary, Slip, SolidShape, SphWall, TankBox, Tension, WallGeometry,
 };
 use meshfree_core::motion::LinearMotion;
-use meshfree_core::{BoundaryModel, ParticleSet, Vector};
+use meshfree_core::{BoundaryModel, DynSolver, ParticleSet, ProbeContext, StepReport, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_mps::{
     MpsParameters, MpsSolver, Preconditioner, PressureGradient, SourceTerm, SurfacePressure,
@@ -21,15 +21,16 @@ use meshfree_sph::{
 /// The CPU SPH solver of a scene: Wendland C2 and the scene's boundary model.
 pub type SceneSphSolver = SphSolver<f64, 3, WendlandC2<f64, 3>, SphWall<f64, 3>>;
 
-/// A scene's solver: SPH or MPS on the CPU, both in f64.
-pub enum Engine {
-    /// Weakly-compressible SPH.
-    Sph(Box<SceneSphSolver>),
-    /// MPS.
-    Mps(Box<MpsSolver<3>>),
-    /// SPH on the GPU backend (f32), with the f64 view its probes read.
-    #[cfg(feature = "gpu")]
-    SphGpu(Box<crate::gpu_engine::GpuEngine>),
+/// A scene's solver, whatever it is: the built-in SPH (CPU or GPU) and MPS, or a user's
+/// [`Solver`](meshfree_core::Solver) boxed with [`meshfree_core::boxed`] and handed to
+/// [`Engine::from_solver`]. The run loop ([`crate::run_engine`]) drives it through
+/// [`DynSolver`] only.
+pub struct Engine {
+    solver: Box<dyn DynSolver<f64, 3>>,
+    /// `None` for a user's solver.
+    backend: Option<ComputeBackend>,
+    description: String,
+    parameters: String,
 }
 
 /// Where a scene's solver runs (`--backend cpu|gpu`).
@@ -177,7 +178,7 @@ impl Shape {
 }
 
 impl Scene {
-    fn sph_wall(&self, particles: &ParticleSet<f64, 3>) -> SphWall<f64, 3> {
+    pub(crate) fn sph_wall(&self, particles: &ParticleSet<f64, 3>) -> SphWall<f64, 3> {
         match self.sph_boundary_name() {
             "mdbc" => {
                 let slip = match self.sph.slip.as_deref() {
@@ -265,6 +266,78 @@ impl Scene {
     }
 }
 
+impl Scene {
+    /// The scene's particles as its method starts from them: the lattice with the method's
+    /// boundary layers, and for SPH the hydrostatic density of Eq. (6) at each particle's depth
+    /// (what [`Engine::build`] does before it builds the solver; a user's solver starts here).
+    pub fn initial_particles(&self) -> Result<SceneParticles, SceneError> {
+        match self.method {
+            Method::Sph => {
+                let params = self.sph_parameters();
+                let support = 2.0 * params.smoothing_length();
+                let layers =
+                    BoundaryModel::<f64, 3>::layer_kinds(&DynamicBoundary, support, self.dp);
+                let mut generated = self.generate(&layers)?;
+                let depths: Vec<f64> = (0..generated.particles.len())
+                    .map(|i| {
+                        let x = generated.particles.positions()[i];
+                        let fluid = generated.particles.kinds()[i].is_fluid();
+                        generated.depth_of_water_above(&x, fluid)
+                    })
+                    .collect();
+                for (i, depth) in depths.into_iter().enumerate() {
+                    generated.particles.densities_mut()[i] = params.hydrostatic_density(depth);
+                }
+                Ok(generated)
+            }
+            Method::Mps => {
+                let params = self.mps_parameters();
+                let layers = BoundaryModel::<f64, 3>::layer_kinds(
+                    &WallAndDummy,
+                    params.effective_radius(),
+                    self.dp,
+                );
+                self.generate(&layers)
+            }
+        }
+    }
+
+    /// The scene's CPU SPH solver on `particles` (from [`initial_particles`]): its
+    /// parameters, Wendland C2, its boundary model and its imposed motions.
+    ///
+    /// [`initial_particles`]: Self::initial_particles
+    pub fn sph_solver(&self, particles: &SceneParticles) -> Result<SceneSphSolver, SceneError> {
+        let params = self.sph_parameters();
+        let wall = self.sph_wall(&particles.particles);
+        let kernel = WendlandC2::new(params.smoothing_length())?;
+        let mut solver =
+            SphSolver::with_kernel_and_boundary(particles.particles.clone(), params, kernel, wall)?;
+        for (s, solid) in self.solids.iter().enumerate() {
+            if let Some(m) = &solid.motion {
+                solver.set_motion(&particles.solid_ids(s), linear(m))?;
+            }
+        }
+        Ok(solver)
+    }
+
+    /// The scene's MPS solver on `particles` (from [`initial_particles`]): its parameters,
+    /// wall + dummy particles, the wall surfaces' collision and its imposed motions.
+    ///
+    /// [`initial_particles`]: Self::initial_particles
+    pub fn mps_solver(&self, particles: &SceneParticles) -> Result<MpsSolver<3>, SceneError> {
+        let mut solver = MpsSolver::new(particles.particles.clone(), self.mps_parameters())?;
+        if self.mps.wall_surface_collision.unwrap_or(true) {
+            solver = solver.with_wall_surface(self.wall_geometry());
+        }
+        for (s, solid) in self.solids.iter().enumerate() {
+            if let Some(m) = &solid.motion {
+                solver.set_motion(&particles.solid_ids(s), linear(m))?;
+            }
+        }
+        Ok(solver)
+    }
+}
+
 impl Engine {
     /// Generates the scene's particles for its method, sets the initial state (hydrostatic
     /// densities for SPH), builds the solver and starts the imposed motions.
@@ -272,8 +345,8 @@ impl Engine {
         Self::build_on(scene, ComputeBackend::Cpu)
     }
 
-    /// The solver of `scene` on `backend`. The GPU backend runs SPH only, without moving
-    /// solids; anything else is a [`SceneError::Backend`] that says what to use instead.
+    /// The solver of `scene` on `backend`. The GPU backend runs SPH only; anything else is a
+    /// [`SceneError::Backend`] that says what to use instead.
     pub fn build_on(
         scene: &Scene,
         backend: ComputeBackend,
@@ -296,305 +369,175 @@ impl Engine {
                 ));
             }
         }
-        match scene.method {
-            Method::Sph => {
-                let params = scene.sph_parameters();
-                let support = 2.0 * params.smoothing_length();
-                let layers =
-                    BoundaryModel::<f64, 3>::layer_kinds(&DynamicBoundary, support, scene.dp);
-                let mut generated = scene.generate(&layers)?;
-                let depths: Vec<f64> = (0..generated.particles.len())
-                    .map(|i| {
-                        let x = generated.particles.positions()[i];
-                        let fluid = generated.particles.kinds()[i].is_fluid();
-                        generated.depth_of_water_above(&x, fluid)
-                    })
-                    .collect();
-                for (i, depth) in depths.into_iter().enumerate() {
-                    generated.particles.densities_mut()[i] = params.hydrostatic_density(depth);
+        let generated = scene.initial_particles()?;
+        let engine = match (scene.method, backend) {
+            #[cfg(feature = "gpu")]
+            (Method::Sph, ComputeBackend::Gpu) => {
+                let engine = crate::gpu_engine::GpuEngine::for_scene(scene, &generated)?;
+                let description = format!("gpu: {}", engine.solver.context().description());
+                let parameters = format!("{:?}", engine.solver.parameters());
+                Self {
+                    solver: meshfree_core::boxed(engine),
+                    backend: Some(ComputeBackend::Gpu),
+                    description,
+                    parameters,
                 }
-                #[cfg(feature = "gpu")]
-                if backend == ComputeBackend::Gpu {
-                    if scene.sph.mdbc_every_stage == Some(false) {
-                        return Err(SceneError::Backend(
-                            "the GPU backend's mDBC corrects before every interaction \
-                             (`mdbc_every_stage = true`): run once-per-step mDBC with \
-                             `--backend cpu`"
-                                .into(),
-                        ));
-                    }
-                    if scene.sph.slip.as_deref().is_some_and(|s| s != "wall") {
-                        return Err(SceneError::Backend(
-                            "the GPU backend's mDBC gives boundaries the wall's velocity only \
-                             (`sph.slip = \"wall\"`): run other slip conditions with \
-                             `--backend cpu`"
-                                .into(),
-                        ));
-                    }
-                    let mut engine =
-                        crate::gpu_engine::GpuEngine::new(&generated.particles, params)?;
-                    for (s, solid) in scene.solids.iter().enumerate() {
-                        if let Some(m) = &solid.motion {
-                            let motion = LinearMotion::new(
-                                Vector::from(m.velocity.map(|c| c as f32)),
-                                m.start as f32,
-                                m.stop.map_or(f32::MAX, |t| t as f32),
-                            );
-                            engine.set_motion(&generated.solid_ids(s), motion)?;
-                        }
-                    }
-                    if let SphWall::Modified(mdbc) = scene.sph_wall(&generated.particles) {
-                        let offsets: Vec<Option<Vector<f32, 3>>> = mdbc
-                            .ghost_offsets_by_id()
-                            .iter()
-                            .map(|o| o.map(|v| v.map(|c| c as f32)))
-                            .collect();
-                        engine
-                            .solver
-                            .use_mdbc(&offsets, mdbc.tension())
-                            .map_err(crate::gpu_engine::gpu_error)?;
-                    }
-                    return Ok((Self::SphGpu(Box::new(engine)), generated));
-                }
-                let wall = scene.sph_wall(&generated.particles);
-                let kernel = WendlandC2::new(params.smoothing_length())?;
-                let mut solver = SphSolver::with_kernel_and_boundary(
-                    generated.particles.clone(),
-                    params,
-                    kernel,
-                    wall,
-                )?;
-                for (s, solid) in scene.solids.iter().enumerate() {
-                    if let Some(m) = &solid.motion {
-                        let ids = generated.solid_ids(s);
-                        solver.set_motion(&ids, linear(m))?;
-                    }
-                }
-                Ok((Self::Sph(Box::new(solver)), generated))
             }
-            Method::Mps => {
-                let params = scene.mps_parameters();
-                let layers = BoundaryModel::<f64, 3>::layer_kinds(
-                    &WallAndDummy,
-                    params.effective_radius(),
-                    scene.dp,
+            (Method::Sph, _) => {
+                let solver = scene.sph_solver(&generated)?;
+                let parameters = format!(
+                    "{:?}, boundary: {}",
+                    solver.parameters(),
+                    BoundaryModel::<f64, 3>::name(solver.boundary())
                 );
-                let generated = scene.generate(&layers)?;
-                let mut solver = MpsSolver::new(generated.particles.clone(), params)?;
-                if scene.mps.wall_surface_collision.unwrap_or(true) {
-                    solver = solver.with_wall_surface(scene.wall_geometry());
+                Self {
+                    solver: meshfree_core::boxed(solver),
+                    backend: Some(ComputeBackend::Cpu),
+                    description: "cpu".into(),
+                    parameters,
                 }
-                for (s, solid) in scene.solids.iter().enumerate() {
-                    if let Some(m) = &solid.motion {
-                        let ids = generated.solid_ids(s);
-                        solver.set_motion(&ids, linear(m))?;
-                    }
-                }
-                Ok((Self::Mps(Box::new(solver)), generated))
             }
+            (Method::Mps, _) => {
+                let solver = scene.mps_solver(&generated)?;
+                let parameters = format!("{:?}", solver.parameters());
+                Self {
+                    solver: meshfree_core::boxed(solver),
+                    backend: Some(ComputeBackend::Cpu),
+                    description: "cpu".into(),
+                    parameters,
+                }
+            }
+        };
+        Ok((engine, generated))
+    }
+
+    /// An engine around any solver (a user's, or a built-in one wrapped), for
+    /// [`crate::run_engine`]. `description` names it in the run summary (its `backend` and
+    /// `parameters`). Its checkpoints, when it has them, record the backend as `custom`:
+    /// `meshfree resume` refuses them, since it cannot rebuild the solver.
+    pub fn from_solver(solver: Box<dyn DynSolver<f64, 3>>, description: impl Into<String>) -> Self {
+        let description = description.into();
+        Self {
+            parameters: description.clone(),
+            description,
+            solver,
+            backend: None,
         }
     }
 
-    /// Advances one step.
-    pub fn advance(&mut self) -> Result<(), SceneError> {
-        match self {
-            Self::Sph(s) => s.advance().map(|_| ()).map_err(SceneError::Sph),
-            Self::Mps(s) => s.advance().map(|_| ()).map_err(SceneError::Mps),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => {
-                use meshfree_core::Solver;
-                g.solver
-                    .step()
-                    .map(|_| ())
-                    .map_err(crate::gpu_engine::gpu_error)
-            }
-        }
+    /// The solver, as the run loop drives it.
+    pub fn solver(&mut self) -> &mut dyn DynSolver<f64, 3> {
+        self.solver.as_mut()
     }
 
-    /// Advances towards `target` (s): one step on the CPU, as many as reach it in one batch
-    /// on the GPU (which needs no read-back in between). Returns the steps taken.
-    pub fn advance_toward(&mut self, target: f64) -> Result<u64, SceneError> {
-        match self {
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g
-                .solver
-                .advance_until(target)
-                .map_err(crate::gpu_engine::gpu_error),
-            _ if self.time() >= target => Ok(0),
-            _ => self.advance().map(|()| 1),
-        }
+    /// Takes one step.
+    pub fn step(&mut self) -> Result<StepReport<f64>, SceneError> {
+        self.solver.step().map_err(solver_error)
     }
 
-    /// Takes `steps` steps (batched on the GPU). Returns the steps taken.
-    pub fn advance_steps(&mut self, steps: u64) -> Result<u64, SceneError> {
-        match self {
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g
-                .solver
-                .advance_steps(steps)
-                .map_err(crate::gpu_engine::gpu_error),
-            _ => {
-                for _ in 0..steps {
-                    self.advance()?;
-                }
-                Ok(steps)
-            }
-        }
+    /// Steps until the time reaches `target` (s); batched on the GPU. Returns the steps taken.
+    pub fn advance_to(&mut self, target: f64) -> Result<u64, SceneError> {
+        self.solver.advance_to(target).map_err(solver_error)
     }
 
     /// Makes no step pass `end` (s): the last step is shortened to land on it (on the GPU, to
     /// its two-float clock's rounding).
     pub fn set_end_time(&mut self, end: f64) {
-        match self {
-            Self::Sph(s) => s.set_end_time(Some(end)),
-            Self::Mps(s) => s.set_end_time(Some(end)),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.set_end_time(Some(end)),
-        }
+        self.solver.set_end_time(Some(end));
     }
 
     /// Adds the solver's state to `record` (see [`meshfree_core::Checkpoint`]; the GPU
-    /// backend downloads its state first).
+    /// backend downloads its state first). A solver without checkpoints is a
+    /// [`SceneError::Backend`].
     pub fn save_state(
         &mut self,
         record: &mut meshfree_core::StateRecord,
     ) -> Result<(), SceneError> {
-        use meshfree_core::Checkpoint;
-        match self {
-            Self::Sph(s) => s.save_state(record),
-            Self::Mps(s) => s.save_state(record),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g
-                .solver
-                .save_state(record)
-                .map_err(crate::gpu_engine::gpu_error)?,
+        let name = self.solver.name().to_string();
+        match self.solver.checkpoint() {
+            Some(c) => Ok(c.save_state(record)?),
+            None => Err(no_checkpoint(&name)),
         }
-        Ok(())
     }
 
     /// Replaces the solver's state by the one saved in `record`.
     pub fn restore_state(&mut self, record: &meshfree_core::StateRecord) -> Result<(), SceneError> {
-        use meshfree_core::Checkpoint;
-        match self {
-            Self::Sph(s) => s.restore_state(record)?,
-            Self::Mps(s) => s.restore_state(record)?,
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.restore_state(record)?,
-        }
-        Ok(())
-    }
-
-    /// Brings [`particles`](Self::particles) up to date (the GPU backend downloads its state
-    /// here; the CPU solvers always are).
-    pub fn sync(&mut self) -> Result<(), SceneError> {
-        match self {
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.sync(),
-            _ => Ok(()),
+        let name = self.solver.name().to_string();
+        match self.solver.checkpoint() {
+            Some(c) => Ok(c.restore_state(record)?),
+            None => Err(no_checkpoint(&name)),
         }
     }
 
-    /// Where the solver runs.
-    pub fn backend(&self) -> ComputeBackend {
-        match self {
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(_) => ComputeBackend::Gpu,
-            _ => ComputeBackend::Cpu,
-        }
+    /// The current state as probes read it (the GPU backend downloads its state here).
+    pub fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, 3>, SceneError> {
+        self.solver.probe_context().map_err(solver_error)
+    }
+
+    /// The current particles (the GPU backend downloads them first).
+    pub fn particles(&mut self) -> Result<&ParticleSet<f64, 3>, SceneError> {
+        Ok(self.probe_context()?.particles)
+    }
+
+    /// Where the solver runs; `None` for a user's solver ([`from_solver`](Self::from_solver)).
+    pub fn backend(&self) -> Option<ComputeBackend> {
+        self.backend
     }
 
     /// The backend and device, e.g. "cpu" or "gpu: NVIDIA H100 (DiscreteGpu, Vulkan)".
-    pub fn backend_description(&self) -> String {
-        match self {
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => format!("gpu: {}", g.solver.context().description()),
-            _ => "cpu".into(),
-        }
+    pub fn backend_description(&self) -> &str {
+        &self.description
     }
 
     /// Simulated time, s.
     pub fn time(&self) -> f64 {
-        match self {
-            Self::Sph(s) => s.time(),
-            Self::Mps(s) => s.time(),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.time_f64(),
-        }
+        self.solver.time()
     }
 
     /// Steps taken.
     pub fn steps(&self) -> u64 {
-        match self {
-            Self::Sph(s) => s.steps(),
-            Self::Mps(s) => s.steps(),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.steps(),
-        }
-    }
-
-    /// The last time step, s.
-    pub fn last_dt(&self) -> f64 {
-        match self {
-            Self::Sph(s) => s.last_dt(),
-            Self::Mps(s) => s.last_dt(),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.last_dt() as f64,
-        }
-    }
-
-    /// The current particles (cell-sorted).
-    pub fn particles(&self) -> &ParticleSet<f64, 3> {
-        match self {
-            Self::Sph(s) => s.particles(),
-            Self::Mps(s) => s.particles(),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => &g.state,
-        }
-    }
-
-    /// Particles simulated now (the GPU's count, which the downloaded
-    /// [`particles`](Self::particles) may lag behind).
-    pub fn particle_count(&self) -> usize {
-        match self {
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.len(),
-            _ => self.particles().len(),
-        }
+        self.solver.steps()
     }
 
     /// Fluid particles removed after leaving the domain.
     pub fn escaped(&self) -> usize {
-        match self {
-            Self::Sph(s) => s.escaped(),
-            Self::Mps(s) => s.escaped(),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.escaped(),
-        }
+        self.solver.escaped()
     }
 
     /// Warnings of guards that tripped under `guards = "warn"`.
     pub fn warnings(&self) -> &[String] {
-        match self {
-            Self::Sph(s) => s.warnings(),
-            Self::Mps(s) => s.warnings(),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => g.solver.warnings(),
-        }
+        self.solver.warnings()
     }
 
     /// The method's parameters, as Rust writes them (for run summaries).
-    pub fn parameters_description(&self) -> String {
-        match self {
-            Self::Sph(s) => format!(
-                "{:?}, boundary: {}",
-                s.parameters(),
-                meshfree_core::BoundaryModel::<f64, 3>::name(s.boundary())
-            ),
-            Self::Mps(s) => format!("{:?}", s.parameters()),
-            #[cfg(feature = "gpu")]
-            Self::SphGpu(g) => format!("{:?}", g.solver.parameters()),
-        }
+    pub fn parameters_description(&self) -> &str {
+        &self.parameters
     }
+}
+
+/// A solver's failure as a scene error: the built-in solvers' own variants, anything else as
+/// [`SceneError::Solver`].
+fn solver_error(e: meshfree_core::SolverError) -> SceneError {
+    let e = match e.downcast::<meshfree_sph::SphError>() {
+        Ok(e) => return SceneError::Sph(*e),
+        Err(e) => e,
+    };
+    let e = match e.downcast::<meshfree_mps::MpsError>() {
+        Ok(e) => return SceneError::Mps(*e),
+        Err(e) => e,
+    };
+    #[cfg(feature = "gpu")]
+    let e = match e.downcast::<meshfree_gpu::GpuError>() {
+        Ok(e) => return crate::gpu_engine::gpu_error(*e),
+        Err(e) => e,
+    };
+    SceneError::Solver(e)
+}
+
+fn no_checkpoint(name: &str) -> SceneError {
+    SceneError::Backend(format!(
+        "the solver `{name}` keeps no checkpoints (its `Solver::checkpoint` is `None`)"
+    ))
 }
 
 fn linear(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, 3> {

@@ -33,6 +33,8 @@ pub enum SceneError {
     Sph(SphError),
     /// The MPS solver failed (the message has the step, time and particle).
     Mps(MpsError),
+    /// A user's solver ([`crate::Engine::from_solver`]) failed.
+    Solver(meshfree_core::SolverError),
     /// The compute backend is not available for this scene (no GPU adapter, a build without
     /// the `gpu` feature, a method or setting the backend does not implement).
     Backend(String),
@@ -103,6 +105,7 @@ impl std::fmt::Display for SceneError {
             Self::Parameter(e) => write!(f, "{e}"),
             Self::Sph(e) => write!(f, "SPH run: {e}"),
             Self::Mps(e) => write!(f, "MPS run: {e}"),
+            Self::Solver(e) => write!(f, "solver: {e}"),
             Self::Backend(message) => write!(f, "backend: {message}"),
             Self::Resources {
                 field,
@@ -147,6 +150,7 @@ impl std::error::Error for SceneError {
             Self::Parameter(e) => Some(e),
             Self::Sph(e) => Some(e),
             Self::Mps(e) => Some(e),
+            Self::Solver(e) => Some(e.as_ref()),
             Self::State(e) => Some(e),
             Self::Run { error, .. } => Some(error.as_ref()),
             _ => None,

@@ -46,7 +46,7 @@ pub use estimate::{Limits, ResourceEstimate};
 pub use generate::{GeneratedWater, Owner, SceneParticles};
 pub use output::{write_atomic, ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
-pub use run::{resume, run, RunOptions, RunSummary, CHECKPOINT_FILE};
+pub use run::{resume, run, run_engine, RunOptions, RunSummary, CHECKPOINT_FILE};
 pub use spec::{
     Comparison, Domain, Face, FluidBlock, FluidProperties, Guards, LinearMotionSpec, Method,
     MpsSettings, OutputSettings, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid, SphSettings,

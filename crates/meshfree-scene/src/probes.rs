@@ -1,16 +1,20 @@
-//! The scene's probes, set up once for the run's method and sampled at their interval.
+//! The scene's probes, set up once for the run's method and sampled at their interval. Each
+//! is a [`Probe`] that reads only the [`ProbeContext`] a solver hands it (and, for the SPH
+//! force, the solver in it), so the same probes run on any solver; a user's probe joins them
+//! through [`ProbeSet::push`].
 
-use crate::engine::Engine;
+use crate::engine::SceneSphSolver;
 use crate::error::SceneError;
 use crate::generate::{Owner, SceneParticles};
 use crate::spec::{ProbeSpec, Scene, Shape};
-use meshfree_core::{ParticleKind, Vector};
+use meshfree_core::{ParticleKind, Probe, ProbeContext, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_probes::{
     kernel_fraction, nearest_pressure, pressure_force, shepard_pressure, surface_pressure,
     WaveGauge,
 };
 
+/// What a scene probe measures.
 enum Kind {
     Gauge(WaveGauge<f64, 3>),
     Pressure {
@@ -30,34 +34,81 @@ enum Kind {
     },
 }
 
-/// The probes of a run, in scene order, ready to sample.
+/// How the method's particles are read.
+#[derive(Clone, Debug)]
+enum Reading {
+    /// SPH: volumes `m/ρ` and pressures of Eq. (6) from the densities, over the fluid.
+    Sph {
+        params: meshfree_sph::SphParameters<f64, 3>,
+        kernel: WendlandC2<f64, 3>,
+    },
+    /// MPS: volumes `l0³` of the fluid and the PPE's pressures; gauges through a smooth
+    /// kernel of support `r_e` on the number density.
+    Mps { l0: f64, kernel: WendlandC2<f64, 3> },
+}
+
+/// One probe of a scene, a [`Probe`] with one column.
+struct SceneProbe {
+    kind: Kind,
+    reading: Reading,
+    column: String,
+}
+
+impl Probe<f64, 3> for SceneProbe {
+    fn columns(&self) -> Vec<String> {
+        vec![self.column.clone()]
+    }
+
+    /// Dry sensors read 0.
+    fn sample(&mut self, ctx: &ProbeContext<'_, f64, 3>, out: &mut [f64]) {
+        out[0] = match &self.reading {
+            Reading::Sph { params, kernel } => sample_sph(&self.kind, ctx, params, kernel),
+            Reading::Mps { l0, kernel } => sample_mps(&self.kind, ctx, *l0, kernel),
+        };
+    }
+}
+
+/// The probes of a run, in scene order, ready to sample, then any a user adds.
 pub struct ProbeSet {
-    probes: Vec<Kind>,
+    probes: Vec<Box<dyn Probe<f64, 3>>>,
+    /// The column range of each probe in a row.
+    widths: Vec<usize>,
     columns: Vec<String>,
-    /// MPS gauges: a smooth kernel of support `r_e` on the number density.
-    mps_kernel: Option<WendlandC2<f64, 3>>,
 }
 
 impl ProbeSet {
-    /// Sets up the probes of `scene` for the engine's method.
-    pub fn new(
-        scene: &Scene,
-        generated: &SceneParticles,
-        engine: &Engine,
-    ) -> Result<Self, SceneError> {
+    /// Sets up the probes of `scene` for its method, on its generated particles.
+    pub fn new(scene: &Scene, generated: &SceneParticles) -> Result<Self, SceneError> {
         let (lo, hi) = scene.domain_bounds();
         let (floor, top) = match &scene.tank {
             Some(t) => (t.min[2], t.max[2]),
             None => (lo[2], hi[2]),
         };
         let dp = scene.dp;
-        let is_mps = matches!(engine, Engine::Mps(_));
+        let is_mps = scene.method == crate::spec::Method::Mps;
+        let reading = if is_mps {
+            let params = scene.mps_parameters();
+            Reading::Mps {
+                l0: params.l0,
+                kernel: WendlandC2::new(0.5 * params.effective_radius())?,
+            }
+        } else {
+            let params = scene.sph_parameters();
+            Reading::Sph {
+                kernel: WendlandC2::new(params.smoothing_length())?,
+                params,
+            }
+        };
         let layers = scene.boundary_layers();
         let initial = &generated.particles;
-        let mut probes = Vec::with_capacity(scene.probes.len());
+        let mut set = Self {
+            probes: Vec::with_capacity(scene.probes.len()),
+            widths: Vec::new(),
+            columns: Vec::new(),
+        };
         for (i, spec) in scene.probes.iter().enumerate() {
             let field = format!("probe[{i}]");
-            probes.push(match spec {
+            let kind = match spec {
                 ProbeSpec::Gauge {
                     x, y, z_min, z_max, ..
                 } => {
@@ -146,80 +197,61 @@ impl ProbeSet {
                         component: component.unwrap_or(k),
                     }
                 }
-            });
+            };
+            set.push(Box::new(SceneProbe {
+                kind,
+                reading: reading.clone(),
+                column: spec.column(),
+            }));
         }
-        let mps_kernel = match engine {
-            Engine::Mps(s) => Some(WendlandC2::new(0.5 * s.parameters().effective_radius())?),
-            _ => None,
-        };
-        Ok(Self {
-            probes,
-            columns: scene.probes.iter().map(|p| p.column()).collect(),
-            mps_kernel,
-        })
+        Ok(set)
     }
 
-    /// Column names (`<name>_<unit>`), one per probe.
+    /// Adds a probe (a user's): its columns follow those already in the set.
+    pub fn push(&mut self, probe: Box<dyn Probe<f64, 3>>) {
+        let columns = probe.columns();
+        self.widths.push(columns.len());
+        self.columns.extend(columns);
+        self.probes.push(probe);
+    }
+
+    /// Column names (`<name>_<unit>` for the scene's), one per value of a row.
     pub fn columns(&self) -> &[String] {
         &self.columns
     }
 
-    /// Samples every probe into `out` (one value per column). Dry sensors read 0.
-    pub fn sample(&self, engine: &Engine, out: &mut [f64]) {
-        for (probe, value) in self.probes.iter().zip(out.iter_mut()) {
-            *value = match engine {
-                Engine::Sph(s) => sample_sph(
-                    probe,
-                    &SphView {
-                        particles: s.particles(),
-                        solid_count: s.solid_count(),
-                        search: s.fluid_search(),
-                        kernel: s.kernel(),
-                        params: s.parameters(),
-                        solid_tension: s.solid_tension(),
-                    },
-                ),
-                #[cfg(feature = "gpu")]
-                Engine::SphGpu(g) => sample_sph(
-                    probe,
-                    &SphView {
-                        particles: &g.state,
-                        solid_count: g.solid_count,
-                        search: &g.fluid_search,
-                        kernel: &g.kernel,
-                        params: &g.params,
-                        solid_tension: &g.solid_tension,
-                    },
-                ),
-                Engine::Mps(s) => sample_mps(probe, s, self.mps_kernel.as_ref().expect("MPS")),
-            };
+    /// Samples every probe into `out` (one value per column).
+    pub fn sample(&mut self, ctx: &ProbeContext<'_, f64, 3>, out: &mut [f64]) {
+        let mut at = 0;
+        for (probe, &width) in self.probes.iter_mut().zip(&self.widths) {
+            probe.sample(ctx, &mut out[at..at + width]);
+            at += width;
         }
     }
 }
 
-/// What the SPH probes read: a state with its solids first and its fluid sorted for `search`.
-struct SphView<'a> {
-    particles: &'a meshfree_core::ParticleSet<f64, 3>,
-    solid_count: usize,
-    search: &'a meshfree_neighbours::CellList<f64, 3>,
-    kernel: &'a WendlandC2<f64, 3>,
-    params: &'a meshfree_sph::SphParameters<f64, 3>,
-    /// Whether each solid may pull the fluid (empty: every solid may).
-    solid_tension: &'a [bool],
-}
-
-fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
-    let p = s.particles;
-    let solid = s.solid_count;
-    let fluid = &p.positions()[solid..];
-    let search = s.search;
+fn sample_sph(
+    probe: &Kind,
+    ctx: &ProbeContext<'_, f64, 3>,
+    params: &meshfree_sph::SphParameters<f64, 3>,
+    kernel: &WendlandC2<f64, 3>,
+) -> f64 {
+    let p = ctx.particles;
+    let positions = p.positions();
+    let fluid = |b: usize| p.kinds()[b].is_fluid();
     match probe {
         Kind::Gauge(gauge) => gauge.height(|x| {
             kernel_fraction(
-                s.kernel,
-                search,
-                fluid,
-                |b| p.masses()[solid + b] / p.densities()[solid + b],
+                kernel,
+                ctx,
+                positions,
+                |b| {
+                    if fluid(b) {
+                        p.masses()[b] / p.densities()[b]
+                    } else {
+                        0.0
+                    }
+                },
                 x,
             )
         }),
@@ -228,12 +260,12 @@ fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
             surface: Some((normal, distance)),
             ..
         } => surface_pressure(
-            s.kernel,
-            search,
-            fluid,
+            kernel,
+            ctx,
+            positions,
             |b| {
-                let rho = p.densities()[solid + b];
-                Some((p.masses()[solid + b] / rho, s.params.pressure(rho)))
+                let rho = p.densities()[b];
+                fluid(b).then(|| (p.masses()[b] / rho, params.pressure(rho)))
             },
             position,
             normal,
@@ -241,36 +273,54 @@ fn sample_sph(probe: &Kind, s: &SphView<'_>) -> f64 {
         )
         .unwrap_or(0.0),
         Kind::Pressure { shepard_point, .. } => shepard_pressure(
-            s.kernel,
-            search,
-            fluid,
-            |b| Some(s.params.pressure(p.densities()[solid + b])),
+            kernel,
+            ctx,
+            positions,
+            |b| fluid(b).then(|| params.pressure(p.densities()[b])),
             shepard_point,
         )
         .unwrap_or(0.0),
         Kind::Force {
             members, component, ..
-        } => meshfree_sph::force_on_solids(
-            s.params,
-            s.kernel,
-            s.solid_tension,
-            p,
-            solid,
-            search,
-            &|id| members[id as usize],
-        )[*component],
+        } => {
+            // SPH solvers hold their solids first.
+            let solid = p.kinds().partition_point(|k| !k.is_fluid());
+            // Which walls may pull: the solver's, when the context carries a scene solver
+            // (a solver that wraps one passes on its context); otherwise every wall may.
+            let tension: &[bool] = match ctx.solver::<SceneSphSolver>() {
+                Some(s) => s.solid_tension(),
+                None => gpu_tension(ctx),
+            };
+            meshfree_sph::force_on_solids(params, kernel, tension, p, solid, ctx, &|id| {
+                members[id as usize]
+            })[*component]
+        }
     }
 }
 
-fn sample_mps(probe: &Kind, s: &meshfree_mps::MpsSolver<3>, kernel: &WendlandC2<f64, 3>) -> f64 {
-    let p = s.particles();
-    let search = s.neighbour_search();
-    let l0 = s.parameters().l0;
+#[cfg(feature = "gpu")]
+fn gpu_tension<'a>(ctx: &ProbeContext<'a, f64, 3>) -> &'a [bool] {
+    ctx.solver::<crate::gpu_engine::GpuEngine>()
+        .map_or(&[], |g| &g.solid_tension)
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_tension<'a>(_: &ProbeContext<'a, f64, 3>) -> &'a [bool] {
+    &[]
+}
+
+fn sample_mps(
+    probe: &Kind,
+    ctx: &ProbeContext<'_, f64, 3>,
+    l0: f64,
+    kernel: &WendlandC2<f64, 3>,
+) -> f64 {
+    let p = ctx.particles;
     match probe {
         Kind::Gauge(gauge) => gauge.height(|x| {
             kernel_fraction(
                 kernel,
-                search,
+                ctx,
                 p.positions(),
                 |b| {
                     if p.kinds()[b].is_fluid() {
@@ -288,7 +338,7 @@ fn sample_mps(probe: &Kind, s: &meshfree_mps::MpsSolver<3>, kernel: &WendlandC2<
             ..
         } => surface_pressure(
             kernel,
-            search,
+            ctx,
             p.positions(),
             |b| {
                 p.kinds()[b]
@@ -301,7 +351,7 @@ fn sample_mps(probe: &Kind, s: &meshfree_mps::MpsSolver<3>, kernel: &WendlandC2<
         )
         .unwrap_or(0.0),
         Kind::Pressure { position, .. } => nearest_pressure(
-            search,
+            ctx,
             p.positions(),
             |b| (p.kinds()[b] == ParticleKind::Wall).then(|| p.pressures()[b]),
             position,

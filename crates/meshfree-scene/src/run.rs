@@ -12,6 +12,7 @@
 use crate::engine::{ComputeBackend, Engine};
 use crate::error::SceneError;
 use crate::estimate::ResourceEstimate;
+use crate::generate::SceneParticles;
 use crate::output::{write_atomic, ProbeCsv, Snapshots};
 use crate::plot::{line_plot, read_csv_columns, Series};
 use crate::probes::ProbeSet;
@@ -25,6 +26,9 @@ use std::time::Instant;
 
 /// The file a run's checkpoints go to, in its output folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.state";
+
+/// The backend a checkpoint of a user's solver ([`Engine::from_solver`]) records.
+const CUSTOM_BACKEND: &str = "custom";
 
 /// How a run reports itself and when it stops early.
 #[derive(Clone, Debug)]
@@ -161,6 +165,13 @@ pub fn resume(
     // Checkpoints written before the backend was recorded are all of the CPU backend.
     options.backend = match record.text("run.backend") {
         Err(meshfree_core::StateError::Missing { .. }) => ComputeBackend::Cpu,
+        Ok(CUSTOM_BACKEND) => {
+            return Err(SceneError::field(
+                "run.backend",
+                "the checkpoint is of a user's solver (`Engine::from_solver`), which `resume` \
+                 cannot rebuild: build it again and call `Engine::restore_state`",
+            ))
+        }
         backend => backend?.parse()?,
     };
     execute(&scene, &options, Some(record))
@@ -353,10 +364,79 @@ fn execute(
     let estimate = scene.check_resources()?;
     let dir = scene.output_dir();
     std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
-    let _lock = OutputLock::acquire(&dir)?;
-    let (mut engine, generated) = Engine::build_on(scene, options.backend)?;
+    let lock = OutputLock::acquire(&dir)?;
+    let (engine, generated) = Engine::build_on(scene, options.backend)?;
+    let probes = ProbeSet::new(scene, &generated)?;
+    drive(
+        scene,
+        options,
+        Drive {
+            engine,
+            generated,
+            probes,
+            resume_from,
+            estimate,
+            _lock: lock,
+        },
+    )
+}
+
+/// Runs `scene` with a solver built outside the scene layer (a user's, or a built-in one
+/// wrapped; see [`Engine::from_solver`]), its probes (the scene's from [`ProbeSet::new`], with
+/// any a user [`push`](ProbeSet::push)ed) and the particles it started from
+/// ([`Scene::initial_particles`]): the same outputs, summary and stop handling as [`run`].
+/// `options.backend` is not used.
+pub fn run_engine(
+    scene: &Scene,
+    engine: Engine,
+    generated: SceneParticles,
+    probes: ProbeSet,
+    options: &RunOptions,
+) -> Result<RunSummary, SceneError> {
+    scene.validate()?;
+    let estimate = scene.check_resources()?;
+    let dir = scene.output_dir();
+    std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
+    let lock = OutputLock::acquire(&dir)?;
+    drive(
+        scene,
+        options,
+        Drive {
+            engine,
+            generated,
+            probes,
+            resume_from: None,
+            estimate,
+            _lock: lock,
+        },
+    )
+}
+
+/// What a run starts with.
+struct Drive {
+    engine: Engine,
+    generated: SceneParticles,
+    probes: ProbeSet,
+    resume_from: Option<StateRecord>,
+    estimate: ResourceEstimate,
+    _lock: OutputLock,
+}
+
+/// Wall seconds an [`Engine::advance_to`] call aims at, so that a stop request, a summary or
+/// the progress bar waits no longer than about this (or one step).
+const CHUNK_WALL_S: f64 = 0.2;
+
+fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary, SceneError> {
+    let Drive {
+        mut engine,
+        generated,
+        mut probes,
+        resume_from,
+        estimate,
+        _lock,
+    } = start;
+    let dir = scene.output_dir();
     engine.set_end_time(scene.t_end);
-    let probes = ProbeSet::new(scene, &generated, &engine)?;
     let total = generated.particles.len();
     let generated_water = generated.water.clone();
     let mut scene_warnings = scene.warnings();
@@ -367,7 +447,7 @@ fn execute(
     let fluid = generated
         .particles
         .count_of(meshfree_core::ParticleKind::Fluid);
-    // The solver holds its own copy; the generation's is only needed to set up the probes.
+    // The solver holds its own copy; the generation's was only needed to set up the probes.
     drop(generated);
 
     let csv_path = dir.join("probes.csv");
@@ -445,6 +525,9 @@ fn execute(
     let mut last_summary = Instant::now();
     let mut interrupted = false;
     let mut last_progress = 0;
+    // Simulated seconds an advance_to call aims at: one step at first.
+    let mut chunk = 1e-12_f64;
+    let mut recent_dt = 0.0_f64;
     let summary_of = |engine: &Engine, state: &RunState, status: String| {
         let wall = state.wall_before + started.elapsed().as_secs_f64();
         let (steps, time) = (engine.steps(), engine.time());
@@ -464,7 +547,7 @@ fn execute(
             particle_steps_per_s: state.particle_steps / wall.max(1e-9),
             wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
             threads: rayon::current_num_threads(),
-            backend: engine.backend_description(),
+            backend: engine.backend_description().to_string(),
             estimate: estimate.clone(),
             resumed_from_s: state.resumed_from.clone(),
             last_checkpoint_s: state.last_checkpoint,
@@ -472,7 +555,7 @@ fn execute(
             generated_water: generated_water.clone(),
             warnings: engine.warnings().to_vec(),
             write_errors: state.write_errors.clone(),
-            parameters: engine.parameters_description(),
+            parameters: engine.parameters_description().to_string(),
             scene_definition: scene.clone(),
             files: state.files.clone(),
         }
@@ -483,31 +566,34 @@ fn execute(
         let snapshot_due = state.snapshots.as_ref().is_some_and(|(_, s)| s.due(t));
         let checkpoint_due = state.checkpoint_times.is_some_and(|s| s.due(t));
         if sample_due || snapshot_due {
-            if let Err(e) = engine.sync() {
-                failure = Some(e);
-                break;
+            let ctx = match engine.probe_context() {
+                Ok(ctx) => ctx,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            };
+            if sample_due {
+                probes.sample(&ctx, &mut values);
+                let csv = state.csv.as_mut().expect("due only with a csv");
+                if let Err(e) = csv.row(t, &values) {
+                    state.write_errors.push(e.to_string());
+                    failure = Some(e);
+                    break;
+                }
+                for (series, &p) in kept.iter_mut().zip(&compared) {
+                    series.push((t, values[p]));
+                }
+                state.samples.passed(t);
             }
-        }
-        if sample_due {
-            probes.sample(&engine, &mut values);
-            let csv = state.csv.as_mut().expect("due only with a csv");
-            if let Err(e) = csv.row(t, &values) {
-                state.write_errors.push(e.to_string());
-                failure = Some(e);
-                break;
+            if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
+                if let Err(e) = series.write(t, ctx.particles) {
+                    state.write_errors.push(e.to_string());
+                    failure = Some(e);
+                    break;
+                }
+                times.passed(t);
             }
-            for (series, &p) in kept.iter_mut().zip(&compared) {
-                series.push((t, values[p]));
-            }
-            state.samples.passed(t);
-        }
-        if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
-            if let Err(e) = series.write(t, engine.particles()) {
-                state.write_errors.push(e.to_string());
-                failure = Some(e);
-                break;
-            }
-            times.passed(t);
         }
         let finished = engine.time() >= scene.t_end;
         let stop_asked = options
@@ -537,9 +623,10 @@ fn execute(
                 state.write_errors.push(e.to_string());
             }
         }
-        let n = engine.particle_count();
-        // The next time anything is read: a probe row, a snapshot, a checkpoint or the end.
-        let mut target = scene.t_end;
+        let n = total - engine.escaped();
+        // The next time anything is read: a probe row, a snapshot, a checkpoint or the end,
+        // and no further than about CHUNK_WALL_S of wall time at the last call's pace.
+        let mut target = scene.t_end.min(t + chunk);
         if state.csv.is_some() {
             target = target.min(state.samples.time());
         }
@@ -552,8 +639,18 @@ fn execute(
         {
             target = target.min(s.time());
         }
-        match engine.advance_toward(target) {
-            Ok(steps) => state.particle_steps += (n as u64 * steps) as f64,
+        let call = Instant::now();
+        match engine.advance_to(target) {
+            Ok(steps) => {
+                state.particle_steps += (n as u64 * steps) as f64;
+                let (advanced, wall) = (engine.time() - t, call.elapsed().as_secs_f64());
+                if steps > 0 && advanced > 0.0 {
+                    recent_dt = advanced / steps as f64;
+                    // Grow at most tenfold a call, so a slow stretch is met within one call.
+                    chunk =
+                        (CHUNK_WALL_S * advanced / wall.max(1e-9)).min(10.0 * chunk.max(advanced));
+                }
+            }
             Err(e) => {
                 failure = Some(e);
                 break;
@@ -565,9 +662,8 @@ fn execute(
             if let Some(bar) = &bar {
                 bar.set_position((engine.time() * 1000.0) as u64);
                 bar.set_message(format!(
-                    "dt {:.2e} s, {} particles",
-                    engine.last_dt(),
-                    engine.particle_count()
+                    "dt {recent_dt:.2e} s, {} particles",
+                    total - engine.escaped()
                 ));
             }
         }
@@ -668,7 +764,12 @@ fn write_checkpoint(
     let mut record = StateRecord::new();
     engine.save_state(&mut record)?;
     record.put_text("run.scene", scene.to_toml()?);
-    record.put_text("run.backend", engine.backend().name());
+    record.put_text(
+        "run.backend",
+        engine
+            .backend()
+            .map_or(CUSTOM_BACKEND, ComputeBackend::name),
+    );
     state.save_into(
         &mut record,
         state.wall_before + started.elapsed().as_secs_f64(),

@@ -30,7 +30,7 @@
 //! }
 //! let mut solver = SphSolver::new(particles, params).unwrap();
 //! for _ in 0..10 {
-//!     solver.advance().unwrap();
+//!     solver.step().unwrap();
 //! }
 //! assert!(solver.kinetic_energy() < 1e-3);
 //! ```
@@ -48,4 +48,4 @@ pub use meshfree_core::{SolidDensity, SphBoundary, SphSolidPass, WallTension};
 pub use params::{
     DensityDiffusion, EscapePolicy, Integrator, PairEvaluation, Power, SphParameters, Viscosity,
 };
-pub use solver::{check_particles, force_on_solids, CpuBackend, SphSolver};
+pub use solver::{check_particles, force_on_solids, SphCpuBackend, SphSolver};

@@ -9,8 +9,8 @@ use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
 use meshfree_core::{
     BoundaryError, Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
-    Real, Reorder, SolidDensity, Solver, SphBoundary, SphKernel, SphSolidPass, StepReport, Vector,
-    WallTension,
+    PointQuery, ProbeContext, Real, Reorder, SolidDensity, Solver, SphBoundary, SphKernel,
+    SphSolidPass, StepReport, Vector, WallTension,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::CellList;
@@ -217,22 +217,26 @@ pub fn check_particles<T: Real, const D: usize>(
 /// Force of the fluid on the solid particles for which `is_member(id)` holds, for a state held
 /// outside a solver (one downloaded from the GPU backend, say): the same sum as
 /// [`SphSolver::force_on_solids`]. `particles` holds the solids first (`solid_count` of them),
-/// then the fluid, and `fluid_search` must have been updated with the fluid positions;
+/// then the fluid; `query` finds neighbours among all of `particles` (a
+/// [`ProbeContext`](meshfree_core::ProbeContext) is such a query);
 /// `solid_tension[b]` says whether solid `b` may pull (see [`SphBoundary::wall_tension`];
 /// empty: every solid may, [`SphSolver::solid_tension`] gives the solver's).
-pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
+pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>, Q>(
     params: &SphParameters<T, D>,
     kernel: &K,
     solid_tension: &[bool],
     particles: &ParticleSet<T, D>,
     solid_count: usize,
-    fluid_search: &CellList<T, D>,
+    query: &Q,
     is_member: &(dyn Fn(u32) -> bool + Sync),
-) -> Vector<T, D> {
+) -> Vector<T, D>
+where
+    Q: PointQuery<T, D> + ?Sized,
+{
     let c = Constants::new(params, kernel);
     let kernel = *kernel;
     let (p, solid) = (particles, solid_count);
-    let (solid_pos, fluid_pos) = p.positions().split_at(solid);
+    let positions = p.positions();
     let side = |i: usize| {
         let rho = p.densities()[i];
         let ratio = rho / c.rho0;
@@ -252,9 +256,9 @@ pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>>(
         .map(|b| {
             let solid_side = side(b);
             let mut force = Vector::<T, D>::zeros();
-            fluid_search.for_each_near_point(fluid_pos, &solid_pos[b], |nb| {
-                if nb.distance < c.support && nb.distance > T::zero() {
-                    let a = solid + nb.index;
+            query.visit_near_point(positions, &positions[b], &mut |nb| {
+                if nb.index >= solid && nb.distance < c.support && nb.distance > T::zero() {
+                    let a = nb.index;
                     let fluid_side = side(a);
                     let mut sums = FluidSums {
                         acceleration: Vector::zeros(),
@@ -593,8 +597,19 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
             &self.fields.solid_tension,
             &self.particles,
             self.solid_count,
-            &self.fluid_search,
+            &self.query(),
             is_member,
+        )
+    }
+
+    /// A point query over all particles: solids through their search, fluid through its own.
+    fn query(&self) -> ProbeContext<'_, T, D> {
+        let (solid, n) = (self.solid_count, self.particles.len());
+        ProbeContext::with_blocks(
+            self.time,
+            &self.particles,
+            (&self.solid_search, 0..solid),
+            (&self.fluid_search, solid..n),
         )
     }
 
@@ -1294,7 +1309,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     }
 
     /// Advances one time step with the configured integrator.
-    pub fn advance(&mut self) -> Result<StepReport<T>, SphError> {
+    pub fn step(&mut self) -> Result<StepReport<T>, SphError> {
         let dt = match self.params.integrator {
             Integrator::Symplectic => self.step_symplectic()?,
             Integrator::Verlet { euler_interval } => self.step_verlet(euler_interval)?,
@@ -1320,7 +1335,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
 impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoint
     for SphSolver<T, D, K, B>
 {
-    fn save_state(&self, record: &mut StateRecord) {
+    fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
         record.put_solver("sph");
         record.put_particles("particles", &self.particles);
         record.put_f64("time", self.time.to_f64());
@@ -1344,6 +1359,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoi
                 f.solid_tension.iter().map(|&t| t as u8).collect(),
             );
         }
+        Ok(())
     }
 
     fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
@@ -1409,13 +1425,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoi
     }
 }
 
-/// The CPU backend: builds an [`SphSolver`] with the Wendland kernel and dynamic boundaries
-/// from a particle set and [`SphParameters`] (the GPU backend implements the same
+/// The CPU backend of SPH: builds an [`SphSolver`] with the Wendland kernel and dynamic
+/// boundaries from a particle set and [`SphParameters`] (the GPU backend implements the same
 /// [`Backend`](meshfree_core::Backend) for the same setup).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct CpuBackend;
+pub struct SphCpuBackend;
 
-impl<T: Real, const D: usize> meshfree_core::Backend<T, D, SphParameters<T, D>> for CpuBackend {
+impl<T: Real, const D: usize> meshfree_core::Backend<T, D, SphParameters<T, D>> for SphCpuBackend {
     type Solver = SphSolver<T, D>;
     type Error = SphError;
 
@@ -1432,8 +1448,10 @@ impl<T: Real, const D: usize> meshfree_core::Backend<T, D, SphParameters<T, D>> 
     }
 }
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Solver<T, D>
-    for SphSolver<T, D, K, B>
+/// The probe context is over all particles: the solid block through the solids' search, the
+/// fluid through the fluid's; it carries the solver itself (for the SPH force probe).
+impl<T: Real, const D: usize, K: SphKernel<T, D> + 'static, B: SphBoundary<T, D> + 'static>
+    Solver<T, D> for SphSolver<T, D, K, B>
 {
     type Error = SphError;
 
@@ -1445,13 +1463,38 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Solver<T
         self.time
     }
 
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
     fn step(&mut self) -> Result<StepReport<T>, SphError> {
-        self.advance()
+        SphSolver::step(self)
     }
 
     fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), SphError> {
         out.clone_from(&self.particles);
         Ok(())
+    }
+
+    fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, SphError> {
+        let this: &Self = self;
+        Ok(this.query().with_solver(this))
+    }
+
+    fn set_end_time(&mut self, end: Option<T>) {
+        SphSolver::set_end_time(self, end)
+    }
+
+    fn escaped(&self) -> usize {
+        self.escaped
+    }
+
+    fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    fn checkpoint(&mut self) -> Option<&mut dyn Checkpoint> {
+        Some(self)
     }
 }
 
@@ -1504,12 +1547,12 @@ mod tests {
     #[test]
     fn a_non_finite_state_stops_the_run_with_step_and_particle() {
         let mut solver = column();
-        solver.advance().unwrap();
+        solver.step().unwrap();
         let victim = (0..solver.particles.len())
             .find(|&i| solver.particles.kinds()[i].is_fluid())
             .unwrap();
         solver.particles.velocities_mut()[victim].x = f64::NAN;
-        match solver.advance() {
+        match solver.step() {
             Err(SphError::NonFinite {
                 step: 2, quantity, ..
             }) => {
@@ -1531,10 +1574,10 @@ mod tests {
         verlet.params.integrator = Integrator::Verlet { euler_interval: 40 };
         verlet.fields = Fields::new(verlet.particles.len(), verlet.params.integrator);
         while symplectic.time() < 0.05 {
-            symplectic.advance().unwrap();
+            symplectic.step().unwrap();
         }
         while verlet.time() < 0.05 {
-            verlet.advance().unwrap();
+            verlet.step().unwrap();
         }
         let (a, b) = (symplectic.kinetic_energy(), verlet.kinetic_energy());
         assert!(a < 1e-3 && b < 1e-3, "{a} {b}");

@@ -7,7 +7,7 @@
 //! | [`SphKernel`] | `meshfree-kernels` (Wendland, cubic and quintic splines) | the SPH smoothing kernel |
 //! | [`MpsWeight`] | `meshfree-kernels` (Eq. 8 and smooth alternatives) | the MPS weight function |
 //! | [`BoundaryModel`], [`SphBoundary`], [`MpsBoundary`] | `meshfree-boundary` (DBC, mDBC, MPS wall + dummy) | how solids are represented |
-//! | [`Solver`] | the solver crates | the method's time step |
+//! | [`Solver`] (boxed: [`DynSolver`]) | the solver crates | the method's time step |
 //! | [`Backend`] | CPU solvers, the GPU backend | where a method runs |
 //! | [`Probe`] | the probes crate | what is measured |
 
@@ -24,4 +24,4 @@ pub use boundary::{
 pub use kernel::{MpsWeight, SphKernel};
 pub use neighbour::{Neighbour, NeighbourSearch, PointQuery};
 pub use probe::{Probe, ProbeContext};
-pub use solver::{Backend, Solver, StepReport};
+pub use solver::{boxed, Backend, DynSolver, Solver, SolverError, StepReport};

@@ -1,5 +1,7 @@
 use crate::particles::ParticleSet;
 use crate::real::Real;
+use crate::state::Checkpoint;
+use crate::traits::probe::ProbeContext;
 
 /// What one time step did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -15,20 +17,15 @@ pub struct StepReport<T: Real> {
 /// A particle method advancing in time: what drivers (examples, the CLI, probes, outputs) talk
 /// to, whatever the method (SPH, MPS) or the backend (CPU, GPU).
 ///
+/// The step vocabulary is two verbs: [`step`](Self::step) takes one time step,
+/// [`advance_to`](Self::advance_to) takes as many as reach a time (the GPU backend records them
+/// into batches). Several solvers of different types are held together as
+/// `Box<dyn DynSolver<T, D>>` ([`boxed`]).
+///
 /// # Example
 /// A driver written against the trait runs any solver:
 /// ```
-/// use meshfree_core::{ParticleSet, Real, Solver, StepReport};
-///
-/// fn run_until<T: Real, const D: usize, S: Solver<T, D>>(solver: &mut S, t_end: T)
-///     -> Result<u64, S::Error> {
-///     let mut steps = 0;
-///     while solver.time() < t_end {
-///         solver.step()?;
-///         steps += 1;
-///     }
-///     Ok(steps)
-/// }
+/// use meshfree_core::{ParticleSet, ProbeContext, Real, Solver, StepReport};
 ///
 /// /// Free fall of every particle under gravity, explicit Euler.
 /// struct FreeFall { state: ParticleSet<f64, 2>, time: f64, steps: u64 }
@@ -36,6 +33,7 @@ pub struct StepReport<T: Real> {
 ///     type Error = std::convert::Infallible;
 ///     fn name(&self) -> &str { "free fall" }
 ///     fn time(&self) -> f64 { self.time }
+///     fn steps(&self) -> u64 { self.steps }
 ///     fn step(&mut self) -> Result<StepReport<f64>, Self::Error> {
 ///         let dt = 1e-3;
 ///         for v in self.state.velocities_mut() { v.y -= 9.81 * dt; }
@@ -47,9 +45,13 @@ pub struct StepReport<T: Real> {
 ///         out.clone_from(&self.state);
 ///         Ok(())
 ///     }
+///     fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, 2>, Self::Error> {
+///         Ok(ProbeContext::exhaustive(self.time, &self.state, 0.1))
+///     }
 /// }
 /// let mut solver = FreeFall { state: ParticleSet::new(), time: 0.0, steps: 0 };
-/// assert_eq!(run_until(&mut solver, 0.0105).unwrap(), 11);
+/// assert_eq!(solver.advance_to(0.0105).unwrap(), 11);
+/// assert_eq!(solver.steps(), 11);
 /// ```
 pub trait Solver<T: Real, const D: usize> {
     /// Why a step failed (non-finite state, escaped particles, a collapsed time step…).
@@ -58,11 +60,148 @@ pub trait Solver<T: Real, const D: usize> {
     fn name(&self) -> &str;
     /// Current simulated time (s).
     fn time(&self) -> T;
+    /// Steps taken so far.
+    fn steps(&self) -> u64;
     /// Advances one time step.
     fn step(&mut self) -> Result<StepReport<T>, Self::Error>;
+    /// Steps until [`time`](Self::time) reaches `target` and returns the steps taken (none when
+    /// it already has). The default steps one at a time; a backend that can record many steps
+    /// without reading back (the GPU) overrides it.
+    fn advance_to(&mut self, target: T) -> Result<u64, Self::Error> {
+        let start = self.steps();
+        while self.time() < target {
+            self.step()?;
+        }
+        Ok(self.steps() - start)
+    }
     /// Copies the current particle state into `out` (a GPU backend downloads it here, so call
     /// it only when probes or outputs need it).
     fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), Self::Error>;
+    /// The current state as probes read it: the particles and a point query over all of them
+    /// (a GPU backend downloads its state here).
+    fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, Self::Error>;
+    /// Makes no step pass `end` (s): the step that would is shortened to land on it. The
+    /// default ignores it (the last step may then pass `end`).
+    fn set_end_time(&mut self, end: Option<T>) {
+        let _ = end;
+    }
+    /// Fluid particles removed after leaving the domain.
+    fn escaped(&self) -> usize {
+        0
+    }
+    /// Warnings of guards that tripped without stopping the run.
+    fn warnings(&self) -> &[String] {
+        &[]
+    }
+    /// The solver's checkpoint, when it can save and restore its state.
+    fn checkpoint(&mut self) -> Option<&mut dyn Checkpoint> {
+        None
+    }
+}
+
+/// Why a boxed solver failed: the solver's own error, boxed.
+pub type SolverError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// [`Solver`] made object-safe: the same methods with a boxed error, so that one
+/// `Vec<Box<dyn DynSolver<T, D>>>` holds SPH, MPS and a user's solver. Made by [`boxed`].
+///
+/// # Example
+/// ```
+/// use meshfree_core::{boxed, DynSolver, ParticleSet, ProbeContext, Solver, StepReport};
+///
+/// struct Clock { time: f64, steps: u64, dt: f64, state: ParticleSet<f64, 1> }
+/// impl Solver<f64, 1> for Clock {
+///     type Error = std::fmt::Error;
+///     fn name(&self) -> &str { "clock" }
+///     fn time(&self) -> f64 { self.time }
+///     fn steps(&self) -> u64 { self.steps }
+///     fn step(&mut self) -> Result<StepReport<f64>, Self::Error> {
+///         self.time += self.dt;
+///         self.steps += 1;
+///         Ok(StepReport { step: self.steps, time: self.time, dt: self.dt })
+///     }
+///     fn read_state(&mut self, out: &mut ParticleSet<f64, 1>) -> Result<(), Self::Error> {
+///         out.clone_from(&self.state);
+///         Ok(())
+///     }
+///     fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, 1>, Self::Error> {
+///         Ok(ProbeContext::exhaustive(self.time, &self.state, 1.0))
+///     }
+/// }
+/// let clock = |dt| Clock { time: 0.0, steps: 0, dt, state: ParticleSet::new() };
+/// let mut solvers: Vec<Box<dyn DynSolver<f64, 1>>> = vec![boxed(clock(0.25)), boxed(clock(0.5))];
+/// let steps: Vec<u64> = solvers.iter_mut().map(|s| s.advance_to(1.0).unwrap()).collect();
+/// assert_eq!(steps, [4, 2]);
+/// ```
+pub trait DynSolver<T: Real, const D: usize>: Send {
+    /// [`Solver::name`].
+    fn name(&self) -> &str;
+    /// [`Solver::time`].
+    fn time(&self) -> T;
+    /// [`Solver::steps`].
+    fn steps(&self) -> u64;
+    /// [`Solver::step`].
+    fn step(&mut self) -> Result<StepReport<T>, SolverError>;
+    /// [`Solver::advance_to`].
+    fn advance_to(&mut self, target: T) -> Result<u64, SolverError>;
+    /// [`Solver::read_state`].
+    fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), SolverError>;
+    /// [`Solver::probe_context`].
+    fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, SolverError>;
+    /// [`Solver::set_end_time`].
+    fn set_end_time(&mut self, end: Option<T>);
+    /// [`Solver::escaped`].
+    fn escaped(&self) -> usize;
+    /// [`Solver::warnings`].
+    fn warnings(&self) -> &[String];
+    /// [`Solver::checkpoint`].
+    fn checkpoint(&mut self) -> Option<&mut dyn Checkpoint>;
+}
+
+/// A solver as a [`DynSolver`] (see [`boxed`]).
+struct Erased<S>(S);
+
+impl<T: Real, const D: usize, S: Solver<T, D> + Send> DynSolver<T, D> for Erased<S> {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn time(&self) -> T {
+        self.0.time()
+    }
+    fn steps(&self) -> u64 {
+        self.0.steps()
+    }
+    fn step(&mut self) -> Result<StepReport<T>, SolverError> {
+        Ok(self.0.step()?)
+    }
+    fn advance_to(&mut self, target: T) -> Result<u64, SolverError> {
+        Ok(self.0.advance_to(target)?)
+    }
+    fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), SolverError> {
+        Ok(self.0.read_state(out)?)
+    }
+    fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, SolverError> {
+        Ok(self.0.probe_context()?)
+    }
+    fn set_end_time(&mut self, end: Option<T>) {
+        self.0.set_end_time(end)
+    }
+    fn escaped(&self) -> usize {
+        self.0.escaped()
+    }
+    fn warnings(&self) -> &[String] {
+        self.0.warnings()
+    }
+    fn checkpoint(&mut self) -> Option<&mut dyn Checkpoint> {
+        self.0.checkpoint()
+    }
+}
+
+/// Boxes `solver` as a [`DynSolver`] (its errors boxed as [`SolverError`]).
+pub fn boxed<T: Real, const D: usize, S: Solver<T, D> + Send + 'static>(
+    solver: S,
+) -> Box<dyn DynSolver<T, D>> {
+    Box::new(Erased(solver))
 }
 
 /// Where a method runs: builds a [`Solver`] from an initial particle set and the method's
@@ -71,19 +210,23 @@ pub trait Solver<T: Real, const D: usize> {
 ///
 /// # Example
 /// ```
-/// use meshfree_core::{Backend, ParticleSet, Solver, StepReport};
+/// use meshfree_core::{Backend, ParticleSet, ProbeContext, Solver, StepReport};
 ///
 /// struct Frozen(ParticleSet<f32, 3>);
 /// impl Solver<f32, 3> for Frozen {
 ///     type Error = std::convert::Infallible;
 ///     fn name(&self) -> &str { "frozen" }
 ///     fn time(&self) -> f32 { 0.0 }
+///     fn steps(&self) -> u64 { 0 }
 ///     fn step(&mut self) -> Result<StepReport<f32>, Self::Error> {
 ///         Ok(StepReport { step: 1, time: 0.0, dt: 0.0 })
 ///     }
 ///     fn read_state(&mut self, out: &mut ParticleSet<f32, 3>) -> Result<(), Self::Error> {
 ///         out.clone_from(&self.0);
 ///         Ok(())
+///     }
+///     fn probe_context(&mut self) -> Result<ProbeContext<'_, f32, 3>, Self::Error> {
+///         Ok(ProbeContext::exhaustive(0.0, &self.0, 1.0))
 ///     }
 /// }
 /// struct Cpu;
