@@ -7,7 +7,7 @@
 //! `meshfree_scene::cases::AureliFlume::default()`.
 //!
 //! ```text
-//! cargo run --release --example dambreak_aureli -- [--method sph|mps] [--dp 0.02]
+//! cargo run --release --features scene --example dambreak_aureli -- [--method sph|mps] [--dp 0.02]
 //!     [--t-end 3] [--out out/aureli] [--alpha 0.01] [--guards stop|warn]
 //!     [--backend cpu|gpu] [--boundary dbc|mdbc]
 //! ```

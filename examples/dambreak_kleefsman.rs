@@ -4,7 +4,7 @@
 //! H2, H4, P1 and P3 against the experiment. The same scene is `scenes/kleefsman.toml`.
 //!
 //! ```text
-//! cargo run --release --example dambreak_kleefsman -- [--method sph|mps] [--dp 0.05]
+//! cargo run --release --features scene --example dambreak_kleefsman -- [--method sph|mps] [--dp 0.05]
 //!     [--t-end 6] [--out out/kleefsman] [--alpha 0.01] [--snapshots 0.05] [--guards stop|warn]
 //!     [--backend cpu|gpu] [--boundary dbc|mdbc]
 //! ```

@@ -11,7 +11,7 @@
 //! is not at rest).
 //!
 //! ```text
-//! cargo run --release --example stability_sweep -- [--out docs/stability] [--quick] [--mps]
+//! cargo run --release --features scene --example stability_sweep -- [--out docs/stability] [--quick] [--mps]
 //! ```
 
 use meshfree::cases::DamBreak2d;

@@ -39,7 +39,7 @@ enum Kind {
 enum Reading {
     /// SPH: volumes `m/ρ` and pressures of Eq. (6) from the densities, over the fluid.
     Sph {
-        params: meshfree_sph::SphParameters<f64, 3>,
+        params: Box<meshfree_sph::SphParameters<f64, 3>>,
         kernel: WendlandC2<f64, 3>,
     },
     /// MPS: volumes `l0³` of the fluid and the PPE's pressures; gauges through a smooth
@@ -96,7 +96,7 @@ impl ProbeSet {
             let params = scene.sph_parameters();
             Reading::Sph {
                 kernel: WendlandC2::new(params.smoothing_length())?,
-                params,
+                params: Box::new(params),
             }
         };
         let layers = scene.boundary_layers();

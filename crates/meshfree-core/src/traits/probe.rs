@@ -5,12 +5,20 @@ use crate::particles::ParticleSet;
 use crate::real::{Real, Vector};
 use crate::traits::neighbour::{Neighbour, PointQuery};
 
+/// A search over the particles `start..end`, with indices local to that block.
+#[derive(Clone, Copy)]
+struct Block<'a, T: Real, const D: usize> {
+    search: &'a dyn PointQuery<T, D>,
+    start: usize,
+    end: usize,
+}
+
 /// How a [`ProbeContext`] finds the particles near a point.
 #[derive(Clone, Copy)]
 enum Search<'a, T: Real, const D: usize> {
     /// Up to two searches, each over a contiguous block of the particles (SPH keeps one for
     /// its solids and one for its fluid).
-    Blocks([Option<(&'a dyn PointQuery<T, D>, usize, usize)>; 2]),
+    Blocks([Option<Block<'a, T, D>>; 2]),
     /// Every particle is tested (`O(N)` per query): for solvers without a search of their own.
     Exhaustive {
         /// Particles within this distance are visited.
@@ -45,7 +53,14 @@ impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
         Self {
             time,
             particles,
-            search: Search::Blocks([Some((search, 0, n)), None]),
+            search: Search::Blocks([
+                Some(Block {
+                    search,
+                    start: 0,
+                    end: n,
+                }),
+                None,
+            ]),
             solver: None,
         }
     }
@@ -70,10 +85,13 @@ impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
         Self {
             time,
             particles,
-            search: Search::Blocks([
-                Some((first.0, first.1.start, first.1.end)),
-                Some((second.0, second.1.start, second.1.end)),
-            ]),
+            search: Search::Blocks([first, second].map(|(search, range)| {
+                Some(Block {
+                    search,
+                    start: range.start,
+                    end: range.end,
+                })
+            })),
             solver: None,
         }
     }
@@ -123,7 +141,7 @@ impl<T: Real, const D: usize> PointQuery<T, D> for ProbeContext<'_, T, D> {
     ) {
         match self.search {
             Search::Blocks(blocks) => {
-                for (search, start, end) in blocks.into_iter().flatten() {
+                for Block { search, start, end } in blocks.into_iter().flatten() {
                     search.visit_near_point(&positions[start..end], point, &mut |mut nb| {
                         nb.index += start;
                         visit(nb)
