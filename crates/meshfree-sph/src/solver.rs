@@ -506,7 +506,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         self.params.pair_evaluation = evaluation;
     }
 
-    /// The particles, in the solver's current (cell-sorted) order.
+    /// The particles, in the solver's current order: solids first, then the fluid, each block
+    /// sorted by cell. Positions, velocities and densities are those at the end of the last
+    /// step; the stored pressures are those the last interaction pass used (the symplectic
+    /// corrector's, from the mid-step densities), so a probe that wants the pressure of the
+    /// current state evaluates Eq. (6) on `densities()`, as the scene's probes do.
     pub fn particles(&self) -> &ParticleSet<T, D> {
         &self.particles
     }
