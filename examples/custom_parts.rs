@@ -139,6 +139,20 @@ impl Probe<f64, 3> for SurgeFront {
     }
 }
 
+/// A user's probe of the clock: the time of the state it samples. Rows are written at exact
+/// multiples of the probe interval, linearly interpolated between the steps around them, so
+/// this column repeats the row's time.
+pub struct StateTime;
+
+impl Probe<f64, 3> for StateTime {
+    fn columns(&self) -> Vec<String> {
+        vec!["state_time_s".into()]
+    }
+    fn sample(&mut self, ctx: &ProbeContext<'_, f64, 3>, out: &mut [f64]) {
+        out[0] = ctx.time;
+    }
+}
+
 /// A user's solver that wraps another and keeps the wall time of its steps.
 pub struct Timed<S> {
     /// The solver wrapped.
@@ -196,7 +210,7 @@ pub struct Outcome {
 }
 
 /// Runs the three solvers on the Kleefsman dam break at spacing `dp` to `t_end`, each into
-/// `out/<name>`, with the scene's probes and [`SurgeFront`].
+/// `out/<name>`, with the scene's probes, [`SurgeFront`] and [`StateTime`].
 pub fn run_all(out: &Path, dp: f64, t_end: f64) -> Result<Vec<Outcome>, Box<dyn Error>> {
     let scene_for = |method, name: &str| -> Result<_, Box<dyn Error>> {
         let mut scene = cases::kleefsman(method, dp, t_end)?;
@@ -246,6 +260,7 @@ pub fn run_all(out: &Path, dp: f64, t_end: f64) -> Result<Vec<Outcome>, Box<dyn 
         let name = solver.name().to_string();
         let mut probes = ProbeSet::new(&scene, &particles)?;
         probes.push(Box::new(SurgeFront));
+        probes.push(Box::new(StateTime));
         let engine = Engine::from_solver(solver, name.clone());
         let summary = run_engine(&scene, engine, particles, probes, &options)?;
         outcomes.push(Outcome {

@@ -54,19 +54,35 @@ fn the_scene_engine_runs_boxed_builtin_and_user_solvers_with_a_user_probe() {
         let csv = std::fs::read_to_string(o.dir.join("probes.csv")).unwrap();
         let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
         assert_eq!(header.first(), Some(&"time_s"));
-        assert_eq!(header.last(), Some(&"front_m"), "{}: {header:?}", o.solver);
+        assert_eq!(
+            &header[header.len() - 2..],
+            ["front_m", "state_time_s"],
+            "{}",
+            o.solver
+        );
         assert!(header.contains(&"H2_m") && header.contains(&"P1_Pa"));
         let rows: Vec<Vec<f64>> = csv
             .lines()
             .skip(1)
             .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
             .collect();
-        // A row at t = 0 and one at t_end (rows come at the first step past each 0.001 s, and
-        // MPS at dp 0.1 steps ~6 ms).
+        // One row at every multiple of the 0.001 s interval, both ends included, even for MPS
+        // at dp 0.1, which steps ~6 ms: each row interpolated linearly between the steps
+        // around its time, so the clock probe reads the row's time (to the 7 digits of the
+        // file).
+        assert_eq!(rows.len(), 301, "{}", o.solver);
+        for (k, r) in rows.iter().enumerate() {
+            let t = k as f64 * 0.001;
+            assert!((r[0] - t).abs() < 1e-9, "{}: row {k} at {}", o.solver, r[0]);
+            let clock = r[header.len() - 1];
+            assert!(
+                (clock - t).abs() < 1e-6 * t.max(1e-3),
+                "{}: row {k}: clock {clock}",
+                o.solver
+            );
+        }
         let end = rows.last().unwrap();
-        assert_eq!((rows[0][0], end[0]), (0.0, t_end), "{}", o.solver);
-        assert!(rows.len() > 40, "{}: {} rows", o.solver, rows.len());
-        let (first, last) = (rows[0][header.len() - 1], end[header.len() - 1]);
+        let (first, last) = (rows[0][header.len() - 2], end[header.len() - 2]);
         println!("{}: front {first:.3} m → {last:.3} m", o.solver);
         fronts.push((first, last));
     }

@@ -276,6 +276,9 @@ impl Schedule {
 struct RunState {
     csv: Option<ProbeCsv>,
     samples: Schedule,
+    /// The last probe values sampled before the next sample time, and their time: the lower
+    /// end of the next row's interpolation.
+    previous: Option<(f64, Vec<f64>)>,
     /// The snapshot series and its times (when the scene asks for snapshots).
     snapshots: Option<(Snapshots, Schedule)>,
     checkpoint_times: Option<Schedule>,
@@ -297,6 +300,10 @@ impl RunState {
             record.put_u64("run.csv_bytes", csv.bytes());
         }
         record.put_u64("run.next_sample", self.samples.next);
+        if let Some((t, values)) = &self.previous {
+            record.put_f64("run.previous_sample_time", *t);
+            record.put_f64s("run.previous_sample", values.clone());
+        }
         if let Some((series, times)) = &self.snapshots {
             record.put_u64("run.next_snapshot", times.next);
             let lines: Vec<String> = series
@@ -332,6 +339,12 @@ impl RunState {
             )?);
         }
         self.samples.next = record.u64("run.next_sample")?;
+        self.previous = match record.f64("run.previous_sample_time") {
+            Ok(t) => Some((t, record.f64s("run.previous_sample")?.to_vec())),
+            // Checkpoints written before rows were interpolated.
+            Err(meshfree_core::StateError::Missing { .. }) => None,
+            Err(e) => return Err(e.into()),
+        };
         if let Some((series, times)) = self.snapshots.as_mut() {
             times.next = record.u64("run.next_snapshot")?;
             let saved = record
@@ -455,6 +468,7 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
     let mut state = RunState {
         csv: None,
         samples: Schedule::new(scene.output.probe_interval),
+        previous: None,
         snapshots: scene
             .output
             .snapshot_interval
@@ -519,6 +533,7 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
         }
     }
     let mut values = vec![0.0; probes.columns().len()];
+    let mut row = values.clone();
 
     let bar = progress_bar(scene, options);
     let started = Instant::now();
@@ -576,15 +591,32 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
             if sample_due {
                 probes.sample(&ctx, &mut values);
                 let csv = state.csv.as_mut().expect("due only with a csv");
-                if let Err(e) = csv.row(t, &values) {
+                // A row at every sample time reached: the values there, interpolated linearly
+                // between the last state sampled before it and this one.
+                let mut written = Ok(());
+                while written.is_ok() && state.samples.due(t) {
+                    let ts = state.samples.time().min(t);
+                    match &state.previous {
+                        Some((tp, before)) if *tp < ts && t > *tp => {
+                            let w = (ts - tp) / (t - tp);
+                            for ((r, b), a) in row.iter_mut().zip(before).zip(&values) {
+                                *r = b + w * (a - b);
+                            }
+                        }
+                        _ => row.copy_from_slice(&values),
+                    }
+                    written = csv.row(ts, &row);
+                    for (series, &p) in kept.iter_mut().zip(&compared) {
+                        series.push((ts, row[p]));
+                    }
+                    state.samples.next += 1;
+                }
+                if let Err(e) = written {
                     state.write_errors.push(e.to_string());
                     failure = Some(e);
                     break;
                 }
-                for (series, &p) in kept.iter_mut().zip(&compared) {
-                    series.push((t, values[p]));
-                }
-                state.samples.passed(t);
+                state.previous = Some((t, values.clone()));
             }
             if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
                 if let Err(e) = series.write(t, ctx.particles) {
@@ -627,8 +659,14 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
         // The next time anything is read: a probe row, a snapshot, a checkpoint or the end,
         // and no further than about CHUNK_WALL_S of wall time at the last call's pace.
         let mut target = scene.t_end.min(t + chunk);
+        // Within about a step of the next sample time, the state of every step is sampled
+        // (the last one before the sample time is its interpolation's lower end) and the
+        // solver goes one step at a time.
+        let mut near_sample = false;
         if state.csv.is_some() {
-            target = target.min(state.samples.time());
+            let next_sample = state.samples.time();
+            near_sample = t >= next_sample - 1.5 * recent_dt;
+            target = target.min(next_sample);
         }
         for s in [
             state.snapshots.as_ref().map(|(_, s)| *s),
@@ -639,21 +677,57 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
         {
             target = target.min(s.time());
         }
-        let call = Instant::now();
-        match engine.advance_to(target) {
-            Ok(steps) => {
-                state.particle_steps += (n as u64 * steps) as f64;
-                let (advanced, wall) = (engine.time() - t, call.elapsed().as_secs_f64());
-                if steps > 0 && advanced > 0.0 {
-                    recent_dt = advanced / steps as f64;
-                    // Grow at most tenfold a call, so a slow stretch is met within one call.
-                    chunk =
-                        (CHUNK_WALL_S * advanced / wall.max(1e-9)).min(10.0 * chunk.max(advanced));
+        if near_sample {
+            if state.previous.as_ref().is_none_or(|(tp, _)| *tp < t) {
+                match engine.probe_context() {
+                    Ok(ctx) => {
+                        let mut before = state
+                            .previous
+                            .take()
+                            .map_or_else(|| values.clone(), |(_, v)| v);
+                        probes.sample(&ctx, &mut before);
+                        state.previous = Some((t, before));
+                    }
+                    Err(e) => {
+                        failure = Some(e);
+                        break;
+                    }
                 }
             }
-            Err(e) => {
-                failure = Some(e);
-                break;
+            match engine.step() {
+                Ok(report) => {
+                    state.particle_steps += n as f64;
+                    recent_dt = report.dt;
+                }
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+        } else {
+            // Stop about a step and a half before the next sample time.
+            if state.csv.is_some() && recent_dt > 0.0 {
+                let approach = state.samples.time() - 1.5 * recent_dt;
+                if approach > t {
+                    target = target.min(approach);
+                }
+            }
+            let call = Instant::now();
+            match engine.advance_to(target) {
+                Ok(steps) => {
+                    state.particle_steps += (n as u64 * steps) as f64;
+                    let (advanced, wall) = (engine.time() - t, call.elapsed().as_secs_f64());
+                    if steps > 0 && advanced > 0.0 {
+                        recent_dt = advanced / steps as f64;
+                        // Grow at most tenfold a call, so a slow stretch is met within one call.
+                        chunk = (CHUNK_WALL_S * advanced / wall.max(1e-9))
+                            .min(10.0 * chunk.max(advanced));
+                    }
+                }
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
             }
         }
         // Every 20 steps (a GPU batch may take many at once).

@@ -564,7 +564,8 @@ pub struct OutputSettings {
     /// Output folder (default `out/<scene name>`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dir: Option<String>,
-    /// Probe sampling interval, s (1 ms, like the experiment).
+    /// Probe sampling interval, s (1 ms, like the experiment): rows at exactly
+    /// `k · probe_interval`, interpolated linearly between the steps around each.
     pub probe_interval: f64,
     /// VTU snapshot interval, s (none when absent).
     #[serde(skip_serializing_if = "Option::is_none")]
