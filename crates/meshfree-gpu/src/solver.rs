@@ -13,6 +13,7 @@ use meshfree_core::{
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::CellList;
+use meshfree_sph::operators::PairConstants;
 use meshfree_sph::{
     DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, Power, SolidDensity, SphBoundary,
     SphError, SphParameters, Tension, Viscosity,
@@ -1221,9 +1222,8 @@ fn uniform_block(
             limit: (MAX_SCAN_BLOCKS as u64) * SCAN_CHUNK as u64 - 2,
         });
     }
-    let c0 = params.sound_speed();
-    let g = params.gravity.norm();
-    let tait_b = params.tait_stiffness();
+    // The constants the CPU's pair law uses, from the same place.
+    let c = PairConstants::new(params, kernel);
     let mut flags = 0;
     let viscosity = match params.viscosity {
         Viscosity::Artificial { alpha } => alpha,
@@ -1232,11 +1232,11 @@ fn uniform_block(
             nu
         }
     };
-    let (diffusion_mode, delta) = match params.density_diffusion {
-        DensityDiffusion::None => (0, 0.0),
-        DensityDiffusion::MolteniColagrossi { delta } => (1, delta),
-        DensityDiffusion::Fourtakas { delta } => (2, delta),
-        DensityDiffusion::FourtakasFull { delta } => (3, delta),
+    let diffusion_mode = match params.density_diffusion {
+        DensityDiffusion::None => 0,
+        DensityDiffusion::MolteniColagrossi { .. } => 1,
+        DensityDiffusion::Fourtakas { .. } => 2,
+        DensityDiffusion::FourtakasFull { .. } => 3,
     };
     if params.escape == EscapePolicy::Remove {
         flags |= REMOVE_ESCAPED;
@@ -1251,18 +1251,14 @@ fn uniform_block(
     if params.guard_action == GuardAction::Warn {
         flags |= GUARD_WARN;
     }
-    let hydrostatic_gz = params.rho0 * g / tait_b;
     // The binomial series of (1 + x)^(1/γ) − 1 where it is exact to rounding (as on the CPU).
-    let mut series = [0.0f32; 4];
-    if (hydrostatic_gz * support) as f64 <= 0.02 {
-        flags |= HYDROSTATIC_SERIES;
-        let a = 1.0 / params.gamma as f64;
-        let c1 = a;
-        let c2 = c1 * (a - 1.0) / 2.0;
-        let c3 = c2 * (a - 2.0) / 3.0;
-        let c4 = c3 * (a - 3.0) / 4.0;
-        series = [c1 as f32, c2 as f32, c3 as f32, c4 as f32];
-    }
+    let series = match c.hydrostatic_series {
+        Some(series) => {
+            flags |= HYDROSTATIC_SERIES;
+            series
+        }
+        None => [0.0; 4],
+    };
     let mut guard_origin = [0.0f32; 3];
     let mut guard_inv_dp = 0.0;
     let mut guard_dims = [0u32; 3];
@@ -1287,10 +1283,7 @@ fn uniform_block(
                 .collect();
         }
     }
-    let tait = Power::new(params.gamma);
-    let sound_exponent = 0.5 * (params.gamma - 1.0);
-    let sound = Power::new(sound_exponent);
-    let up = -params.gravity / g;
+    let up = c.up;
     Ok((
         Params {
             n,
@@ -1306,21 +1299,21 @@ fn uniform_block(
             gravity: [params.gravity.x, params.gravity.y, params.gravity.z],
             h,
             up: [up.x, up.y, up.z],
-            eta2: 0.01 * h * h,
+            eta2: c.eta2,
             series,
             guard_origin,
             guard_inv_dp,
             guard_dims,
-            tait_int: tait.integer().unwrap_or(0),
-            rho0: params.rho0,
-            gamma: params.gamma,
-            sound_exponent,
-            sound_int: sound.integer().unwrap_or(0),
-            c0,
-            tait_b,
+            tait_int: c.tait_power.integer().unwrap_or(0),
+            rho0: c.rho0,
+            gamma: c.gamma,
+            sound_exponent: c.sound_power.exponent(),
+            sound_int: c.sound_power.integer().unwrap_or(0),
+            c0: c.c0,
+            tait_b: c.tait_b,
             viscosity,
-            diffusion_coefficient: 2.0 * delta * h * c0,
-            hydrostatic_gz,
+            diffusion_coefficient: c.diffusion.map_or(0.0, |d| d.coefficient),
+            hydrostatic_gz: c.hydrostatic_gz,
             cfl: params.cfl,
             dt_min: params.dt_min,
             // DBC's floor (`SolidDensity::Continuity { min: ρ0 }`); mDBC's pass keeps its own.

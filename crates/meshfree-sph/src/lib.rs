@@ -36,11 +36,13 @@
 //! ```
 #![warn(missing_docs)]
 
+mod check;
 mod error;
-mod interaction;
+pub mod operators;
 mod params;
 mod solver;
 
+pub use check::check_particles;
 pub use error::SphError;
 pub use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, Slip, SphWall, Tension};
 pub use meshfree_core::guard::GuardAction;
@@ -48,4 +50,4 @@ pub use meshfree_core::{SolidDensity, SphBoundary, SphSolidPass, WallTension};
 pub use params::{
     DensityDiffusion, EscapePolicy, Integrator, PairEvaluation, Power, SphParameters, Viscosity,
 };
-pub use solver::{check_particles, force_on_solids, SphCpuBackend, SphSolver};
+pub use solver::{force_on_solids, SphCpuBackend, SphSolver};

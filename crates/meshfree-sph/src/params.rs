@@ -330,6 +330,11 @@ impl<T: Real> Power<T> {
         Self { exponent, integer }
     }
 
+    /// The exponent.
+    pub fn exponent(&self) -> T {
+        self.exponent
+    }
+
     /// The exponent when it is an integer the power squares for.
     pub fn integer(&self) -> Option<u32> {
         self.integer

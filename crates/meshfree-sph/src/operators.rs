@@ -1,31 +1,38 @@
-//! The interaction pass's pair physics: momentum, Eq. (3) with Π_ab of Eq. (4), and continuity
-//! with the density diffusion of Eq. (6), for one fluid particle and a neighbour
-//! ([`fluid_pair`]) or for both particles of a fluid pair at once ([`fluid_pair_once`], the pair
-//! schedule of [`PairEvaluation::Once`](crate::PairEvaluation::Once)).
+//! The SPH operators, apart from any step loop: the pair law — momentum, Eq. (3) with Π_ab of
+//! Eq. (4) (or laminar viscosity), and continuity with the density diffusion of Eq. (6) — for
+//! one fluid particle and a neighbour ([`fluid_pair`]) or for both particles of a fluid pair at
+//! once ([`fluid_pair_once`], the schedule of
+//! [`PairEvaluation::Once`](crate::PairEvaluation::Once)); the equation of state, Eq. (7), with
+//! its sound speed ([`PairConstants::pressure`], [`PairConstants::sound_speed`]); and the
+//! time-step criteria ([`PassLimits::time_step`]). [`PairConstants`] holds what they share,
+//! derived once from the parameters and the kernel: the CPU step loop and the GPU backend's
+//! uniforms both take it from here.
 
 use crate::params::{DensityDiffusion, Power, SphParameters, Viscosity};
 use meshfree_core::{Real, SphKernel, Vector};
 
 /// What the time-step criteria need from one interaction pass.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct PassLimits<T> {
+pub struct PassLimits<T> {
     /// max |a|² over fluid particles.
-    pub(crate) acceleration2: T,
+    pub acceleration2: T,
     /// max over pairs of `v_ab·r_ab / (r_ab² + η²)`.
-    pub(crate) viscous_rate: T,
+    pub viscous_rate: T,
     /// max sound speed over particles.
-    pub(crate) sound_speed: T,
+    pub sound_speed: T,
 }
 
 impl<T: Real> PassLimits<T> {
-    pub(crate) fn zero() -> Self {
+    /// Nothing seen yet.
+    pub fn zero() -> Self {
         Self {
             acceleration2: T::zero(),
             viscous_rate: T::zero(),
             sound_speed: T::zero(),
         }
     }
-    pub(crate) fn merge(self, o: Self) -> Self {
+    /// The larger of each criterion.
+    pub fn merge(self, o: Self) -> Self {
         Self {
             acceleration2: self.acceleration2.max(o.acceleration2),
             viscous_rate: self.viscous_rate.max(o.viscous_rate),
@@ -36,46 +43,56 @@ impl<T: Real> PassLimits<T> {
 
 /// Density diffusion as the interaction needs it.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Diffusion<T> {
+pub struct Diffusion<T> {
     /// `2 δ h c0`.
-    pub(crate) coefficient: T,
+    pub coefficient: T,
     /// Remove the hydrostatic density difference (Fourtakas et al. 2019).
-    pub(crate) hydrostatic: bool,
+    pub hydrostatic: bool,
     /// Switch the term off for fluid particles with boundary neighbours (DualSPHysics).
-    pub(crate) off_near_boundary: bool,
+    pub off_near_boundary: bool,
 }
 
-/// Constants of the interaction, derived once from the parameters.
+/// PairConstants of the interaction, derived once from the parameters.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Constants<T: Real, const D: usize> {
-    pub(crate) h: T,
-    pub(crate) support: T,
-    pub(crate) eta2: T,
-    pub(crate) rho0: T,
-    pub(crate) gamma: T,
-    /// `(ρ/ρ0)^γ` of the Tait equation and `(ρ/ρ0)^((γ−1)/2)` of the sound speed.
-    pub(crate) tait_power: Power<T>,
-    pub(crate) sound_power: Power<T>,
-    pub(crate) c0: T,
-    pub(crate) tait_b: T,
-    pub(crate) gravity: Vector<T, D>,
+pub struct PairConstants<T: Real, const D: usize> {
+    /// Smoothing length `h`.
+    pub h: T,
+    /// The kernel's support, the interaction radius.
+    pub support: T,
+    /// `η² = 0.01 h²`, the regularisation of `1/(r² + η²)` in Eq. (4).
+    pub eta2: T,
+    /// Reference density ρ0.
+    pub rho0: T,
+    /// Tait exponent γ.
+    pub gamma: T,
+    /// `(ρ/ρ0)^γ` of the Tait equation.
+    pub tait_power: Power<T>,
+    /// `(ρ/ρ0)^((γ−1)/2)` of the sound speed.
+    pub sound_power: Power<T>,
+    /// Reference sound speed `c0`.
+    pub c0: T,
+    /// Tait stiffness `B = c0² ρ0 / γ`.
+    pub tait_b: T,
+    /// Gravity.
+    pub gravity: Vector<T, D>,
     /// Unit vector against gravity (the "up" of the hydrostatic correction).
-    pub(crate) up: Vector<T, D>,
-    pub(crate) viscosity: Viscosity<T>,
+    pub up: Vector<T, D>,
+    /// The viscosity of Eq. (3): Eq. (4)'s artificial one or laminar.
+    pub viscosity: Viscosity<T>,
     /// The density diffusion, if any.
-    pub(crate) diffusion: Option<Diffusion<T>>,
+    pub diffusion: Option<Diffusion<T>>,
     /// `ρ0 |g| / B`, for Fourtakas' hydrostatic density difference.
-    pub(crate) hydrostatic_gz: T,
+    pub hydrostatic_gz: T,
     /// Taylor coefficients of `(1 + x)^(1/γ) − 1` up to `x⁴`, used instead of `powf` in the
     /// pair loop when `|x| ≤ ρ0 |g| · support / B` is small enough for them to be exact to
-    /// rounding (see [`Constants::hydrostatic_difference`]).
-    pub(crate) hydrostatic_series: Option<[T; 4]>,
+    /// rounding (see [`PairConstants::hydrostatic_difference`]).
+    pub hydrostatic_series: Option<[T; 4]>,
 }
 
-impl<T: Real, const D: usize> Constants<T, D> {
+impl<T: Real, const D: usize> PairConstants<T, D> {
     /// `ρ0 [(1 + ρ0 |g| dz / B)^(1/γ) − 1]`, Fourtakas' hydrostatic density difference.
     #[inline(always)]
-    pub(crate) fn hydrostatic_difference(&self, dz: T) -> T {
+    pub fn hydrostatic_difference(&self, dz: T) -> T {
         let x = self.hydrostatic_gz * dz;
         match self.hydrostatic_series {
             Some([c1, c2, c3, c4]) => self.rho0 * x * (c1 + x * (c2 + x * (c3 + x * c4))),
@@ -84,9 +101,9 @@ impl<T: Real, const D: usize> Constants<T, D> {
     }
 }
 
-impl<T: Real, const D: usize> Constants<T, D> {
+impl<T: Real, const D: usize> PairConstants<T, D> {
     /// The constants of `params` with `kernel` (whose support is the interaction radius).
-    pub(crate) fn new<K: SphKernel<T, D>>(params: &SphParameters<T, D>, kernel: &K) -> Self {
+    pub fn new<K: SphKernel<T, D>>(params: &SphParameters<T, D>, kernel: &K) -> Self {
         let h = params.smoothing_length();
         let c0 = params.sound_speed();
         let support = kernel.support_radius();
@@ -104,7 +121,7 @@ impl<T: Real, const D: usize> Constants<T, D> {
             DensityDiffusion::Fourtakas { delta } => diffusion(delta, true, true),
             DensityDiffusion::FourtakasFull { delta } => diffusion(delta, true, false),
         };
-        let constants = Constants {
+        let constants = PairConstants {
             h,
             support,
             eta2: T::of(0.01) * h * h,
@@ -131,7 +148,7 @@ impl<T: Real, const D: usize> Constants<T, D> {
             let c2 = c1 * (a - 1.0) / 2.0;
             let c3 = c2 * (a - 2.0) / 3.0;
             let c4 = c3 * (a - 3.0) / 4.0;
-            Constants {
+            PairConstants {
                 hydrostatic_series: Some([T::of(c1), T::of(c2), T::of(c3), T::of(c4)]),
                 ..constants
             }
@@ -141,17 +158,83 @@ impl<T: Real, const D: usize> Constants<T, D> {
     }
 }
 
+impl<T: Real, const D: usize> PairConstants<T, D> {
+    /// Pressure of the Tait equation, Eq. (7): `B [(ρ/ρ0)^γ − 1]`, with the power evaluated
+    /// by [`Power`]'s fixed sequence of multiplications (what the GPU evaluates too).
+    #[inline(always)]
+    pub fn pressure(&self, rho: T) -> T {
+        self.tait_b * (self.tait_power.of(rho / self.rho0) - T::one())
+    }
+
+    /// Sound speed at density ρ: `c0 (ρ/ρ0)^((γ−1)/2)`.
+    #[inline(always)]
+    pub fn sound_speed(&self, rho: T) -> T {
+        self.c0 * self.sound_power.of(rho / self.rho0)
+    }
+}
+
+impl<T: Real> PassLimits<T> {
+    /// Time step from the force and the CFL/viscous criteria (DualSPHysics):
+    /// `Δt = CFL · min(√(h/|a|max), h / (c_max + h · max v_ab·r_ab/(r²+η²)))`, and under
+    /// laminar viscosity also `0.125 h²/ν` (Morris et al. 1997).
+    pub fn time_step<const D: usize>(&self, c: &PairConstants<T, D>, cfl: T) -> T {
+        let h = c.h;
+        let force = if self.acceleration2 > T::zero() {
+            (h / self.acceleration2.sqrt()).sqrt()
+        } else {
+            T::max_value().unwrap_or(T::of(f64::MAX))
+        };
+        let acoustic = h / (self.sound_speed + h * self.viscous_rate.max(T::zero()));
+        let mut dt = cfl * force.min(acoustic);
+        if let Viscosity::Laminar { nu } = c.viscosity {
+            if nu > T::zero() {
+                dt = dt.min(T::of(0.125) * h * h / nu);
+            }
+        }
+        dt
+    }
+}
+
 /// The state of a particle that a pair interaction reads.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct PairSide<T: Real, const D: usize> {
-    pub(crate) velocity: Vector<T, D>,
-    pub(crate) density: T,
-    pub(crate) inverse_density: T,
-    pub(crate) pressure: T,
-    pub(crate) sound_speed: T,
-    pub(crate) mass: T,
+pub struct PairSide<T: Real, const D: usize> {
+    /// Velocity (a solid's: the velocity the fluid sees there).
+    pub velocity: Vector<T, D>,
+    /// Density ρ.
+    pub density: T,
+    /// `1/ρ`.
+    pub inverse_density: T,
+    /// Pressure of Eq. (7).
+    pub pressure: T,
+    /// Sound speed at ρ.
+    pub sound_speed: T,
+    /// Mass.
+    pub mass: T,
     /// A solid that may pull the fluid (a negative `p_a + p_b`); always `true` for fluid.
-    pub(crate) pulls: bool,
+    pub pulls: bool,
+}
+
+impl<T: Real, const D: usize> PairSide<T, D> {
+    /// The side of a particle of density `rho`: its pressure and sound speed from the equation
+    /// of state.
+    #[inline(always)]
+    pub fn new(
+        c: &PairConstants<T, D>,
+        velocity: Vector<T, D>,
+        rho: T,
+        mass: T,
+        pulls: bool,
+    ) -> Self {
+        Self {
+            velocity,
+            density: rho,
+            inverse_density: T::one() / rho,
+            pressure: c.pressure(rho),
+            sound_speed: c.sound_speed(rho),
+            mass,
+            pulls,
+        }
+    }
 }
 
 impl<T: Real, const D: usize> Default for PairSide<T, D> {
@@ -170,15 +253,20 @@ impl<T: Real, const D: usize> Default for PairSide<T, D> {
 
 /// What the neighbours of a fluid particle add up to.
 #[derive(Clone, Copy)]
-pub(crate) struct FluidSums<T: Real, const D: usize> {
-    pub(crate) acceleration: Vector<T, D>,
-    pub(crate) density_rate: T,
+pub struct FluidSums<T: Real, const D: usize> {
+    /// Σ of the momentum equation, Eq. (3) (gravity not included).
+    pub acceleration: Vector<T, D>,
+    /// Σ of the continuity equation from fluid and pulling solids.
+    pub density_rate: T,
     /// The part of the continuity sum from solids that may not pull (kept apart: such a wall
     /// may compress the particle but not stretch it below ρ0).
-    pub(crate) push_only_rate: T,
-    pub(crate) diffusion: T,
-    pub(crate) near_solid: bool,
-    pub(crate) viscous_rate: T,
+    pub push_only_rate: T,
+    /// Σ of the diffusion term of Eq. (6), before its coefficient `2δhc0`.
+    pub diffusion: T,
+    /// Whether a solid neighbour was seen (the diffusion switches off near solids).
+    pub near_solid: bool,
+    /// max `v_ab·r_ab/(r² + η²)` over the neighbours.
+    pub viscous_rate: T,
 }
 
 /// Momentum, Eq. (3) with Π_ab of Eq. (4) (or laminar viscosity), and continuity with the
@@ -186,8 +274,8 @@ pub(crate) struct FluidSums<T: Real, const D: usize> {
 /// `r_ab = offset`, `|r_ab| = r < support`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
-    c: &Constants<T, D>,
+pub fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &PairConstants<T, D>,
     kernel: &K,
     a: &PairSide<T, D>,
     b: &PairSide<T, D>,
@@ -246,11 +334,15 @@ pub(crate) fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
 
 /// What the fluid–fluid pairs of the once-per-pair schedule add up to for one fluid particle.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct FluidPartial<T: Real, const D: usize> {
-    pub(crate) acceleration: Vector<T, D>,
-    pub(crate) density_rate: T,
-    pub(crate) diffusion: T,
-    pub(crate) viscous_rate: T,
+pub struct FluidPartial<T: Real, const D: usize> {
+    /// Σ of the momentum equation.
+    pub acceleration: Vector<T, D>,
+    /// Σ of the continuity equation.
+    pub density_rate: T,
+    /// Σ of the diffusion term, before its coefficient.
+    pub diffusion: T,
+    /// max `v_ab·r_ab/(r² + η²)`.
+    pub viscous_rate: T,
 }
 
 impl<T: Real, const D: usize> Default for FluidPartial<T, D> {
@@ -265,8 +357,9 @@ impl<T: Real, const D: usize> Default for FluidPartial<T, D> {
 }
 
 impl<T: Real, const D: usize> FluidPartial<T, D> {
+    /// Adds another particle's-worth of pair sums (the maximum for the viscous rate).
     #[inline(always)]
-    pub(crate) fn add(&mut self, o: &Self) {
+    pub fn add(&mut self, o: &Self) {
         self.acceleration += o.acceleration;
         self.density_rate += o.density_rate;
         self.diffusion += o.diffusion;
@@ -282,8 +375,8 @@ impl<T: Real, const D: usize> FluidPartial<T, D> {
 /// so it is evaluated for each side).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
-    c: &Constants<T, D>,
+pub fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &PairConstants<T, D>,
     kernel: &K,
     a: &PairSide<T, D>,
     b: &PairSide<T, D>,

@@ -1,0 +1,264 @@
+//! One interaction pass: the equation of state, the boundary model's pass, and the pair sums
+//! (each fluid pair once over the slab schedule, or from both sides; fluid–solid pairs
+//! gathered per particle) with the time-step criteria they reduce.
+
+use super::*;
+
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+    /// Equation of state, Eq. (7), and the sound speed `c = c0 (ρ/ρ0)^((γ−1)/2)` of every
+    /// particle.
+    pub(super) fn update_pressure(&mut self) {
+        let c = self.constants;
+        let fields = self.particles.split_mut();
+        fields
+            .pressure
+            .par_iter_mut()
+            .zip(self.fields.sides.par_iter_mut())
+            .zip(fields.density.par_iter())
+            .zip(fields.velocity.par_iter())
+            .zip(fields.mass.par_iter())
+            .with_min_len(1024)
+            .for_each(|((((p, side), &rho), &velocity), &mass)| {
+                *side = PairSide::new(&c, velocity, rho, mass, true);
+                *p = side.pressure;
+            });
+        let imposed = &self.fields.interaction_velocity;
+        if !imposed.is_empty() {
+            self.fields.sides[..imposed.len()]
+                .par_iter_mut()
+                .zip(imposed.par_iter())
+                .with_min_len(1024)
+                .for_each(|(side, &v)| side.velocity = v);
+        }
+        let tension = &self.fields.solid_tension;
+        if !tension.is_empty() {
+            self.fields.sides[..tension.len()]
+                .par_iter_mut()
+                .zip(tension.par_iter())
+                .with_min_len(1024)
+                .for_each(|(side, &pulls)| side.pulls = pulls);
+        }
+    }
+
+    /// The boundary model's pass (before the equation of state, so the solids' pressures come
+    /// from the densities it sets).
+    pub(super) fn boundary_pass(&mut self) {
+        let solid = self.solid_count;
+        if solid == 0 {
+            return;
+        }
+        let p = self.particles.split_mut();
+        let interaction_velocities = &mut self.fields.interaction_velocity[..];
+        if !interaction_velocities.is_empty() {
+            interaction_velocities.copy_from_slice(&p.velocity[..solid]);
+        }
+        let solid_tension: &mut [bool] = if self.boundary.wall_tension() == WallTension::PerSolid {
+            self.fields.solid_tension.fill(true);
+            &mut self.fields.solid_tension
+        } else {
+            &mut []
+        };
+        let (solid_densities, fluid_densities) = p.density.split_at_mut(solid);
+        let pass = SphSolidPass {
+            time: self.stage_time,
+            stage: self.stage_index,
+            rho0: self.constants.rho0,
+            solid_ids: &p.id[..solid],
+            solid_positions: &p.position[..solid],
+            wall_velocities: &p.velocity[..solid],
+            fluid_positions: &p.position[solid..],
+            fluid_velocities: &p.velocity[solid..],
+            fluid_densities,
+            fluid_masses: &p.mass[solid..],
+            fluid_search: &self.fluid_search,
+            solid_densities,
+            interaction_velocities,
+            solid_tension,
+        };
+        self.boundary.before_interaction(&self.kernel, pass);
+    }
+
+    /// Whether solids integrate the continuity equation, and their density floor.
+    pub(super) fn solid_density_rule(&self) -> (bool, T) {
+        match self.boundary.solid_density(self.constants.rho0) {
+            SolidDensity::Continuity { min } => (true, min),
+            SolidDensity::Imposed => (false, T::zero()),
+        }
+    }
+
+    /// One interaction pass: accelerations (Eq. (3) + gravity) of fluid particles and density
+    /// rates (Eq. (6)) of fluid and, under DBC, solid particles. A fluid particle scans the
+    /// fluid and the solid cells around it, a solid one only the fluid cells (solid–solid pairs
+    /// do not interact). Returns what the time-step criteria need.
+    pub(super) fn interact(&mut self) -> PassLimits<T> {
+        if self.params.pair_evaluation == PairEvaluation::Once {
+            self.fluid_pairs_once();
+        } else {
+            self.fields.partials.clear();
+        }
+        let partials = &self.fields.partials;
+        let c = self.constants;
+        let kernel = self.kernel;
+        let solid_integrates = matches!(
+            self.boundary.solid_density(c.rho0),
+            SolidDensity::Continuity { .. }
+        );
+        let solid = self.solid_count;
+        let (fluid_search, solid_search) = (&self.fluid_search, &self.solid_search);
+        let p = &self.particles;
+        let pos = p.positions();
+        let (solid_pos, fluid_pos) = pos.split_at(solid);
+        let sides = &self.fields.sides;
+
+        self.fields
+            .acceleration
+            .par_iter_mut()
+            .zip(self.fields.density_rate.par_iter_mut())
+            .enumerate()
+            .with_min_len(256)
+            .map(|(a, (acc_out, drho_out))| {
+                let this = sides[a];
+                let xa = pos[a];
+                if a >= solid {
+                    let fluid_fluid = partials.get(a - solid).copied().unwrap_or_default();
+                    let mut sums = FluidSums {
+                        acceleration: fluid_fluid.acceleration,
+                        density_rate: fluid_fluid.density_rate,
+                        push_only_rate: T::zero(),
+                        diffusion: fluid_fluid.diffusion,
+                        near_solid: false,
+                        viscous_rate: fluid_fluid.viscous_rate,
+                    };
+                    if partials.is_empty() {
+                        fluid_search.for_each_neighbour(fluid_pos, a - solid, |nb| {
+                            if nb.distance < c.support {
+                                let b = sides[solid + nb.index];
+                                fluid_pair(
+                                    &c,
+                                    &kernel,
+                                    &this,
+                                    &b,
+                                    &nb.offset,
+                                    nb.distance,
+                                    true,
+                                    &mut sums,
+                                );
+                            }
+                        });
+                    }
+                    solid_search.for_each_near_point(solid_pos, &xa, |nb| {
+                        if nb.distance < c.support {
+                            let b = sides[nb.index];
+                            fluid_pair(
+                                &c,
+                                &kernel,
+                                &this,
+                                &b,
+                                &nb.offset,
+                                nb.distance,
+                                false,
+                                &mut sums,
+                            );
+                        }
+                    });
+                    let mut drho = sums.density_rate;
+                    if sums.push_only_rate > T::zero() || this.density > c.rho0 {
+                        // A wall that may not pull may not stretch the particle either: its
+                        // share of the continuity sum only compresses, or relaxes towards ρ0
+                        // (a drop sliding off a wall keeps its density).
+                        drho += sums.push_only_rate;
+                    }
+                    if let Some(d) = c.diffusion {
+                        if !(sums.near_solid && d.off_near_boundary) {
+                            drho += d.coefficient * sums.diffusion;
+                        }
+                    }
+                    let acc = sums.acceleration + c.gravity;
+                    *acc_out = acc;
+                    *drho_out = drho;
+                    PassLimits {
+                        acceleration2: acc.norm_squared(),
+                        viscous_rate: sums.viscous_rate,
+                        sound_speed: this.sound_speed,
+                    }
+                } else {
+                    let (mut drho, mut viscous_rate) = (T::zero(), T::zero());
+                    if solid_integrates {
+                        fluid_search.for_each_near_point(fluid_pos, &xa, |nb| {
+                            let r = nb.distance;
+                            if r < c.support {
+                                let b = &sides[solid + nb.index];
+                                let grad = nb.offset * kernel.gradient_factor(r);
+                                let vab = this.velocity - b.velocity;
+                                viscous_rate =
+                                    viscous_rate.max(vab.dot(&nb.offset) / (r * r + c.eta2));
+                                drho += b.mass * vab.dot(&grad);
+                            }
+                        });
+                    }
+                    *acc_out = Vector::zeros();
+                    *drho_out = drho;
+                    PassLimits {
+                        acceleration2: T::zero(),
+                        viscous_rate,
+                        sound_speed: this.sound_speed,
+                    }
+                }
+            })
+            .reduce(PassLimits::zero, PassLimits::merge)
+    }
+
+    /// The fluid–fluid sums of every fluid particle, each pair evaluated once
+    /// ([`PairEvaluation::Once`]): the even slabs of the fluid cell list in parallel, then the
+    /// odd ones.
+    pub(super) fn fluid_pairs_once(&mut self) {
+        let c = self.constants;
+        let kernel = self.kernel;
+        let solid = self.solid_count;
+        let fluid_search = &self.fluid_search;
+        let fluid_pos = &self.particles.positions()[solid..];
+        let sides = &self.fields.sides[solid..];
+        let partials = &mut self.fields.partials;
+        partials.resize(fluid_pos.len(), FluidPartial::default());
+        partials
+            .par_iter_mut()
+            .with_min_len(4096)
+            .for_each(|p| *p = FluidPartial::default());
+        let writes = SlabWrites(partials.as_mut_ptr());
+        let slabs = fluid_search.slab_count();
+        for colour in 0..2 {
+            (colour..slabs)
+                .into_par_iter()
+                .step_by(2)
+                .with_max_len(1)
+                .for_each(|slab| {
+                    fluid_search.for_each_slab_range(slab, |range| {
+                        for i in range {
+                            let a = &sides[i];
+                            let mut own = FluidPartial::default();
+                            fluid_search.for_each_forward_neighbour(fluid_pos, i, |nb| {
+                                if nb.distance < c.support {
+                                    // SAFETY: `nb.index` is a forward neighbour of a particle
+                                    // of this slab, which no other task of this colour writes
+                                    // (see `SlabWrites`); no other reference to it is alive.
+                                    let other = unsafe { &mut *writes.at(nb.index) };
+                                    fluid_pair_once(
+                                        &c,
+                                        &kernel,
+                                        a,
+                                        &sides[nb.index],
+                                        &nb.offset,
+                                        nb.distance,
+                                        &mut own,
+                                        other,
+                                    );
+                                }
+                            });
+                            // SAFETY: `i` is in this slab (as above).
+                            unsafe { (*writes.at(i)).add(&own) };
+                        }
+                    });
+                });
+        }
+    }
+}
