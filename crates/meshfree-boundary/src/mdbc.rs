@@ -141,6 +141,21 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
         self.slip
     }
 
+    /// The determinant below which the correction falls back to Shepard.
+    pub fn determinant_limit(&self) -> f64 {
+        self.determinant_limit
+    }
+
+    /// Whether boundary densities are kept at or above ρ0.
+    pub fn density_floor(&self) -> bool {
+        self.density_floor
+    }
+
+    /// Whether the densities are corrected before every interaction.
+    pub fn every_stage(&self) -> bool {
+        self.every_stage
+    }
+
     /// Sets the determinant below which the correction falls back to Shepard (1e-3 by default,
     /// as DualSPHysics; `f64::INFINITY` always uses Shepard, a zeroth-order mDBC).
     pub fn with_determinant_limit(mut self, limit: f64) -> Self {

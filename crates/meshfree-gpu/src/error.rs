@@ -30,6 +30,11 @@ pub enum GpuError {
         /// What to do instead.
         instead: &'static str,
     },
+    /// A boundary model the GPU backend does not run (it runs DBC and mDBC).
+    UnsupportedBoundary {
+        /// The model's name ([`BoundaryModel::name`](meshfree_core::BoundaryModel::name)).
+        name: String,
+    },
     /// A GPU operation failed (mapping a buffer, waiting for the queue).
     Runtime(String),
     /// The particles or parameters are invalid, or the run failed (non-finite state, escaped
@@ -65,6 +70,11 @@ impl std::fmt::Display for GpuError {
             Self::Unsupported { feature, instead } => {
                 write!(f, "the GPU backend does not support {feature}; {instead}")
             }
+            Self::UnsupportedBoundary { name } => write!(
+                f,
+                "the GPU backend does not run the boundary model `{name}` (it runs dynamic \
+                 boundaries and mDBC); use the CPU backend"
+            ),
             Self::Runtime(e) => write!(f, "GPU operation failed: {e}"),
             Self::Sph(e) => write!(f, "{e}"),
         }

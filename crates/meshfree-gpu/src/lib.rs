@@ -34,11 +34,13 @@
 
 mod context;
 mod error;
+mod kernel;
 mod solver;
 mod status;
 
 pub use context::GpuContext;
 pub use error::GpuError;
+pub use kernel::GpuKernel;
 pub use solver::{GpuBackend, GpuSphSolver};
 /// The wgpu this backend is built on (for [`GpuContext::with_backends`]).
 pub use wgpu;

@@ -1,12 +1,13 @@
 use crate::context::{block_on, GpuContext};
 use crate::error::GpuError;
+use crate::kernel::GpuKernel;
 use crate::status::{self, Status};
 use bytemuck::{Pod, Zeroable};
+use meshfree_boundary::{ModifiedDynamicBoundary, Slip, SphWall};
 use meshfree_core::guard::{GuardAction, WallGuard};
 use meshfree_core::motion::LinearMotion;
 use meshfree_core::state::{Checkpoint, StateError, StateRecord};
 use meshfree_core::Motion;
-use meshfree_core::SphKernel;
 use meshfree_core::{
     NeighbourSearch, ParticleKind, ParticleSet, Permutation, ProbeContext, Reorder, Solver,
     StepReport, Vector,
@@ -16,7 +17,7 @@ use meshfree_neighbours::CellList;
 use meshfree_sph::operators::PairConstants;
 use meshfree_sph::{
     DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, Power, SolidDensity, SphBoundary,
-    SphError, SphParameters, Tension, Viscosity,
+    SphError, SphParameters, SphSetup, Tension, Viscosity,
 };
 use wgpu::util::DeviceExt;
 
@@ -200,6 +201,16 @@ pub struct GpuSphSolver {
     pulls_by_id: Vec<bool>,
     /// What [`Solver::probe_context`] downloaded and sorted, kept for the next call.
     probe_view: Option<ProbeView>,
+    /// The kernel's numbers the uniforms hold, and the shader with its WGSL.
+    kernel: KernelShape,
+    shader: String,
+}
+
+/// What the uniforms take of the kernel (its functions are in the shader).
+#[derive(Clone, Copy, Debug)]
+struct KernelShape {
+    support: f32,
+    alpha: f32,
 }
 
 /// The downloaded state sorted by cell, with the cell list the probes query.
@@ -218,13 +229,37 @@ impl GpuSphSolver {
         Self::with_context(GpuContext::new()?, particles, params)
     }
 
-    /// A solver on `context`. Particle densities must be set, as for the CPU solver.
+    /// A solver on `context` with the Wendland C2 kernel of Eq. (5). Particle densities must be
+    /// set, as for the CPU solver.
     pub fn with_context(
         context: GpuContext,
         particles: ParticleSet<f32, 3>,
         params: SphParameters<f32, 3>,
     ) -> Result<Self, GpuError> {
+        let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length())?;
+        Self::with_kernel(context, particles, params, &kernel)
+    }
+
+    /// A solver on `context` with any kernel that provides its WGSL ([`GpuKernel`]); its
+    /// smoothing length must be `params.smoothing_length()`, as on the CPU.
+    pub fn with_kernel<K: GpuKernel>(
+        context: GpuContext,
+        particles: ParticleSet<f32, 3>,
+        params: SphParameters<f32, 3>,
+        kernel: &K,
+    ) -> Result<Self, GpuError> {
         params.validate()?;
+        let h = params.smoothing_length();
+        let kh = kernel.smoothing_length();
+        if (kh - h).abs() > 1e-6 * h {
+            return Err(GpuError::Sph(meshfree_sph::SphError::Parameter(
+                meshfree_core::ParameterError::Invalid {
+                    name: "kernel smoothing length",
+                    value: f64::from(kh),
+                    expected: "the smoothing length h_over_dp · dp of the parameters",
+                },
+            )));
+        }
         if let Integrator::Verlet { .. } = params.integrator {
             return Err(GpuError::Unsupported {
                 feature: "the Verlet integrator",
@@ -233,8 +268,12 @@ impl GpuSphSolver {
         }
         meshfree_sph::check_particles(&particles)?;
         let n = particles.len() as u32;
-        let kernel = WendlandC2::<f32, 3>::new(params.smoothing_length())?;
-        let (uniform, wall_words) = uniform_block(&params, &kernel, &particles, &[])?;
+        let shape = KernelShape {
+            support: kernel.support_radius(),
+            alpha: kernel.normalisation(),
+        };
+        let shader = format!("{}\n{SHADER}", kernel.wgsl());
+        let (uniform, wall_words) = uniform_block(&params, shape, &particles, &[])?;
         check_limits(&context, &uniform, wall_words.len())?;
 
         let device = &context.device;
@@ -243,7 +282,7 @@ impl GpuSphSolver {
         let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("meshfree sph"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl(shader.as_str().into()),
         });
         let layout = bind_group_layout(device);
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -353,6 +392,8 @@ impl GpuSphSolver {
             mdbc_flags: 0,
             pulls_by_id: Vec::new(),
             probe_view: None,
+            kernel: shape,
+            shader,
         };
         solver.upload_state();
         Ok(solver)
@@ -474,9 +515,8 @@ impl GpuSphSolver {
                 p.velocity[i] = motion.velocity(t);
             }
         }
-        let kernel = WendlandC2::<f32, 3>::new(self.params.smoothing_length())?;
         let (mut uniform, wall_words) =
-            uniform_block(&self.params, &kernel, &self.host, &self.body_of)?;
+            uniform_block(&self.params, self.kernel, &self.host, &self.body_of)?;
         for (k, m) in self.motions.iter().enumerate() {
             uniform.bodies[2 * k] = [m.velocity.x, m.velocity.y, m.velocity.z, m.start];
             uniform.bodies[2 * k + 1] = [m.stop, 0.0, 0.0, 0.0];
@@ -879,7 +919,7 @@ impl GpuSphSolver {
         if self.neighbour_pipeline.is_none() {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("meshfree sph neighbours"),
-                source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+                source: wgpu::ShaderSource::Wgsl(self.shader.as_str().into()),
             });
             let main = bind_group_layout(device);
             let out = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -1191,17 +1231,86 @@ impl meshfree_core::Backend<f32, 3, SphParameters<f32, 3>> for GpuBackend {
     }
 }
 
+/// The whole setup: a kernel that gives its WGSL ([`GpuKernel`]; Wendland C2 and C4 do) and
+/// the boundary models the GPU runs — [`DynamicBoundary`], [`ModifiedDynamicBoundary`] with the
+/// wall's velocity, corrected every stage, the default determinant limit and density floor, or
+/// an [`SphWall`] holding either. Anything else is refused, named
+/// ([`GpuError::UnsupportedBoundary`], [`GpuError::Unsupported`]).
+impl<K: GpuKernel, B: SphBoundary<f32, 3> + 'static>
+    meshfree_core::Backend<f32, 3, SphSetup<f32, 3, K, B>> for GpuBackend
+{
+    type Solver = GpuSphSolver;
+    type Error = GpuError;
+
+    fn name(&self) -> &str {
+        "gpu"
+    }
+
+    fn build(
+        &self,
+        particles: ParticleSet<f32, 3>,
+        setup: &SphSetup<f32, 3, K, B>,
+    ) -> Result<GpuSphSolver, GpuError> {
+        let any: &dyn std::any::Any = &setup.boundary;
+        let mdbc = if any.is::<DynamicBoundary>() {
+            None
+        } else if let Some(m) = any.downcast_ref::<ModifiedDynamicBoundary<f32, 3>>() {
+            Some(m)
+        } else {
+            match any.downcast_ref::<SphWall<f32, 3>>() {
+                Some(SphWall::Dynamic(_)) => None,
+                Some(SphWall::Modified(m)) => Some(m),
+                None => {
+                    return Err(GpuError::UnsupportedBoundary {
+                        name: setup.boundary.name().to_string(),
+                    })
+                }
+            }
+        };
+        if let Some(m) = mdbc {
+            let refuse = |feature| {
+                Err(GpuError::Unsupported {
+                    feature,
+                    instead: "use the defaults of ModifiedDynamicBoundary (the wall's velocity, \
+                              corrected every stage) or the CPU backend",
+                })
+            };
+            if m.slip() != Slip::WallVelocity {
+                return refuse("mDBC slip conditions other than the wall's velocity");
+            }
+            if !m.every_stage() {
+                return refuse("mDBC corrected only at the step's first stage");
+            }
+            if m.determinant_limit() != meshfree_boundary::interpolation::DETERMINANT_LIMIT
+                || !m.density_floor()
+            {
+                return refuse("mDBC with another determinant limit or without the density floor");
+            }
+        }
+        let context = match &self.context {
+            Some(c) => c.clone(),
+            None => GpuContext::new()?,
+        };
+        let mut solver =
+            GpuSphSolver::with_kernel(context, particles, setup.params.clone(), &setup.kernel)?;
+        if let Some(m) = mdbc {
+            solver.use_mdbc(m.ghost_offsets_by_id(), m.tension())?;
+        }
+        Ok(solver)
+    }
+}
+
 /// The shader's constants, computed in f32 exactly as the CPU solver computes its own, and the
 /// wall-guard bits.
 fn uniform_block(
     params: &SphParameters<f32, 3>,
-    kernel: &WendlandC2<f32, 3>,
+    kernel: KernelShape,
     particles: &ParticleSet<f32, 3>,
     body_of: &[u32],
 ) -> Result<(Params, Vec<u32>), GpuError> {
     let n = particles.len() as u32;
     let h = params.smoothing_length();
-    let support = kernel.support_radius();
+    let support = kernel.support;
     let reach = params.cells_per_support;
     let cell = support * CELL_WIDENING / reach as f32;
     let (lo, hi) = (params.domain_min, params.domain_max);
@@ -1223,7 +1332,7 @@ fn uniform_block(
         });
     }
     // The constants the CPU's pair law uses, from the same place.
-    let c = PairConstants::new(params, kernel);
+    let c = PairConstants::with_support(params, support);
     let mut flags = 0;
     let viscosity = match params.viscosity {
         Viscosity::Artificial { alpha } => alpha,
@@ -1322,7 +1431,7 @@ fn uniform_block(
                 SolidDensity::Imposed => params.rho0,
             },
             density_limit,
-            kernel_alpha: kernel.normalisation(),
+            kernel_alpha: kernel.alpha,
             inv_h: (1.0 / h as f64) as f32,
             inv_gamma: 1.0 / params.gamma,
             reach,

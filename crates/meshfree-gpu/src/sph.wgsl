@@ -482,25 +482,7 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>) {
 // ---------------------------------------------------------------------------------------------
 // Interaction.
 
-// Wendland C2, Eq. (5): ∇W = r_ab · gradient_factor(r).
-fn gradient_factor(r: f32) -> f32 {
-    let q = r * params.inv_h;
-    if (q >= 2.0) {
-        return 0.0;
-    }
-    let t = 1.0 - 0.5 * q;
-    return params.kernel_alpha * params.inv_h * params.inv_h * (-5.0 * t * t * t);
-}
-
-// Wendland C2, Eq. (5): W(r).
-fn kernel_value(r: f32) -> f32 {
-    let q = r * params.inv_h;
-    if (q >= 2.0) {
-        return 0.0;
-    }
-    let t = 1.0 - 0.5 * q;
-    return params.kernel_alpha * t * t * t * t * (2.0 * q + 1.0);
-}
+// The kernel (`kernel_value`, `gradient_factor`) is prepended by the host: `GpuKernel::wgsl`.
 
 // mDBC (English et al. 2022), as meshfree-boundary's ModifiedDynamicBoundary: the density at
 // each boundary particle's ghost node, interpolated from the fluid with the first-order

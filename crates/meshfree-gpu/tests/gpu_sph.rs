@@ -1,15 +1,19 @@
 //! The GPU backend against the CPU solver, on the first adapter wgpu finds (Mesa's lavapipe in
 //! CI). Every test skips, and says so loudly, only when no adapter exists at all.
 
+use meshfree_boundary::{ModifiedDynamicBoundary, Slip};
 use meshfree_core::motion::LinearMotion;
+use meshfree_core::Backend;
 use meshfree_core::{
     NeighbourSearch, ParticleKind, ParticleSet, Reorder, Solver, SphKernel, Vector,
 };
-use meshfree_gpu::{GpuContext, GpuError, GpuSphSolver};
-use meshfree_kernels::WendlandC2;
+use meshfree_gpu::{GpuBackend, GpuContext, GpuError, GpuKernel, GpuSphSolver};
+use meshfree_kernels::{WendlandC2, WendlandC4};
 use meshfree_neighbours::{BruteForce, CellList};
 use meshfree_probes::{kernel_fraction, shepard_pressure, WaveGauge};
-use meshfree_sph::{EscapePolicy, SphError, SphParameters, SphSolver};
+use meshfree_sph::{
+    DynamicBoundary, EscapePolicy, SphCpuBackend, SphError, SphParameters, SphSetup, SphSolver,
+};
 use std::collections::HashMap;
 
 mod common;
@@ -126,12 +130,27 @@ fn worst_relative(
 
 /// One step from the same flowing state on the CPU (f32) and the GPU, compared per particle.
 fn one_step_case(label: &str, configure: impl Fn(&mut SphParameters<f32, 3>)) {
-    let Some(ctx) = context() else { return };
+    one_step_case_with_kernel(label, configure, WendlandC2::new);
+}
+
+/// The GPU state after [`one_step_case_with_kernel`]'s step (`None` without an adapter).
+type GpuAfter = Option<ParticleSet<f32, 3>>;
+
+/// [`one_step_case`] with any kernel the GPU runs, both solvers built by their backends from
+/// the same [`SphSetup`].
+fn one_step_case_with_kernel<K: GpuKernel>(
+    label: &str,
+    configure: impl Fn(&mut SphParameters<f32, 3>),
+    kernel: impl Fn(f32) -> Result<K, meshfree_core::ParameterError>,
+) -> GpuAfter {
+    let ctx = context()?;
     // A flowing state: 300 CPU steps (0.05 s) into the dam break.
     let (state, mut params) = dam_break_state(0.02, 300);
     configure(&mut params);
-    let mut cpu = SphSolver::new(state.clone(), params.clone()).unwrap();
-    let mut gpu = GpuSphSolver::with_context(ctx, state, params).unwrap();
+    let kernel = kernel(params.smoothing_length()).unwrap();
+    let setup = SphSetup::with(params, kernel, DynamicBoundary);
+    let mut cpu = SphCpuBackend.build(state.clone(), &setup).unwrap();
+    let mut gpu = GpuBackend::with_context(ctx).build(state, &setup).unwrap();
     let cpu_dt = cpu.step().unwrap().dt;
     let gpu_dt = gpu.step().unwrap().dt;
     let mut after = ParticleSet::new();
@@ -161,11 +180,72 @@ fn one_step_case(label: &str, configure: impl Fn(&mut SphParameters<f32, 3>)) {
         x.0 < 1e-5 && v.0 < 1e-5 && rho.0 < 1e-5,
         "{label}: state differs: x {x:?} v {v:?} rho {rho:?}"
     );
+    Some(after)
 }
 
 #[test]
 fn one_step_matches_the_cpu_solver_in_f32() {
     one_step_case("paper defaults (α = 0.01, Eq. (6) δ = 0.1)", |_| {});
+}
+
+/// The kernel seam: Wendland C4's WGSL on the GPU against the CPU's Wendland C4, same tolerance.
+#[test]
+fn one_step_with_the_wendland_c4_kernel_matches_the_cpu() {
+    let Some(c4) = one_step_case_with_kernel("Wendland C4", |_| {}, WendlandC4::new) else {
+        return;
+    };
+    // And it is C4 that ran: the step differs from Wendland C2's by far more than rounding.
+    let (state, params) = dam_break_state(0.02, 300);
+    let mut c2 = SphSolver::new(state, params).unwrap();
+    c2.step().unwrap();
+    let v_max = (0..c4.len())
+        .map(|i| c4.velocities()[i].norm())
+        .fold(0.0, f32::max);
+    let v = worst_relative(c2.particles(), &c4, 0.01 * v_max, |p, i| p.velocities()[i]);
+    println!(
+        "Wendland C4 against C2 after one step: velocity {:.1e}",
+        v.0
+    );
+    assert!(v.0 > 1e-4, "the C4 step is the C2 step: {v:?}");
+}
+
+/// A boundary model the GPU does not run is refused by name; mDBC settings it does not run by
+/// what they are.
+#[test]
+fn the_gpu_backend_refuses_boundary_models_it_does_not_run_naming_them() {
+    let Some(ctx) = context() else { return };
+    #[derive(Clone)]
+    struct Sponge;
+    impl meshfree_core::BoundaryModel<f32, 3> for Sponge {
+        fn name(&self) -> &str {
+            "sponge (test)"
+        }
+        fn layer_kinds(&self, _: f32, _: f32) -> Vec<ParticleKind> {
+            vec![ParticleKind::Boundary; 3]
+        }
+    }
+    impl meshfree_core::SphBoundary<f32, 3> for Sponge {
+        fn solid_density(&self, rho0: f32) -> meshfree_core::SolidDensity<f32> {
+            meshfree_core::SolidDensity::Continuity { min: rho0 }
+        }
+    }
+    let (particles, params) = dam_break(0.04);
+    let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
+    let backend = GpuBackend::with_context(ctx);
+    let e = backend
+        .build(
+            particles.clone(),
+            &SphSetup::with(params.clone(), kernel, Sponge),
+        )
+        .unwrap_err();
+    assert!(matches!(&e, GpuError::UnsupportedBoundary { name } if name == "sponge (test)"));
+    assert!(e.to_string().contains("sponge (test)") && e.to_string().contains("CPU"));
+    let offsets = vec![None; particles.len()];
+    let once = ModifiedDynamicBoundary::new(offsets, Slip::WallVelocity).with_every_stage(false);
+    let e = backend
+        .build(particles, &SphSetup::with(params, kernel, once))
+        .unwrap_err();
+    assert!(e.to_string().contains("first stage"), "{e}");
 }
 
 #[test]

@@ -104,9 +104,13 @@ impl<T: Real, const D: usize> PairConstants<T, D> {
 impl<T: Real, const D: usize> PairConstants<T, D> {
     /// The constants of `params` with `kernel` (whose support is the interaction radius).
     pub fn new<K: SphKernel<T, D>>(params: &SphParameters<T, D>, kernel: &K) -> Self {
+        Self::with_support(params, kernel.support_radius())
+    }
+
+    /// The constants of `params` for a kernel of support `support` (all they take of it).
+    pub fn with_support(params: &SphParameters<T, D>, support: T) -> Self {
         let h = params.smoothing_length();
         let c0 = params.sound_speed();
-        let support = kernel.support_radius();
         let g = params.gravity.norm();
         let diffusion = |delta: T, hydrostatic, off_near_boundary| {
             Some(Diffusion {

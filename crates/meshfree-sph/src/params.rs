@@ -361,3 +361,45 @@ impl<T: Real> Power<T> {
         }
     }
 }
+
+/// Everything an SPH backend builds a solver from: the parameters, the kernel and the boundary
+/// model (Wendland C2 and dynamic boundaries by default). The CPU backend runs any of them; the
+/// GPU backend runs the kernels that give their WGSL and refuses boundary models it does not
+/// implement, naming them.
+#[derive(Clone, Debug)]
+pub struct SphSetup<
+    T: Real,
+    const D: usize,
+    K = meshfree_kernels::WendlandC2<T, D>,
+    B = meshfree_boundary::DynamicBoundary,
+> {
+    /// The method's parameters.
+    pub params: SphParameters<T, D>,
+    /// The smoothing kernel (its smoothing length must be `params.smoothing_length()`).
+    pub kernel: K,
+    /// The solid-boundary model.
+    pub boundary: B,
+}
+
+impl<T: Real, const D: usize> SphSetup<T, D> {
+    /// `params` with the Wendland C2 kernel of Eq. (5) and dynamic boundaries.
+    pub fn new(params: SphParameters<T, D>) -> Result<Self, crate::SphError> {
+        let kernel = meshfree_kernels::WendlandC2::new(params.smoothing_length())?;
+        Ok(Self {
+            params,
+            kernel,
+            boundary: meshfree_boundary::DynamicBoundary,
+        })
+    }
+}
+
+impl<T: Real, const D: usize, K, B> SphSetup<T, D, K, B> {
+    /// `params` with `kernel` and `boundary`.
+    pub fn with(params: SphParameters<T, D>, kernel: K, boundary: B) -> Self {
+        Self {
+            params,
+            kernel,
+            boundary,
+        }
+    }
+}

@@ -1,6 +1,7 @@
 //! The solver through the core traits: the CPU backend and `Solver`.
 
 use super::*;
+use crate::params::SphSetup;
 
 /// The CPU backend of SPH: builds an [`SphSolver`] with the Wendland kernel and dynamic
 /// boundaries from a particle set and [`SphParameters`] (the GPU backend implements the same
@@ -22,6 +23,35 @@ impl<T: Real, const D: usize> meshfree_core::Backend<T, D, SphParameters<T, D>> 
         setup: &SphParameters<T, D>,
     ) -> Result<SphSolver<T, D>, SphError> {
         SphSolver::new(particles, setup.clone())
+    }
+}
+
+/// The whole setup: any kernel and boundary model.
+impl<
+        T: Real,
+        const D: usize,
+        K: SphKernel<T, D> + 'static,
+        B: SphBoundary<T, D> + Clone + 'static,
+    > meshfree_core::Backend<T, D, SphSetup<T, D, K, B>> for SphCpuBackend
+{
+    type Solver = SphSolver<T, D, K, B>;
+    type Error = SphError;
+
+    fn name(&self) -> &str {
+        "cpu"
+    }
+
+    fn build(
+        &self,
+        particles: ParticleSet<T, D>,
+        setup: &SphSetup<T, D, K, B>,
+    ) -> Result<SphSolver<T, D, K, B>, SphError> {
+        SphSolver::with_kernel_and_boundary(
+            particles,
+            setup.params.clone(),
+            setup.kernel,
+            setup.boundary.clone(),
+        )
     }
 }
 
