@@ -1,8 +1,8 @@
 //! n0 (Eq. 9) and λ0 (Eq. 12) of the lattice routine against a direct count: the lattice
 //! vectors within r_e grouped into shells of equal length, with multiplicities counted by hand.
 
-use meshfree::core::{MpsWeight, ParameterError};
-use meshfree::kernels::{
+use meshfree_core::{MpsWeight, ParameterError};
+use meshfree_kernels::{
     lattice_constants, PolynomialWeight, SmoothStandardWeight, StandardWeight,
 };
 

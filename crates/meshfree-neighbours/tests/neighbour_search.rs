@@ -3,8 +3,8 @@
 //! errors would show: empty and single-particle sets, everything in one cell, particles exactly
 //! on cell faces and on the grid bounds, and a radius equal to the cell size.
 
-use meshfree::core::{NeighbourError, NeighbourSearch, Permutation, PointQuery, Real, Vector};
-use meshfree::neighbours::{BruteForce, CellList};
+use meshfree_core::{NeighbourError, NeighbourSearch, Permutation, PointQuery, Real, Vector};
+use meshfree_neighbours::{BruteForce, CellList};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use std::collections::BTreeMap;
 

@@ -1,8 +1,8 @@
 //! SPH kernels against what must hold for any kernel: unit integral (lattice sum of W·dV),
 //! derivatives equal to finite differences, compact support, and typed errors.
 
-use meshfree::core::{ParameterError, Real, SphKernel, Vector};
-use meshfree::kernels::{CubicSpline, QuinticSpline, WendlandC2, WendlandC4};
+use meshfree_core::{ParameterError, Real, SphKernel, Vector};
+use meshfree_kernels::{CubicSpline, QuinticSpline, WendlandC2, WendlandC4};
 
 /// Σ W(|x_k − shift|) dV over a lattice of spacing `h / 8`: a quadrature of ∫W dV.
 fn lattice_integral<K: SphKernel<f64, D>, const D: usize>(kernel: &K, shift: f64) -> f64 {
