@@ -2,9 +2,7 @@
 //! vectors within r_e grouped into shells of equal length, with multiplicities counted by hand.
 
 use meshfree_core::{MpsWeight, ParameterError};
-use meshfree_kernels::{
-    lattice_constants, PolynomialWeight, SmoothStandardWeight, StandardWeight,
-};
+use meshfree_kernels::{lattice_constants, PolynomialWeight, SmoothStandardWeight, StandardWeight};
 
 /// (|k|², number of integer vectors k with that squared length).
 type Shells = &'static [(u32, usize)];

@@ -71,27 +71,39 @@ impl<const D: usize> Reorder for Fields<D> {
     }
 }
 
-/// A pointer that rayon tasks share to fill disjoint row ranges of the CSR arrays.
-#[derive(Clone, Copy)]
-struct RowWriter(*mut u32, *mut f64);
-// SAFETY: every task writes only the entries `row_start[i]..row_start[i + 1]` of its own rows.
-unsafe impl Send for RowWriter {}
-unsafe impl Sync for RowWriter {}
-
-impl RowWriter {
-    /// The columns and values of entries `start..end`.
-    ///
-    /// # Safety
-    /// The range must lie inside the arrays and be accessed by no other task meanwhile.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn row(&self, start: usize, end: usize) -> (&mut [u32], &mut [f64]) {
-        unsafe {
-            (
-                std::slice::from_raw_parts_mut(self.0.add(start), end - start),
-                std::slice::from_raw_parts_mut(self.1.add(start), end - start),
-            )
+/// Calls `fill(r, columns, values, rhs)` for every row `r` of a CSR matrix (its entries
+/// `row_start[r]..row_start[r + 1]` of `columns` and `values`, and `rhs[r]`), in parallel:
+/// the arrays are split into disjoint blocks of rows, halved until a block has at most 256
+/// rows, each block filled by one task.
+fn for_each_row_mut<F>(
+    row_start: &[usize],
+    first_row: usize,
+    columns: &mut [u32],
+    values: &mut [f64],
+    rhs: &mut [f64],
+    fill: &F,
+) where
+    F: Fn(usize, &mut [u32], &mut [f64], &mut f64) + Sync,
+{
+    let rows = rhs.len();
+    let base = row_start[first_row];
+    if rows <= 256 {
+        for (k, b) in rhs.iter_mut().enumerate() {
+            let r = first_row + k;
+            let (start, end) = (row_start[r] - base, row_start[r + 1] - base);
+            fill(r, &mut columns[start..end], &mut values[start..end], b);
         }
+        return;
     }
+    let mid = rows / 2;
+    let split = row_start[first_row + mid] - base;
+    let (columns_a, columns_b) = columns.split_at_mut(split);
+    let (values_a, values_b) = values.split_at_mut(split);
+    let (rhs_a, rhs_b) = rhs.split_at_mut(mid);
+    rayon::join(
+        || for_each_row_mut(row_start, first_row, columns_a, values_a, rhs_a, fill),
+        || for_each_row_mut(row_start, first_row + mid, columns_b, values_b, rhs_b, fill),
+    );
 }
 
 /// The MPS method of Section 2.3 of the reference paper, on the CPU, in `f64`:
@@ -795,75 +807,77 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
         matrix.column.resize(total, 0);
         matrix.value.resize(total, 0.0);
         self.rhs.resize(m, 0.0);
-        let writer = RowWriter(matrix.column.as_mut_ptr(), matrix.value.as_mut_ptr());
         let row_start = &matrix.row_start;
         let number_density = &self.fields.number_density;
         let gamma = self.params.relaxation;
         let (rho, gravity) = (self.params.rho, self.params.gravity);
         let source = self.params.source;
         let velocities = self.particles.velocities();
-        self.rhs
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(256)
-            .for_each(|(r, b)| {
-                let i = row_of[r];
-                let coefficient = match lambda_rule {
-                    LaplacianLambda::Initial => base,
-                    LaplacianLambda::PerParticle => {
-                        let lambda = ops
-                            .lambda(search, positions, i, |j| boundary.solves_pressure(kinds[j]));
-                        2.0 * D as f64 / (lambda * n0)
+        let fill = |r: usize, columns: &mut [u32], values: &mut [f64], b: &mut f64| {
+            let i = row_of[r];
+            let coefficient = match lambda_rule {
+                LaplacianLambda::Initial => base,
+                LaplacianLambda::PerParticle => {
+                    let lambda =
+                        ops.lambda(search, positions, i, |j| boundary.solves_pressure(kinds[j]));
+                    2.0 * D as f64 / (lambda * n0)
+                }
+            };
+            let mut k = 1;
+            let mut diagonal = shift;
+            let mut known = 0.0;
+            search.for_each_neighbour(positions, i, |nb| {
+                let j = nb.index;
+                if !boundary.solves_pressure(kinds[j]) {
+                    if boundary.extrapolates_hydrostatic(kinds[j]) {
+                        // c w (P_j − P_i) with P_j − P_i = ρ g·(r_j − r_i), r_j − r_i = −offset.
+                        let w = ops.weight().value(nb.distance);
+                        known += coefficient * w * rho * gravity.dot(&(-nb.offset));
+                    }
+                    return;
+                }
+                let a = coefficient * ops.weight().value(nb.distance);
+                if a <= 0.0 {
+                    return;
+                }
+                diagonal += a;
+                if unknown[j] != NOT_UNKNOWN {
+                    columns[k] = unknown[j];
+                    values[k] = -a;
+                    k += 1;
+                } else if let Some(&value) = surface_values.get(j) {
+                    // A surface neighbour's known pressure moves to the right-hand side.
+                    known += a * value;
+                }
+            });
+            columns[0] = r as u32;
+            values[0] = diagonal;
+            // Sorted columns: IC(0) and the diagonal lookup rely on them.
+            sort_row(columns, values);
+            let compression = (number_density[i] - n0) / n0;
+            let rate = || ops.number_density_rate(search, positions, velocities, i, |_| true);
+            *b = known
+                + match source {
+                    SourceTerm::NumberDensity => gamma * rho_dt2 * compression,
+                    SourceTerm::HigherOrder => rho / (n0 * dt) * rate(),
+                    SourceTerm::ErrorCompensating => {
+                        let rate = rate();
+                        let rate_weight = (dt * rate / n0).abs();
+                        rho / (n0 * dt) * rate * (1.0 + compression.abs())
+                            + rate_weight * rho_dt2 * compression
                     }
                 };
-                let (start, end) = (row_start[r], row_start[r + 1]);
-                // SAFETY: rows own disjoint ranges start..end of the CSR arrays (see RowWriter).
-                let (columns, values) = unsafe { writer.row(start, end) };
-                let mut k = 1;
-                let mut diagonal = shift;
-                let mut known = 0.0;
-                search.for_each_neighbour(positions, i, |nb| {
-                    let j = nb.index;
-                    if !boundary.solves_pressure(kinds[j]) {
-                        if boundary.extrapolates_hydrostatic(kinds[j]) {
-                            // c w (P_j − P_i) with P_j − P_i = ρ g·(r_j − r_i), r_j − r_i = −offset.
-                            let w = ops.weight().value(nb.distance);
-                            known += coefficient * w * rho * gravity.dot(&(-nb.offset));
-                        }
-                        return;
-                    }
-                    let a = coefficient * ops.weight().value(nb.distance);
-                    if a <= 0.0 {
-                        return;
-                    }
-                    diagonal += a;
-                    if unknown[j] != NOT_UNKNOWN {
-                        columns[k] = unknown[j];
-                        values[k] = -a;
-                        k += 1;
-                    } else if let Some(&value) = surface_values.get(j) {
-                        // A surface neighbour's known pressure moves to the right-hand side.
-                        known += a * value;
-                    }
-                });
-                columns[0] = r as u32;
-                values[0] = diagonal;
-                // Sorted columns: IC(0) and the diagonal lookup rely on them.
-                sort_row(columns, values);
-                let compression = (number_density[i] - n0) / n0;
-                let rate = || ops.number_density_rate(search, positions, velocities, i, |_| true);
-                *b = known
-                    + match source {
-                        SourceTerm::NumberDensity => gamma * rho_dt2 * compression,
-                        SourceTerm::HigherOrder => rho / (n0 * dt) * rate(),
-                        SourceTerm::ErrorCompensating => {
-                            let rate = rate();
-                            let rate_weight = (dt * rate / n0).abs();
-                            rho / (n0 * dt) * rate * (1.0 + compression.abs())
-                                + rate_weight * rho_dt2 * compression
-                        }
-                    };
-            });
+        };
+        if m > 0 {
+            for_each_row_mut(
+                row_start,
+                0,
+                &mut matrix.column,
+                &mut matrix.value,
+                &mut self.rhs[..m],
+                &fill,
+            );
+        }
 
         // Warm start from the last pressures.
         self.solution.clear();
