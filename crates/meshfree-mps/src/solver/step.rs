@@ -1,0 +1,53 @@
+//! One time step, in the order of Section 2.3 of the reference paper.
+
+use super::*;
+
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+    /// Advances one time step.
+    pub fn step(&mut self) -> Result<StepReport<f64>, MpsError> {
+        let dt = self.time_step();
+        let cfl_rule = matches!(self.params.time_step, TimeStep::Cfl { .. });
+        if !(dt.is_finite() && (dt >= self.params.dt_min || !cfl_rule)) {
+            return Err(MpsError::TimeStepCollapsed {
+                step: self.steps + 1,
+                time: self.time,
+                dt,
+                dt_min: self.params.dt_min,
+            });
+        }
+        let (dt, landing) = match self.end_time {
+            Some(end) if end > self.time && self.time + dt >= end => (end - self.time, Some(end)),
+            _ => (dt, None),
+        };
+        self.apply_motion(self.time + dt);
+        self.refresh_neighbours()?;
+        self.viscous_and_gravity(dt);
+        self.apply_velocity_change(dt, true);
+        if let Some(collision) = self.params.collision {
+            self.collisions(collision);
+            self.apply_velocity_change(dt, false);
+        }
+        self.refresh_neighbours()?;
+        self.detect_surface();
+        let report = self.solve_pressure(dt)?;
+        self.pressure_gradient(dt);
+        self.apply_velocity_change(dt, false);
+        self.check_state()?;
+        self.check_guards()?;
+        self.info = MpsStepInfo {
+            iterations: report.iterations,
+            residual: report.residual,
+            surface_particles: self.fields.surface.iter().filter(|&&s| s).count(),
+            unknowns: self.info.unknowns,
+            fell_back_to_jacobi: report.fell_back_to_jacobi,
+        };
+        self.steps += 1;
+        self.time = landing.unwrap_or(self.time + dt);
+        self.dt = dt;
+        Ok(StepReport {
+            step: self.steps,
+            time: self.time,
+            dt,
+        })
+    }
+}
