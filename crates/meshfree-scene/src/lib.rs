@@ -33,10 +33,12 @@ pub mod estimate;
 mod generate;
 #[cfg(feature = "gpu")]
 mod gpu_engine;
+mod lock;
 mod output;
 pub mod plot;
 mod probes;
 mod run;
+mod run_state;
 mod spec;
 mod validate;
 

@@ -13,9 +13,11 @@ use crate::engine::{ComputeBackend, Engine};
 use crate::error::SceneError;
 use crate::estimate::ResourceEstimate;
 use crate::generate::SceneParticles;
+use crate::lock::OutputLock;
 use crate::output::{write_atomic, ProbeCsv, Snapshots};
 use crate::plot::{line_plot, read_csv_columns, Series};
 use crate::probes::ProbeSet;
+use crate::run_state::{RunState, Schedule};
 use crate::spec::Scene;
 use meshfree_core::StateRecord;
 use serde::Serialize;
@@ -175,198 +177,6 @@ pub fn resume(
         backend => backend?.parse()?,
     };
     execute(&scene, &options, Some(record))
-}
-
-/// `DIR/.lock` while a run writes `DIR`.
-struct OutputLock {
-    path: PathBuf,
-}
-
-impl OutputLock {
-    fn acquire(dir: &Path) -> Result<Self, SceneError> {
-        let path = dir.join(".lock");
-        // pid 0: a lock being written this instant by another run, or unreadable.
-        let locked = |pid: u32| SceneError::Locked {
-            dir: dir.display().to_string(),
-            pid,
-        };
-        // A second try after taking over a stale lock.
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&path)
-            {
-                Ok(mut file) => {
-                    use std::io::Write;
-                    write!(file, "{}", std::process::id()).map_err(|e| SceneError::io(&path, e))?;
-                    return Ok(Self { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let pid = std::fs::read_to_string(&path)
-                        .ok()
-                        .and_then(|t| t.trim().parse::<u32>().ok());
-                    match pid {
-                        // A lock whose process is gone (killed, crashed) is taken over.
-                        Some(pid) if !process_alive(pid) => {
-                            let _ = std::fs::remove_file(&path);
-                        }
-                        other => return Err(locked(other.unwrap_or(0))),
-                    }
-                }
-                Err(e) => return Err(SceneError::io(&path, e)),
-            }
-        }
-        Err(locked(0))
-    }
-}
-
-impl Drop for OutputLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
-
-/// Whether process `pid` exists: `/proc/PID` on Linux; elsewhere every lock counts as held.
-fn process_alive(pid: u32) -> bool {
-    if Path::new("/proc/self").exists() {
-        Path::new(&format!("/proc/{pid}")).exists()
-    } else {
-        true
-    }
-}
-
-/// Sample times `k · interval`, `k = 0, 1, …`: the next one is computed, never counted up to,
-/// so any interval costs O(1) per sample.
-#[derive(Clone, Copy, Debug)]
-struct Schedule {
-    interval: f64,
-    next: u64,
-}
-
-impl Schedule {
-    /// Tolerance of "at or past a sample time", s.
-    const SLACK: f64 = 1e-12;
-
-    fn new(interval: f64) -> Self {
-        Self { interval, next: 0 }
-    }
-
-    fn time(&self) -> f64 {
-        self.next as f64 * self.interval
-    }
-
-    fn due(&self, t: f64) -> bool {
-        t >= self.time() - Self::SLACK
-    }
-
-    /// Moves to the first sample time after `t`.
-    fn passed(&mut self, t: f64) {
-        let k = ((t + Self::SLACK) / self.interval).floor();
-        let k = if k.is_finite() && k >= 0.0 {
-            k as u64
-        } else {
-            u64::MAX - 1
-        };
-        self.next = (k + 1).max(self.next.saturating_add(1));
-    }
-}
-
-/// Everything of a run that is not the solver: outputs, schedules, counters.
-struct RunState {
-    csv: Option<ProbeCsv>,
-    samples: Schedule,
-    /// The last probe values sampled before the next sample time, and their time: the lower
-    /// end of the next row's interpolation.
-    previous: Option<(f64, Vec<f64>)>,
-    /// The snapshot series and its times (when the scene asks for snapshots).
-    snapshots: Option<(Snapshots, Schedule)>,
-    checkpoint_times: Option<Schedule>,
-    particle_steps: f64,
-    /// Wall seconds of earlier parts of a resumed run.
-    wall_before: f64,
-    resumed_from: Vec<f64>,
-    last_checkpoint: Option<f64>,
-    write_errors: Vec<String>,
-    files: Vec<String>,
-}
-
-impl RunState {
-    /// Adds the run's own state to a checkpoint: output lengths, schedules, counters. Probe
-    /// rows are flushed first, so the recorded length is what the file holds.
-    fn save_into(&mut self, record: &mut StateRecord, wall_s: f64) -> Result<(), SceneError> {
-        if let Some(csv) = self.csv.as_mut() {
-            csv.flush()?;
-            record.put_u64("run.csv_bytes", csv.bytes());
-        }
-        record.put_u64("run.next_sample", self.samples.next);
-        if let Some((t, values)) = &self.previous {
-            record.put_f64("run.previous_sample_time", *t);
-            record.put_f64s("run.previous_sample", values.clone());
-        }
-        if let Some((series, times)) = &self.snapshots {
-            record.put_u64("run.next_snapshot", times.next);
-            let lines: Vec<String> = series
-                .series()
-                .iter()
-                .map(|(t, name)| format!("{t:?}\t{name}"))
-                .collect();
-            record.put_lines("run.snapshots", &lines);
-        }
-        if let Some(times) = &self.checkpoint_times {
-            record.put_u64("run.next_checkpoint", times.next);
-        }
-        record.put_f64("run.particle_steps", self.particle_steps);
-        record.put_f64("run.wall_s", wall_s);
-        record.put_f64s("run.resumed_from", self.resumed_from.clone());
-        Ok(())
-    }
-
-    /// Takes back what [`save_into`](Self::save_into) recorded, the probe file cut back to its
-    /// recorded length, for a run resumed at `time`.
-    fn restore_from(
-        &mut self,
-        record: &StateRecord,
-        dir: &Path,
-        csv_columns: &[String],
-        time: f64,
-    ) -> Result<(), SceneError> {
-        if !csv_columns.is_empty() {
-            self.csv = Some(ProbeCsv::resume(
-                &dir.join("probes.csv"),
-                csv_columns,
-                record.u64("run.csv_bytes")?,
-            )?);
-        }
-        self.samples.next = record.u64("run.next_sample")?;
-        self.previous = match record.f64("run.previous_sample_time") {
-            Ok(t) => Some((t, record.f64s("run.previous_sample")?.to_vec())),
-            // Checkpoints written before rows were interpolated.
-            Err(meshfree_core::StateError::Missing { .. }) => None,
-            Err(e) => return Err(e.into()),
-        };
-        if let Some((series, times)) = self.snapshots.as_mut() {
-            times.next = record.u64("run.next_snapshot")?;
-            let saved = record
-                .lines("run.snapshots")?
-                .iter()
-                .filter_map(|l| {
-                    let (t, name) = l.split_once('\t')?;
-                    Some((t.parse().ok()?, name.to_string()))
-                })
-                .collect();
-            *series = Snapshots::resume(dir, saved);
-        }
-        if let Some(times) = self.checkpoint_times.as_mut() {
-            times.next = record.u64("run.next_checkpoint")?;
-        }
-        self.particle_steps = record.f64("run.particle_steps")?;
-        self.wall_before = record.f64("run.wall_s")?;
-        self.resumed_from = record.f64s("run.resumed_from")?.to_vec();
-        self.resumed_from.push(time);
-        self.last_checkpoint = Some(time);
-        Ok(())
-    }
 }
 
 fn execute(
@@ -759,43 +569,9 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
     }
     let time = engine.time();
     if failure.is_none() && !interrupted {
-        for ((c, series), &p) in scene.output.compare.iter().zip(&kept).zip(&compared) {
-            let name = format!("{}.png", c.probe);
-            let data = read_csv_columns(&PathBuf::from(&c.file), "time_s", &c.column);
-            let column = &scene.probes[p].column();
-            let data = match data {
-                // Measured data beyond the simulated time would only squeeze the plot.
-                Ok(d) => d
-                    .into_iter()
-                    .filter(|&(t, _)| t <= time)
-                    .collect::<Vec<_>>(),
-                Err(e) => {
-                    eprintln!("warning: no plot of {}: {e}", c.probe);
-                    continue;
-                }
-            };
-            let lines = [
-                Series {
-                    label: "experiment",
-                    points: &data,
-                },
-                Series {
-                    label: "meshfree",
-                    points: series,
-                },
-            ];
-            let title = format!(
-                "{} — {} ({}, dp = {} m)",
-                scene.name,
-                c.probe,
-                scene.method.name(),
-                scene.dp
-            );
-            match line_plot(&dir.join(&name), &title, "time (s)", column, &lines, false) {
-                Ok(()) => state.files.push(name),
-                Err(e) => state.write_errors.push(e.to_string()),
-            }
-        }
+        let (files, errors) = comparison_plots(scene, &dir, &kept, &compared, time);
+        state.files.extend(files);
+        state.write_errors.extend(errors);
     }
     state.files.push("summary.json".into());
     let status = match (&failure, interrupted) {
@@ -819,6 +595,56 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
         }),
         (None, false) => written.map(|()| summary),
     }
+}
+
+/// The PNG of each `[[output.compare]]` entry: the experiment's series (up to `time`) against
+/// the run's. Returns the files written and the errors of those that could not be.
+fn comparison_plots(
+    scene: &Scene,
+    dir: &Path,
+    kept: &[Vec<(f64, f64)>],
+    compared: &[usize],
+    time: f64,
+) -> (Vec<String>, Vec<String>) {
+    let (mut files, mut errors) = (Vec::new(), Vec::new());
+    for ((c, series), &p) in scene.output.compare.iter().zip(kept).zip(compared) {
+        let name = format!("{}.png", c.probe);
+        let data = read_csv_columns(&PathBuf::from(&c.file), "time_s", &c.column);
+        let column = &scene.probes[p].column();
+        let data = match data {
+            // Measured data beyond the simulated time would only squeeze the plot.
+            Ok(d) => d
+                .into_iter()
+                .filter(|&(t, _)| t <= time)
+                .collect::<Vec<_>>(),
+            Err(e) => {
+                eprintln!("warning: no plot of {}: {e}", c.probe);
+                continue;
+            }
+        };
+        let lines = [
+            Series {
+                label: "experiment",
+                points: &data,
+            },
+            Series {
+                label: "meshfree",
+                points: series,
+            },
+        ];
+        let title = format!(
+            "{} — {} ({}, dp = {} m)",
+            scene.name,
+            c.probe,
+            scene.method.name(),
+            scene.dp
+        );
+        match line_plot(&dir.join(&name), &title, "time (s)", column, &lines, false) {
+            Ok(()) => files.push(name),
+            Err(e) => errors.push(e.to_string()),
+        }
+    }
+    (files, errors)
 }
 
 fn write_summary(dir: &Path, summary: &RunSummary) -> Result<(), SceneError> {

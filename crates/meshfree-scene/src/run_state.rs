@@ -1,0 +1,144 @@
+//! Everything of a run that is not the solver: the sample, snapshot and checkpoint schedules,
+//! the outputs and counters, and how they go into a checkpoint and come back from one.
+
+use crate::error::SceneError;
+use crate::output::{ProbeCsv, Snapshots};
+use meshfree_core::StateRecord;
+use std::path::Path;
+
+/// Sample times `k · interval`, `k = 0, 1, …`: the next one is computed, never counted up to,
+/// so any interval costs O(1) per sample.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Schedule {
+    pub(crate) interval: f64,
+    pub(crate) next: u64,
+}
+
+impl Schedule {
+    /// Tolerance of "at or past a sample time", s.
+    const SLACK: f64 = 1e-12;
+
+    pub(crate) fn new(interval: f64) -> Self {
+        Self { interval, next: 0 }
+    }
+
+    pub(crate) fn time(&self) -> f64 {
+        self.next as f64 * self.interval
+    }
+
+    pub(crate) fn due(&self, t: f64) -> bool {
+        t >= self.time() - Self::SLACK
+    }
+
+    /// Moves to the first sample time after `t`.
+    pub(crate) fn passed(&mut self, t: f64) {
+        let k = ((t + Self::SLACK) / self.interval).floor();
+        let k = if k.is_finite() && k >= 0.0 {
+            k as u64
+        } else {
+            u64::MAX - 1
+        };
+        self.next = (k + 1).max(self.next.saturating_add(1));
+    }
+}
+
+/// Everything of a run that is not the solver: outputs, schedules, counters.
+pub(crate) struct RunState {
+    pub(crate) csv: Option<ProbeCsv>,
+    pub(crate) samples: Schedule,
+    /// The last probe values sampled before the next sample time, and their time: the lower
+    /// end of the next row's interpolation.
+    pub(crate) previous: Option<(f64, Vec<f64>)>,
+    /// The snapshot series and its times (when the scene asks for snapshots).
+    pub(crate) snapshots: Option<(Snapshots, Schedule)>,
+    pub(crate) checkpoint_times: Option<Schedule>,
+    pub(crate) particle_steps: f64,
+    /// Wall seconds of earlier parts of a resumed run.
+    pub(crate) wall_before: f64,
+    pub(crate) resumed_from: Vec<f64>,
+    pub(crate) last_checkpoint: Option<f64>,
+    pub(crate) write_errors: Vec<String>,
+    pub(crate) files: Vec<String>,
+}
+
+impl RunState {
+    /// Adds the run's own state to a checkpoint: output lengths, schedules, counters. Probe
+    /// rows are flushed first, so the recorded length is what the file holds.
+    pub(crate) fn save_into(
+        &mut self,
+        record: &mut StateRecord,
+        wall_s: f64,
+    ) -> Result<(), SceneError> {
+        if let Some(csv) = self.csv.as_mut() {
+            csv.flush()?;
+            record.put_u64("run.csv_bytes", csv.bytes());
+        }
+        record.put_u64("run.next_sample", self.samples.next);
+        if let Some((t, values)) = &self.previous {
+            record.put_f64("run.previous_sample_time", *t);
+            record.put_f64s("run.previous_sample", values.clone());
+        }
+        if let Some((series, times)) = &self.snapshots {
+            record.put_u64("run.next_snapshot", times.next);
+            let lines: Vec<String> = series
+                .series()
+                .iter()
+                .map(|(t, name)| format!("{t:?}\t{name}"))
+                .collect();
+            record.put_lines("run.snapshots", &lines);
+        }
+        if let Some(times) = &self.checkpoint_times {
+            record.put_u64("run.next_checkpoint", times.next);
+        }
+        record.put_f64("run.particle_steps", self.particle_steps);
+        record.put_f64("run.wall_s", wall_s);
+        record.put_f64s("run.resumed_from", self.resumed_from.clone());
+        Ok(())
+    }
+
+    /// Takes back what [`save_into`](Self::save_into) recorded, the probe file cut back to its
+    /// recorded length, for a run resumed at `time`.
+    pub(crate) fn restore_from(
+        &mut self,
+        record: &StateRecord,
+        dir: &Path,
+        csv_columns: &[String],
+        time: f64,
+    ) -> Result<(), SceneError> {
+        if !csv_columns.is_empty() {
+            self.csv = Some(ProbeCsv::resume(
+                &dir.join("probes.csv"),
+                csv_columns,
+                record.u64("run.csv_bytes")?,
+            )?);
+        }
+        self.samples.next = record.u64("run.next_sample")?;
+        self.previous = match record.f64("run.previous_sample_time") {
+            Ok(t) => Some((t, record.f64s("run.previous_sample")?.to_vec())),
+            // Checkpoints written before rows were interpolated.
+            Err(meshfree_core::StateError::Missing { .. }) => None,
+            Err(e) => return Err(e.into()),
+        };
+        if let Some((series, times)) = self.snapshots.as_mut() {
+            times.next = record.u64("run.next_snapshot")?;
+            let saved = record
+                .lines("run.snapshots")?
+                .iter()
+                .filter_map(|l| {
+                    let (t, name) = l.split_once('\t')?;
+                    Some((t.parse().ok()?, name.to_string()))
+                })
+                .collect();
+            *series = Snapshots::resume(dir, saved);
+        }
+        if let Some(times) = self.checkpoint_times.as_mut() {
+            times.next = record.u64("run.next_checkpoint")?;
+        }
+        self.particle_steps = record.f64("run.particle_steps")?;
+        self.wall_before = record.f64("run.wall_s")?;
+        self.resumed_from = record.f64s("run.resumed_from")?.to_vec();
+        self.resumed_from.push(time);
+        self.last_checkpoint = Some(time);
+        Ok(())
+    }
+}
