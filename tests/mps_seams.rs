@@ -77,3 +77,50 @@ fn a_users_weight_and_wall_model_give_the_librarys_steps_bit_for_bit() {
     let deepest = a.pressures().iter().fold(0.0f64, |m, &p| m.max(p));
     assert!(deepest > 1000.0, "largest pressure {deepest} Pa");
 }
+
+/// The neighbour search reaches the solver: the O(N²) `BruteForce` search (no cell order: the
+/// particles stay in their input order) drives the step to the cell list's answer. Sums run
+/// in another order, so the states agree to rounding carried through the pressure solve (its
+/// relative tolerance is 1e-8 of the right-hand side's norm), not bit for bit: 1e-9 m over 30
+/// steps, against particle displacements of ~1e-3 m.
+#[test]
+fn a_second_neighbour_search_drives_the_solver_to_the_cell_lists_answer() {
+    let (particles, params) = common::mps_tank::<2>(0.02, 0.3, 0.2);
+    let re = params.effective_radius();
+    let mut cells = MpsSolver::new(particles.clone(), params.clone()).unwrap();
+    let weight = meshfree::kernels::StandardWeight::new(re).unwrap();
+    let search = meshfree::neighbours::BruteForce::new(re).unwrap();
+    let mut brute = MpsSolver::with_search(
+        particles.clone(),
+        params,
+        weight,
+        meshfree::mps::WallAndDummy,
+        search,
+    )
+    .unwrap();
+    for _ in 0..30 {
+        cells.step().unwrap();
+        brute.step().unwrap();
+    }
+    let by_id = |p: &meshfree::core::ParticleSet<f64, 2>| {
+        let mut index = vec![0; p.len()];
+        for i in 0..p.len() {
+            index[p.ids()[i] as usize] = i;
+        }
+        index
+    };
+    let (a, b) = (cells.particles(), brute.particles());
+    let (ia, ib) = (by_id(a), by_id(b));
+    let mut worst = 0.0f64;
+    let mut moved = 0.0f64;
+    for id in 0..a.len() {
+        let (xa, xb) = (a.positions()[ia[id]], b.positions()[ib[id]]);
+        worst = worst.max((xa - xb).norm());
+        moved = moved.max((xa - particles.positions()[id]).norm());
+    }
+    println!(
+        "brute force against cell list after 30 steps: {worst:.2e} m (moved up to {moved:.2e} m)"
+    );
+    assert!(moved > 1e-5, "nothing moved");
+    assert!(worst < 1e-9, "positions differ by {worst} m");
+}

@@ -24,10 +24,14 @@ impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for MpsCpu
     }
 }
 
-/// The probe context is over all particles, through the solver's cell list (radius `r_e`); it
-/// carries the solver itself.
-impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static> Solver<f64, D>
-    for MpsSolver<D, W, B>
+/// The probe context is over all particles, through the solver's neighbour search (radius at
+/// least `r_e`); it carries the solver itself.
+impl<
+        const D: usize,
+        W: MpsWeight<f64> + 'static,
+        B: MpsBoundary<D> + 'static,
+        S: NeighbourSearch<f64, D> + 'static,
+    > Solver<f64, D> for MpsSolver<D, W, B, S>
 {
     type Error = MpsError;
 

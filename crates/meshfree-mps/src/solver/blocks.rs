@@ -3,7 +3,9 @@
 
 use super::*;
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<D, W, B, S>
+{
     /// Makes the solid (wall and dummy) particles with the given ids follow `motion` (a gate, a
     /// piston…): their position becomes `x(0) + motion.displacement(t)` and their velocity
     /// `motion.velocity(t)`, set at the start of every step for its end time, so the pressure

@@ -2,7 +2,9 @@
 
 use super::*;
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<D, W, B, S>
+{
     /// The wall guard of the fixed solids (moving ones are left out: their cells move).
     pub(super) fn build_wall_guard(&mut self) {
         self.wall_guard = None;

@@ -67,17 +67,22 @@ pub struct MpsStepInfo {
 ///
 /// All particles share one cell list (rebuilt at `r` and at `r*`), sorted by cell with every
 /// field; the step loop reuses its buffers.
-pub struct MpsSolver<const D: usize, W = StandardWeight<f64>, B = WallAndDummy>
-where
+pub struct MpsSolver<
+    const D: usize,
+    W = StandardWeight<f64>,
+    B = WallAndDummy,
+    S = CellList<f64, D>,
+> where
     W: MpsWeight<f64>,
     B: MpsBoundary<D>,
+    S: NeighbourSearch<f64, D>,
 {
     params: MpsParameters<D>,
     operators: MpsOperators<W, D>,
     boundary: B,
     particles: ParticleSet<f64, D>,
     fields: Fields<D>,
-    search: CellList<f64, D>,
+    search: S,
     unknown: Vec<u32>,
     /// Particle of each unknown, and each unknown's row size (assembly buffers).
     row_particle: Vec<usize>,
@@ -119,13 +124,44 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     /// A solver with any weight function and wall model. The weight's effective radius must be
     /// `params.effective_radius()`.
     pub fn with_weight_and_boundary(
-        mut particles: ParticleSet<f64, D>,
+        particles: ParticleSet<f64, D>,
         params: MpsParameters<D>,
         weight: W,
         boundary: B,
     ) -> Result<Self, MpsError> {
         params.validate()?;
         let re = params.effective_radius();
+        let search = CellList::with_subdivision(params.domain_min, params.domain_max, re, 2)
+            .map_err(MpsError::Neighbour)?;
+        Self::with_search(particles, params, weight, boundary, search)
+    }
+}
+
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<D, W, B, S>
+{
+    /// A solver with any weight function, wall model and neighbour search (the cell list of
+    /// [`with_weight_and_boundary`](MpsSolver::with_weight_and_boundary) by default). The
+    /// search's radius must cover `params.effective_radius()`; the solver updates it and
+    /// applies the order it returns.
+    pub fn with_search(
+        mut particles: ParticleSet<f64, D>,
+        params: MpsParameters<D>,
+        weight: W,
+        boundary: B,
+        search: S,
+    ) -> Result<Self, MpsError> {
+        params.validate()?;
+        let re = params.effective_radius();
+        if search.radius() < re * (1.0 - 1e-12) {
+            return Err(MpsError::Parameter(
+                meshfree_core::ParameterError::Invalid {
+                    name: "neighbour search radius",
+                    value: search.radius(),
+                    expected: "at least the effective radius re_over_l0 · l0 of the parameters",
+                },
+            ));
+        }
         if (weight.effective_radius() - re).abs() > 1e-9 * re {
             return Err(MpsError::Parameter(
                 meshfree_core::ParameterError::Invalid {
@@ -156,8 +192,6 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
             }
         }
         let operators = MpsOperators::new(weight, params.l0)?;
-        let search = CellList::with_subdivision(params.domain_min, params.domain_max, re, 2)
-            .map_err(MpsError::Neighbour)?;
         let n = particles.len();
         let rho = params.rho;
         particles.densities_mut().iter_mut().for_each(|d| *d = rho);
@@ -239,7 +273,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     }
 
     /// The neighbour search over all particles (radius `r_e`), valid after any step.
-    pub fn neighbour_search(&self) -> &CellList<f64, D> {
+    pub fn neighbour_search(&self) -> &S {
         &self.search
     }
 

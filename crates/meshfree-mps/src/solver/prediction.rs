@@ -3,7 +3,9 @@
 
 use super::*;
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<D, W, B, S>
+{
     pub(super) fn time_step(&self) -> f64 {
         match self.params.time_step {
             TimeStep::Fixed(dt) => dt,

@@ -54,7 +54,9 @@ pub(super) fn sort_row(columns: &mut [u32], values: &mut [f64]) {
     }
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<D, W, B, S>
+{
     /// Step 3: number density (Eq. (9)) of fluid and pressure-solving solids, and the
     /// free-surface flags.
     pub(super) fn detect_surface(&mut self) {

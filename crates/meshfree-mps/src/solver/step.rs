@@ -2,7 +2,9 @@
 
 use super::*;
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<D, W, B, S>
+{
     /// Advances one time step.
     pub fn step(&mut self) -> Result<StepReport<f64>, MpsError> {
         let dt = self.time_step();
