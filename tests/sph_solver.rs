@@ -3,8 +3,9 @@
 
 mod common;
 use meshfree::cases::DamBreak2d;
+use meshfree::core::SphKernel;
 use meshfree::core::{measure::front_position, ParameterError, ParticleKind, ParticleSet, Vector};
-use meshfree::kernels::CubicSpline;
+use meshfree::kernels::{CubicSpline, WendlandC2};
 use meshfree::sph::{
     DensityDiffusion, DynamicBoundary, EscapePolicy, Integrator, SphError, SphParameters,
     SphSolver, Viscosity,
@@ -570,4 +571,51 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
         .map(|(a, b)| (a - b).norm())
         .fold(0.0, f64::max);
     assert!(worst < 1e-12, "3D: positions differ by {worst} m");
+}
+
+/// The fluid neighbour search reaches the solver: the O(N²) `BruteForce` search (one slab, no
+/// cell order) drives a 2D dam break, each fluid pair once, to the cell list's answer. Sums run
+/// in another order, so the states agree to rounding carried over the steps, not bit for bit:
+/// 1e-9 m after 200 steps, against displacements of centimetres.
+#[test]
+fn a_second_neighbour_search_drives_sph_to_the_cell_lists_answer() {
+    let dp = 0.02;
+    let (particles, params) = common::tank_scene(
+        dp,
+        Vector::<f64, 2>::zeros(),
+        Vector::from([0.2, 0.3]),
+        Vector::from([0.6, 0.4]),
+    );
+    let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
+    let mut cells = SphSolver::new(particles.clone(), params.clone()).unwrap();
+    let search =
+        meshfree::neighbours::BruteForce::new(kernel.support_radius() + params.neighbour_skin)
+            .unwrap();
+    let mut brute =
+        SphSolver::with_search(particles.clone(), params, kernel, DynamicBoundary, search).unwrap();
+    for _ in 0..200 {
+        cells.step().unwrap();
+        brute.step().unwrap();
+    }
+    let position_of = |p: &meshfree::core::ParticleSet<f64, 2>| {
+        let mut x = vec![Vector::zeros(); p.len()];
+        for i in 0..p.len() {
+            x[p.ids()[i] as usize] = p.positions()[i];
+        }
+        x
+    };
+    let (a, b) = (
+        position_of(cells.particles()),
+        position_of(brute.particles()),
+    );
+    let start = position_of(&particles);
+    let worst = (0..a.len())
+        .map(|i| (a[i] - b[i]).norm())
+        .fold(0.0, f64::max);
+    let moved = (0..a.len())
+        .map(|i| (a[i] - start[i]).norm())
+        .fold(0.0, f64::max);
+    println!("brute force against cell list, 200 steps: {worst:.2e} m (moved up to {moved:.2e} m)");
+    assert!(moved > 1e-2, "the column did not move: {moved}");
+    assert!(worst < 1e-9, "positions differ by {worst} m");
 }

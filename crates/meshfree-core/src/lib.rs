@@ -44,6 +44,7 @@ pub use real::{Real, Vector};
 pub use state::{Checkpoint, StateError, StateRecord};
 pub use traits::{
     boxed, Backend, BoundaryError, BoundaryModel, DynSolver, Motion, MpsBoundary, MpsWeight,
-    Neighbour, NeighbourSearch, PointQuery, Probe, ProbeContext, SolidDensity, Solver, SolverError,
-    SphBoundary, SphKernel, SphSolidPass, StepReport, WallSurface, WallTension,
+    Neighbour, NeighbourSearch, PairSchedule, PointQuery, Probe, ProbeContext, SolidDensity,
+    Solver, SolverError, SphBoundary, SphKernel, SphSolidPass, StepReport, WallSurface,
+    WallTension,
 };

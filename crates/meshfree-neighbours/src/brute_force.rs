@@ -1,6 +1,6 @@
 use meshfree_core::{
-    Neighbour, NeighbourError, NeighbourSearch, ParameterError, Permutation, PointQuery, Real,
-    Vector,
+    Neighbour, NeighbourError, NeighbourSearch, PairSchedule, ParameterError, Permutation,
+    PointQuery, Real, Vector,
 };
 
 /// The O(N²) neighbour search: checks every pair. A reference for tests and a fallback for
@@ -33,6 +33,38 @@ impl<T: Real, const D: usize> PointQuery<T, D> for BruteForce<T, D> {
     ) {
         for (index, x) in positions.iter().enumerate() {
             let offset = point - x;
+            let r2 = offset.norm_squared();
+            if r2 <= self.radius2 {
+                visit(Neighbour {
+                    index,
+                    offset,
+                    distance: r2.sqrt(),
+                });
+            }
+        }
+    }
+}
+
+/// One slab holding every particle (a serial schedule); a particle's forward neighbours are
+/// those of larger index.
+impl<T: Real, const D: usize> PairSchedule<T, D> for BruteForce<T, D> {
+    fn slab_count(&self) -> usize {
+        1
+    }
+
+    fn for_each_slab_range(&self, _slab: usize, mut visit: impl FnMut(std::ops::Range<usize>)) {
+        visit(0..self.identity.len())
+    }
+
+    fn for_each_forward_neighbour<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        mut visit: F,
+    ) {
+        let xi = positions[i];
+        for (index, x) in positions.iter().enumerate().skip(i + 1) {
+            let offset = xi - x;
             let r2 = offset.norm_squared();
             if r2 <= self.radius2 {
                 visit(Neighbour {

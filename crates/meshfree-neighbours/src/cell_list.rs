@@ -1,6 +1,6 @@
 use meshfree_core::{
-    Neighbour, NeighbourError, NeighbourSearch, ParameterError, Permutation, PointQuery, Real,
-    Vector,
+    Neighbour, NeighbourError, NeighbourSearch, PairSchedule, ParameterError, Permutation,
+    PointQuery, Real, Vector,
 };
 use rayon::prelude::*;
 
@@ -634,6 +634,37 @@ impl<T: Real, const D: usize> CellList<T, D> {
                     }
                 }
             });
+    }
+}
+
+/// The slab schedule of the cell list (slabs one radius thick across its longest axis).
+impl<T: Real, const D: usize> PairSchedule<T, D> for CellList<T, D> {
+    fn slab_count(&self) -> usize {
+        CellList::slab_count(self)
+    }
+
+    fn for_each_slab_range(&self, slab: usize, visit: impl FnMut(std::ops::Range<usize>)) {
+        CellList::for_each_slab_range(self, slab, visit)
+    }
+
+    #[inline]
+    fn for_each_forward_neighbour<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        visit: F,
+    ) {
+        CellList::for_each_forward_neighbour(self, positions, i, visit)
+    }
+
+    #[inline]
+    fn for_each_near_point<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        point: &Vector<T, D>,
+        visit: F,
+    ) {
+        CellList::for_each_near_point(self, positions, point, visit)
     }
 }
 

@@ -94,3 +94,39 @@ pub trait NeighbourSearch<T: Real, const D: usize>: PointQuery<T, D> {
         visit: F,
     );
 }
+
+/// A neighbour search that also schedules each pair once for parallel evaluation: what the SPH
+/// solver's once-per-pair pass (Newton's third law) needs of its fluid search.
+///
+/// The particles split into [`slab_count`](Self::slab_count) slabs, each given as ranges of
+/// (reordered) indices; the forward neighbours of a particle of slab `k`
+/// ([`for_each_forward_neighbour`](Self::for_each_forward_neighbour): every pair within the
+/// radius from exactly one of its two particles) lie in slabs `k` and `k + 1`. So the even slabs
+/// can be processed in parallel, then the odd ones, with no two tasks writing one particle.
+/// One slab holding everything is a valid (serial) schedule.
+pub trait PairSchedule<T: Real, const D: usize>: NeighbourSearch<T, D> {
+    /// Number of slabs.
+    fn slab_count(&self) -> usize;
+
+    /// Calls `visit` with the index ranges that make up slab `slab` (`< slab_count()`).
+    fn for_each_slab_range(&self, slab: usize, visit: impl FnMut(std::ops::Range<usize>));
+
+    /// Calls `visit` for every neighbour `j` of particle `i` within the radius that comes after
+    /// `i` in the pair order.
+    fn for_each_forward_neighbour<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        visit: F,
+    );
+
+    /// [`PointQuery::visit_near_point`] without dynamic dispatch, for hot loops.
+    fn for_each_near_point<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        point: &Vector<T, D>,
+        mut visit: F,
+    ) {
+        self.visit_near_point(positions, point, &mut visit)
+    }
+}

@@ -57,8 +57,13 @@ impl<
 
 /// The probe context is over all particles: the solid block through the solids' search, the
 /// fluid through the fluid's; it carries the solver itself (for the SPH force probe).
-impl<T: Real, const D: usize, K: SphKernel<T, D> + 'static, B: SphBoundary<T, D> + 'static>
-    Solver<T, D> for SphSolver<T, D, K, B>
+impl<
+        T: Real,
+        const D: usize,
+        K: SphKernel<T, D> + 'static,
+        B: SphBoundary<T, D> + 'static,
+        S: PairSchedule<T, D> + 'static,
+    > Solver<T, D> for SphSolver<T, D, K, B, S>
 {
     type Error = SphError;
 

@@ -11,7 +11,9 @@ pub(super) fn lift_permutation(local: &Permutation, offset: usize, out: &mut Per
     order.extend(local.order().iter().map(|&o| o + offset as u32));
 }
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
     /// Makes the solid particles with the given ids follow `motion` (a gate, a piston…): from
     /// then on their position is `x(0) + motion.displacement(t)` and their velocity
     /// `motion.velocity(t)`, at every stage of the integrator. Returns how many particles move.

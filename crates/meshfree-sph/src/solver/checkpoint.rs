@@ -8,8 +8,8 @@ use super::*;
 /// restore, which is what every stage does under the default `rebuild_interval` of 1: a
 /// restored run then takes the same steps bit for bit (with a longer interval, the same to
 /// rounding).
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> Checkpoint
-    for SphSolver<T, D, K, B>
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    Checkpoint for SphSolver<T, D, K, B, S>
 {
     fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
         record.put_solver("sph");

@@ -73,7 +73,9 @@ where
         .reduce(Vector::zeros, |x, y| x + y)
 }
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
     /// Force of the fluid on the solid particles for which `is_member(id)` holds (N, or N/m in
     /// 2D): `Σ_b m_b a_b` with `a_b` the acceleration that the momentum equation, Eq. (3) with
     /// the solver's viscosity, gives boundary particle `b` from its fluid neighbours. This is

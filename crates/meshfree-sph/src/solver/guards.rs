@@ -58,7 +58,9 @@ pub(super) fn boundary_failure(e: BoundaryError) -> SphError {
     }
 }
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
     /// The wall guard of the fixed solids (moving ones are left out: their cells move).
     pub(super) fn build_wall_guard(&mut self) {
         self.wall_guard = None;

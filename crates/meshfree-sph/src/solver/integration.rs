@@ -3,7 +3,9 @@
 
 use super::*;
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
     /// Runs the refresh, equation of state and interaction of one stage.
     pub(super) fn stage(&mut self, time: T, stage: u32) -> Result<PassLimits<T>, SphError> {
         self.refresh_neighbours()?;

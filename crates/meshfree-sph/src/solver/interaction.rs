@@ -4,7 +4,9 @@
 
 use super::*;
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
     /// Equation of state, Eq. (7), and the sound speed `c = c0 (ρ/ρ0)^((γ−1)/2)` of every
     /// particle.
     pub(super) fn update_pressure(&mut self) {

@@ -13,9 +13,9 @@ use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
 use meshfree_core::{
-    BoundaryError, Motion, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
-    PointQuery, ProbeContext, Real, Reorder, SolidDensity, Solver, SphBoundary, SphKernel,
-    SphSolidPass, StepReport, Vector, WallTension,
+    BoundaryError, Motion, NeighbourError, NeighbourSearch, PairSchedule, ParticleKind,
+    ParticleSet, Permutation, PointQuery, ProbeContext, Real, Reorder, SolidDensity, Solver,
+    SphBoundary, SphKernel, SphSolidPass, StepReport, Vector, WallTension,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::CellList;
@@ -55,10 +55,16 @@ use guards::{boundary_failure, PassHealth};
 ///
 /// Precision: the solver computes in the `T` it is instantiated with, `f32` or `f64`; the
 /// examples use `f64`, the GPU backend `f32`.
-pub struct SphSolver<T: Real, const D: usize, K = WendlandC2<T, D>, B = DynamicBoundary>
-where
+pub struct SphSolver<
+    T: Real,
+    const D: usize,
+    K = WendlandC2<T, D>,
+    B = DynamicBoundary,
+    S = CellList<T, D>,
+> where
     K: SphKernel<T, D>,
     B: SphBoundary<T, D>,
+    S: PairSchedule<T, D>,
 {
     params: SphParameters<T, D>,
     constants: PairConstants<T, D>,
@@ -68,7 +74,7 @@ where
     fields: Fields<T, D>,
     /// Fluid particles (the last `len − solid_count`), cell-sorted after every rebuild; its
     /// indices are relative to `solid_count`.
-    fluid_search: CellList<T, D>,
+    fluid_search: S,
     /// Solid particles (the first `solid_count`), sorted once: they do not move.
     solid_search: CellList<T, D>,
     solid_count: usize,
@@ -118,13 +124,49 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
     /// Particle densities must be set (e.g. with [`SphParameters::hydrostatic_density`] so that
     /// a column at rest stays at rest); pressures are computed from them.
     pub fn with_kernel_and_boundary(
-        mut particles: ParticleSet<T, D>,
+        particles: ParticleSet<T, D>,
         params: SphParameters<T, D>,
         kernel: K,
         boundary: B,
     ) -> Result<Self, SphError> {
+        params.validate()?;
+        let radius = kernel.support_radius() + params.neighbour_skin;
+        let k = params.cells_per_support as usize;
+        let fluid_search =
+            CellList::with_subdivision(params.domain_min, params.domain_max, radius, k)
+                .map_err(SphError::Neighbour)?;
+        Self::with_search(particles, params, kernel, boundary, fluid_search)
+    }
+}
+
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
+    /// A solver with any kernel, boundary model and fluid neighbour search that schedules
+    /// pairs ([`PairSchedule`]; the cell list of
+    /// [`with_kernel_and_boundary`](SphSolver::with_kernel_and_boundary) by default). Its
+    /// radius must cover the kernel's support plus `params.neighbour_skin`; the solver updates
+    /// it with the fluid's positions and applies the order it returns. The solids keep a cell
+    /// list of their own.
+    pub fn with_search(
+        mut particles: ParticleSet<T, D>,
+        params: SphParameters<T, D>,
+        kernel: K,
+        boundary: B,
+        fluid_search: S,
+    ) -> Result<Self, SphError> {
         // The boundary model sees the solids once they are sorted (below).
         params.validate()?;
+        let needed = kernel.support_radius() + params.neighbour_skin;
+        if fluid_search.radius() < needed * (T::one() - T::of(1e-6)) {
+            return Err(SphError::Parameter(
+                meshfree_core::ParameterError::Invalid {
+                    name: "fluid neighbour search radius",
+                    value: fluid_search.radius().to_f64(),
+                    expected: "at least the kernel support plus neighbour_skin",
+                },
+            ));
+        }
         let h = params.smoothing_length();
         let kh = kernel.smoothing_length();
         if (kh - h).abs() > T::of(1e-6) * h {
@@ -142,8 +184,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
         let support = kernel.support_radius();
         let (lo, hi) = (params.domain_min, params.domain_max);
         let k = params.cells_per_support as usize;
-        let fluid_search = CellList::with_subdivision(lo, hi, support + params.neighbour_skin, k)
-            .map_err(SphError::Neighbour)?;
         let mut solid_search =
             CellList::with_subdivision(lo, hi, support + params.neighbour_skin, k)
                 .map_err(SphError::Neighbour)?;
@@ -284,7 +324,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolve
 
     /// The neighbour search over [`fluid_positions`](Self::fluid_positions), valid after any
     /// step (particles have moved by at most the time step since it was built).
-    pub fn fluid_search(&self) -> &CellList<T, D> {
+    pub fn fluid_search(&self) -> &S {
         &self.fluid_search
     }
 

@@ -2,7 +2,9 @@
 
 use super::*;
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>> SphSolver<T, D, K, B> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
+    SphSolver<T, D, K, B, S>
+{
     /// The time step of the last pass's criteria ([`PassLimits::time_step`]).
     pub(super) fn time_step(&self, limits: PassLimits<T>) -> T {
         limits.time_step(&self.constants, self.params.cfl)
