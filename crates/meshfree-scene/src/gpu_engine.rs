@@ -86,7 +86,7 @@ impl GpuEngine {
         params: SphParameters<f64, 3>,
     ) -> Result<Self, SceneError> {
         let single = particles.convert::<f32>();
-        let solver = GpuSphSolver::new(single, single_precision(&params)).map_err(gpu_error)?;
+        let solver = GpuSphSolver::new(single, params.convert::<f32>()).map_err(gpu_error)?;
         let search = || {
             CellList::new(
                 params.domain_min,
@@ -259,47 +259,4 @@ impl Checkpoint for GpuEngine {
         self.synced_steps = None;
         self.sync().map_err(state_error)
     }
-}
-
-/// The f32 copy of the CPU parameters.
-fn single_precision(p: &SphParameters<f64, 3>) -> SphParameters<f32, 3> {
-    use meshfree_sph::{DensityDiffusion as D, Viscosity as V};
-    let v = |x: &meshfree_core::Vector<f64, 3>| x.map(|c| c as f32);
-    let mut q = SphParameters::new(
-        p.dp as f32,
-        p.reference_height as f32,
-        v(&p.domain_min),
-        v(&p.domain_max),
-    );
-    q.h_over_dp = p.h_over_dp as f32;
-    q.rho0 = p.rho0 as f32;
-    q.gravity = v(&p.gravity);
-    q.coef_sound = p.coef_sound as f32;
-    q.gamma = p.gamma as f32;
-    q.viscosity = match p.viscosity {
-        V::Artificial { alpha } => V::Artificial {
-            alpha: alpha as f32,
-        },
-        V::Laminar { nu } => V::Laminar { nu: nu as f32 },
-    };
-    q.density_diffusion = match p.density_diffusion {
-        D::None => D::None,
-        D::MolteniColagrossi { delta } => D::MolteniColagrossi {
-            delta: delta as f32,
-        },
-        D::Fourtakas { delta } => D::Fourtakas {
-            delta: delta as f32,
-        },
-        D::FourtakasFull { delta } => D::FourtakasFull {
-            delta: delta as f32,
-        },
-    };
-    q.cfl = p.cfl as f32;
-    q.integrator = p.integrator;
-    q.dt_min = p.dt_min as f32;
-    q.escape = p.escape;
-    q.density_error_limit = p.density_error_limit.map(|x| x as f32);
-    q.wall_guard = p.wall_guard;
-    q.guard_action = p.guard_action;
-    q
 }

@@ -152,7 +152,67 @@ pub struct SphParameters<T: Real, const D: usize> {
     pub guard_action: GuardAction,
 }
 
+impl<T: Real> Viscosity<T> {
+    /// The same viscosity in another precision.
+    pub fn convert<U: Real>(self) -> Viscosity<U> {
+        match self {
+            Self::Artificial { alpha } => Viscosity::Artificial {
+                alpha: U::of(alpha.to_f64()),
+            },
+            Self::Laminar { nu } => Viscosity::Laminar {
+                nu: U::of(nu.to_f64()),
+            },
+        }
+    }
+}
+
+impl<T: Real> DensityDiffusion<T> {
+    /// The same density diffusion in another precision.
+    pub fn convert<U: Real>(self) -> DensityDiffusion<U> {
+        let delta = |d: T| U::of(d.to_f64());
+        match self {
+            Self::None => DensityDiffusion::None,
+            Self::MolteniColagrossi { delta: d } => {
+                DensityDiffusion::MolteniColagrossi { delta: delta(d) }
+            }
+            Self::Fourtakas { delta: d } => DensityDiffusion::Fourtakas { delta: delta(d) },
+            Self::FourtakasFull { delta: d } => DensityDiffusion::FourtakasFull { delta: delta(d) },
+        }
+    }
+}
+
 impl<T: Real, const D: usize> SphParameters<T, D> {
+    /// The same parameters in another precision (every field: the GPU backend runs the f32
+    /// copy of a scene's f64 parameters).
+    pub fn convert<U: Real>(&self) -> SphParameters<U, D> {
+        let real = |x: T| U::of(x.to_f64());
+        let vector = |v: &Vector<T, D>| v.map(real);
+        SphParameters {
+            dp: real(self.dp),
+            h_over_dp: real(self.h_over_dp),
+            rho0: real(self.rho0),
+            gravity: vector(&self.gravity),
+            coef_sound: real(self.coef_sound),
+            reference_height: real(self.reference_height),
+            gamma: real(self.gamma),
+            viscosity: self.viscosity.convert(),
+            density_diffusion: self.density_diffusion.convert(),
+            cfl: real(self.cfl),
+            integrator: self.integrator,
+            dt_min: real(self.dt_min),
+            domain_min: vector(&self.domain_min),
+            domain_max: vector(&self.domain_max),
+            escape: self.escape,
+            rebuild_interval: self.rebuild_interval,
+            cells_per_support: self.cells_per_support,
+            neighbour_skin: real(self.neighbour_skin),
+            pair_evaluation: self.pair_evaluation,
+            density_error_limit: self.density_error_limit.map(real),
+            wall_guard: self.wall_guard,
+            guard_action: self.guard_action,
+        }
+    }
+
     /// Defaults of the reference paper for spacing `dp`, reference depth `reference_height` and
     /// the domain `[domain_min, domain_max]`.
     pub fn new(
@@ -401,5 +461,40 @@ impl<T: Real, const D: usize, K, B> SphSetup<T, D, K, B> {
             kernel,
             boundary,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every field reaches the other precision, the neighbour settings the GPU reads included.
+    #[test]
+    fn parameters_convert_every_field() {
+        let mut p =
+            SphParameters::<f64, 3>::new(0.02, 0.5, Vector::zeros(), Vector::from([1.0, 1.0, 1.0]));
+        p.cells_per_support = 3;
+        p.rebuild_interval = 4;
+        p.neighbour_skin = 0.001;
+        p.pair_evaluation = PairEvaluation::BothSides;
+        p.viscosity = Viscosity::Laminar { nu: 1e-6 };
+        p.density_diffusion = DensityDiffusion::Fourtakas { delta: 0.2 };
+        p.density_error_limit = None;
+        let q = p.convert::<f32>();
+        assert_eq!(
+            (q.cells_per_support, q.rebuild_interval, q.pair_evaluation),
+            (3, 4, PairEvaluation::BothSides)
+        );
+        assert_eq!(q.neighbour_skin, 0.001f32);
+        assert_eq!(q.viscosity, Viscosity::Laminar { nu: 1e-6f32 });
+        assert_eq!(
+            q.density_diffusion,
+            DensityDiffusion::Fourtakas { delta: 0.2f32 }
+        );
+        assert_eq!(q.density_error_limit, None);
+        // Back to f64: equal to f32 rounding (relative 6e-8).
+        let r = q.convert::<f64>();
+        assert!((r.dp - p.dp).abs() < 1e-7 * p.dp && (r.cfl - p.cfl).abs() < 1e-7 * p.cfl);
+        assert_eq!(r.domain_max, p.domain_max);
     }
 }
