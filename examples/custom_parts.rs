@@ -1,6 +1,6 @@
 //! The library as a downstream crate uses it, through the public API only: a new SPH kernel
-//! (Wendland C6), a new boundary model (solids take the Shepard average of the fluid around
-//! them), a user-written probe (the surge front), and a `Vec` of boxed solvers — the scene's
+//! (Wendland C6), a new boundary model (solids take the density of the nearest fluid
+//! particle), a user-written probe (the surge front), and a `Vec` of boxed solvers — the scene's
 //! SPH, the scene's MPS, and a user's solver that wraps an SPH solver with the new kernel and
 //! boundary — each driven by the scene engine (`run_engine`) on the Kleefsman dam break with
 //! the scene's own probes and outputs.
@@ -71,17 +71,17 @@ impl SphKernel<f64, 3> for WendlandC6 {
     }
 }
 
-/// A boundary model written outside the library: each solid particle takes the Shepard
-/// average of its fluid neighbours' densities (never below ρ0), a zeroth-order mDBC without
-/// geometry. It carries data: the passes it ran.
-pub struct ShepardWall {
+/// A boundary model written outside the library: each solid particle takes the density of
+/// the nearest fluid particle within the kernel's support, never below ρ0 (the wall sees the
+/// pressure of the water touching it). It carries data: the passes it ran.
+pub struct NearestFluidWall {
     /// Interaction passes corrected so far.
     pub passes: u64,
 }
 
-impl BoundaryModel<f64, 3> for ShepardWall {
+impl BoundaryModel<f64, 3> for NearestFluidWall {
     fn name(&self) -> &str {
-        "Shepard wall (custom_parts)"
+        "nearest-fluid wall (custom_parts)"
     }
     /// As many layers as DBC lays down for the kernel's support.
     fn layer_kinds(&self, support: f64, spacing: f64) -> Vec<ParticleKind> {
@@ -89,7 +89,7 @@ impl BoundaryModel<f64, 3> for ShepardWall {
     }
 }
 
-impl SphBoundary<f64, 3> for ShepardWall {
+impl SphBoundary<f64, 3> for NearestFluidWall {
     fn solid_density(&self, _rho0: f64) -> SolidDensity<f64> {
         SolidDensity::Imposed
     }
@@ -100,24 +100,19 @@ impl SphBoundary<f64, 3> for ShepardWall {
     ) {
         self.passes += 1;
         let support = kernel.support_radius();
-        for (i, rho) in pass.solid_densities.iter_mut().enumerate() {
-            let (mut weighted, mut weights) = (0.0, 0.0);
-            pass.fluid_search.visit_near_point(
-                pass.fluid_positions,
-                &pass.solid_positions[i],
-                &mut |nb| {
-                    if nb.distance < support {
-                        let w = kernel.value(nb.distance);
-                        weighted += pass.fluid_densities[nb.index] * w;
-                        weights += w;
+        for (x, rho) in pass
+            .solid_positions
+            .iter()
+            .zip(pass.solid_densities.iter_mut())
+        {
+            let mut nearest = (support, pass.rho0);
+            pass.fluid_search
+                .visit_near_point(pass.fluid_positions, x, &mut |nb| {
+                    if nb.distance < nearest.0 {
+                        nearest = (nb.distance, pass.fluid_densities[nb.index]);
                     }
-                },
-            );
-            *rho = if weights > 0.0 {
-                (weighted / weights).max(pass.rho0)
-            } else {
-                pass.rho0
-            };
+                });
+            *rho = nearest.1.max(pass.rho0);
         }
     }
 }
@@ -164,7 +159,7 @@ pub struct Timed<S> {
 impl<S: Solver<f64, 3>> Solver<f64, 3> for Timed<S> {
     type Error = S::Error;
     fn name(&self) -> &str {
-        "timed SPH, Wendland C6 and a Shepard wall"
+        "timed SPH, Wendland C6 and a nearest-fluid wall"
     }
     fn time(&self) -> f64 {
         self.inner.time()
@@ -233,7 +228,7 @@ pub fn run_all(out: &Path, dp: f64, t_end: f64) -> Result<Vec<Outcome>, Box<dyn 
         custom_particles.particles.clone(),
         params,
         kernel,
-        ShepardWall { passes: 0 },
+        NearestFluidWall { passes: 0 },
     )
     .map_err(|e: SphError| Box::new(e) as Box<dyn Error>)?;
 

@@ -24,15 +24,19 @@ impl<T: Real, const D: usize> BruteForce<T, D> {
     }
 }
 
-impl<T: Real, const D: usize> PointQuery<T, D> for BruteForce<T, D> {
-    fn visit_near_point(
+impl<T: Real, const D: usize> BruteForce<T, D> {
+    /// Calls `visit` for every particle of `candidates` (indices into `positions`, `skip`
+    /// excepted) within the radius of `point`.
+    fn scan(
         &self,
         positions: &[Vector<T, D>],
         point: &Vector<T, D>,
-        visit: &mut dyn FnMut(Neighbour<T, D>),
+        candidates: std::ops::Range<usize>,
+        skip: usize,
+        mut visit: impl FnMut(Neighbour<T, D>),
     ) {
-        for (index, x) in positions.iter().enumerate() {
-            let offset = point - x;
+        for index in candidates.filter(|&j| j != skip) {
+            let offset = point - positions[index];
             let r2 = offset.norm_squared();
             if r2 <= self.radius2 {
                 visit(Neighbour {
@@ -42,6 +46,17 @@ impl<T: Real, const D: usize> PointQuery<T, D> for BruteForce<T, D> {
                 });
             }
         }
+    }
+}
+
+impl<T: Real, const D: usize> PointQuery<T, D> for BruteForce<T, D> {
+    fn visit_near_point(
+        &self,
+        positions: &[Vector<T, D>],
+        point: &Vector<T, D>,
+        visit: &mut dyn FnMut(Neighbour<T, D>),
+    ) {
+        self.scan(positions, point, 0..positions.len(), usize::MAX, visit);
     }
 }
 
@@ -60,20 +75,9 @@ impl<T: Real, const D: usize> PairSchedule<T, D> for BruteForce<T, D> {
         &self,
         positions: &[Vector<T, D>],
         i: usize,
-        mut visit: F,
+        visit: F,
     ) {
-        let xi = positions[i];
-        for (index, x) in positions.iter().enumerate().skip(i + 1) {
-            let offset = xi - x;
-            let r2 = offset.norm_squared();
-            if r2 <= self.radius2 {
-                visit(Neighbour {
-                    index,
-                    offset,
-                    distance: r2.sqrt(),
-                });
-            }
-        }
+        self.scan(positions, &positions[i], i + 1..positions.len(), i, visit);
     }
 }
 
@@ -100,22 +104,8 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for BruteForce<T, D> {
         &self,
         positions: &[Vector<T, D>],
         i: usize,
-        mut visit: F,
+        visit: F,
     ) {
-        let xi = positions[i];
-        for (index, x) in positions.iter().enumerate() {
-            if index == i {
-                continue;
-            }
-            let offset = xi - x;
-            let r2 = offset.norm_squared();
-            if r2 <= self.radius2 {
-                visit(Neighbour {
-                    index,
-                    offset,
-                    distance: r2.sqrt(),
-                });
-            }
-        }
+        self.scan(positions, &positions[i], 0..positions.len(), i, visit);
     }
 }
