@@ -184,10 +184,7 @@ fn execute(
     options: &RunOptions,
     resume_from: Option<StateRecord>,
 ) -> Result<RunSummary, SceneError> {
-    let estimate = scene.check_resources()?;
-    let dir = scene.output_dir();
-    std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
-    let lock = OutputLock::acquire(&dir)?;
+    let (estimate, lock) = claim_output(scene)?;
     let (engine, generated) = Engine::build_on(scene, options.backend)?;
     let probes = ProbeSet::new(scene, &generated)?;
     drive(
@@ -217,10 +214,7 @@ pub fn run_engine(
     options: &RunOptions,
 ) -> Result<RunSummary, SceneError> {
     scene.validate()?;
-    let estimate = scene.check_resources()?;
-    let dir = scene.output_dir();
-    std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
-    let lock = OutputLock::acquire(&dir)?;
+    let (estimate, lock) = claim_output(scene)?;
     drive(
         scene,
         options,
@@ -233,6 +227,14 @@ pub fn run_engine(
             _lock: lock,
         },
     )
+}
+
+/// Before anything is built: the resources checked, the output folder made and locked.
+fn claim_output(scene: &Scene) -> Result<(ResourceEstimate, OutputLock), SceneError> {
+    let estimate = scene.check_resources()?;
+    let dir = scene.output_dir();
+    std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
+    Ok((estimate, OutputLock::acquire(&dir)?))
 }
 
 /// What a run starts with.

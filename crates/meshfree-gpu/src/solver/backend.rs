@@ -115,6 +115,14 @@ impl GpuBackend {
             context: Some(context),
         }
     }
+
+    /// The backend's device, or the first adapter found.
+    fn device(&self) -> Result<GpuContext, GpuError> {
+        match &self.context {
+            Some(c) => Ok(c.clone()),
+            None => GpuContext::new(),
+        }
+    }
 }
 
 impl meshfree_core::Backend<f32, 3, SphParameters<f32, 3>> for GpuBackend {
@@ -130,11 +138,7 @@ impl meshfree_core::Backend<f32, 3, SphParameters<f32, 3>> for GpuBackend {
         particles: ParticleSet<f32, 3>,
         setup: &SphParameters<f32, 3>,
     ) -> Result<GpuSphSolver, GpuError> {
-        let context = match &self.context {
-            Some(c) => c.clone(),
-            None => GpuContext::new()?,
-        };
-        GpuSphSolver::with_context(context, particles, setup.clone())
+        GpuSphSolver::with_context(self.device()?, particles, setup.clone())
     }
 }
 
@@ -194,12 +198,12 @@ impl<K: GpuKernel, B: SphBoundary<f32, 3> + 'static>
                 return refuse("mDBC with another determinant limit or without the density floor");
             }
         }
-        let context = match &self.context {
-            Some(c) => c.clone(),
-            None => GpuContext::new()?,
-        };
-        let mut solver =
-            GpuSphSolver::with_kernel(context, particles, setup.params.clone(), &setup.kernel)?;
+        let mut solver = GpuSphSolver::with_kernel(
+            self.device()?,
+            particles,
+            setup.params.clone(),
+            &setup.kernel,
+        )?;
         if let Some(m) = mdbc {
             solver.use_mdbc(m.ghost_offsets_by_id(), m.tension())?;
         }
