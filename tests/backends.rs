@@ -41,3 +41,50 @@ fn one_driver_runs_both_methods() {
         "MPS {mps_steps} steps, SPH {sph_steps}"
     );
 }
+
+/// The backends take the whole setup: the same driver runs SPH with the cubic spline kernel
+/// and MPS with the smooth weight, and each differs from its default-setup run (so the kernel
+/// and the weight reached the solver).
+#[test]
+fn the_driver_passes_kernel_weight_and_wall_models_through_the_backends() {
+    use meshfree::kernels::{CubicSpline, SmoothStandardWeight};
+    use meshfree::mps::{MpsCpuBackend, MpsSetup, WallAndDummy};
+    use meshfree::sph::{DynamicBoundary, SphCpuBackend, SphSetup};
+    let difference = |a: &ParticleSet<f64, 2>, b: &ParticleSet<f64, 2>| {
+        let mut at = vec![Vector::zeros(); a.len()];
+        for i in 0..a.len() {
+            at[a.ids()[i] as usize] = a.positions()[i];
+        }
+        (0..b.len())
+            .map(|i| (b.positions()[i] - at[b.ids()[i] as usize]).norm())
+            .fold(0.0, f64::max)
+    };
+    let (particles, params) = common::tank_scene(
+        0.05,
+        Vector::zeros(),
+        Vector::from([0.3, 0.3]),
+        Vector::from([0.6, 0.5]),
+    );
+    let kernel = CubicSpline::new(params.smoothing_length()).unwrap();
+    let default = drive(&SphCpuBackend, particles.clone(), &params, 0.05).1;
+    let setup = SphSetup::with(params, kernel, DynamicBoundary);
+    let cubic = drive(&SphCpuBackend, particles, &setup, 0.05).1;
+    // A dam break of 5 cm spacing moves ~1 cm in 0.05 s; another kernel moves it differently.
+    let sph_difference = difference(&default, &cubic);
+    assert!(
+        sph_difference > 1e-6,
+        "cubic spline = Wendland: {sph_difference}"
+    );
+
+    let (particles, params) = common::mps_tank::<2>(0.05, 0.3, 0.3);
+    let weight = SmoothStandardWeight::new(params.effective_radius()).unwrap();
+    let default = drive(&MpsCpuBackend, particles.clone(), &params, 0.05).1;
+    let setup = MpsSetup::with(params, weight, WallAndDummy);
+    let smooth = drive(&MpsCpuBackend, particles, &setup, 0.05).1;
+    let mps_difference = difference(&default, &smooth);
+    assert!(
+        mps_difference > 1e-9,
+        "smooth weight = Eq. (8): {mps_difference}"
+    );
+    println!("SPH cubic vs Wendland {sph_difference:.2e} m, MPS smooth vs Eq. (8) {mps_difference:.2e} m");
+}

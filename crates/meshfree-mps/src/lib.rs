@@ -27,7 +27,7 @@ pub use meshfree_core::guard::GuardAction;
 pub use meshfree_core::MpsBoundary;
 pub use operators::MpsOperators;
 pub use params::{
-    Collision, FreeSurface, LaplacianLambda, MpsParameters, Preconditioner, PressureGradient,
-    SourceTerm, SurfacePressure, TimeStep,
+    Collision, FreeSurface, LaplacianLambda, MpsParameters, MpsSetup, Preconditioner,
+    PressureGradient, SourceTerm, SurfacePressure, TimeStep,
 };
 pub use solver::{MpsCpuBackend, MpsSolver, MpsStepInfo};

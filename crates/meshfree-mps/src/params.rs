@@ -357,3 +357,42 @@ fn unit_interval(name: &'static str, v: f64) -> Result<(), MpsError> {
         Err(invalid(name, v, "a value in (0, 1]"))
     }
 }
+
+/// Everything the MPS backend builds a solver from: the parameters, the weight function and
+/// the wall model (Eq. (8) and the paper's wall + dummy particles by default).
+#[derive(Clone, Debug)]
+pub struct MpsSetup<
+    const D: usize,
+    W = meshfree_kernels::StandardWeight<f64>,
+    B = meshfree_boundary::WallAndDummy,
+> {
+    /// The method's parameters.
+    pub params: MpsParameters<D>,
+    /// The weight function (its effective radius must be `params.effective_radius()`).
+    pub weight: W,
+    /// The wall model.
+    pub boundary: B,
+}
+
+impl<const D: usize> MpsSetup<D> {
+    /// `params` with the weight of Eq. (8) and wall + dummy particles.
+    pub fn new(params: MpsParameters<D>) -> Result<Self, crate::MpsError> {
+        let weight = meshfree_kernels::StandardWeight::new(params.effective_radius())?;
+        Ok(Self {
+            params,
+            weight,
+            boundary: meshfree_boundary::WallAndDummy,
+        })
+    }
+}
+
+impl<const D: usize, W, B> MpsSetup<D, W, B> {
+    /// `params` with `weight` and `boundary`.
+    pub fn with(params: MpsParameters<D>, weight: W, boundary: B) -> Self {
+        Self {
+            params,
+            weight,
+            boundary,
+        }
+    }
+}

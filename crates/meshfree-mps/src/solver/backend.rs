@@ -1,6 +1,7 @@
 //! The solver through the core traits: the CPU backend and `Solver`.
 
 use super::*;
+use crate::params::MpsSetup;
 
 /// The CPU backend of MPS: builds an [`MpsSolver`] with the weight of Eq. (8) and wall + dummy
 /// particles from a particle set and [`MpsParameters`].
@@ -21,6 +22,31 @@ impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for MpsCpu
         setup: &MpsParameters<D>,
     ) -> Result<MpsSolver<D>, MpsError> {
         MpsSolver::new(particles, setup.clone())
+    }
+}
+
+/// The whole setup: any weight function and wall model.
+impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static>
+    meshfree_core::Backend<f64, D, MpsSetup<D, W, B>> for MpsCpuBackend
+{
+    type Solver = MpsSolver<D, W, B>;
+    type Error = MpsError;
+
+    fn name(&self) -> &str {
+        "cpu"
+    }
+
+    fn build(
+        &self,
+        particles: ParticleSet<f64, D>,
+        setup: &MpsSetup<D, W, B>,
+    ) -> Result<MpsSolver<D, W, B>, MpsError> {
+        MpsSolver::with_weight_and_boundary(
+            particles,
+            setup.params.clone(),
+            setup.weight,
+            setup.boundary,
+        )
     }
 }
 
