@@ -4,38 +4,27 @@
 //! walls' geometric surface (the scenes' default); prints the mean PPE iterations per step.
 //!
 //! ```text
-//! cargo bench --bench mps                           # ~1e5 particles
-//! MESHFREE_BENCH_LARGE=1 cargo bench --bench mps    # and ~5e5
+//! cargo bench --features scene --bench mps                         # ~1e5 particles
+//! MESHFREE_BENCH_LARGE=1 cargo bench --features scene --bench mps  # and ~5e5
 //! ```
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use meshfree::boundary::{SolidShape, TankBox, WallGeometry};
-use meshfree::cases::Kleefsman2005;
-use meshfree::core::{BoundaryModel, ParticleKind, Vector};
-use meshfree::mps::{MpsParameters, MpsSolver, Preconditioner, WallAndDummy};
+use meshfree::core::{ParticleKind, Vector};
+use meshfree::mps::{MpsParameters, MpsSolver, Preconditioner};
+use meshfree::scene::{cases, Method};
 use std::time::Duration;
 
 fn kleefsman(l0: f64, preconditioner: Preconditioner, wall_surface: bool) -> MpsSolver<3> {
-    let case = Kleefsman2005::<f64>::marin();
-    let (lo, hi) = case.domain(l0, 3);
-    let mut params = MpsParameters::<3>::new(l0, case.column_height, lo, hi);
+    // The scene's own Kleefsman case (one builder per case), with the solver's own defaults.
+    let scene = cases::kleefsman(Method::Mps, l0, 10.0).unwrap();
+    let (lo, hi) = scene.domain_bounds();
+    let mut params =
+        MpsParameters::<3>::new(l0, scene.water_height(), Vector::from(lo), Vector::from(hi));
     params.preconditioner = preconditioner;
-    let layers = BoundaryModel::<f64, 3>::layer_kinds(&WallAndDummy, params.effective_radius(), l0);
-    let particles = case.particles(l0, &layers, 1000.0).unwrap();
+    let particles = scene.initial_particles().unwrap().particles;
     let mut solver = MpsSolver::new(particles, params).unwrap();
     if wall_surface {
-        solver = solver.with_wall_surface(WallGeometry {
-            tank: Some(TankBox {
-                min: Vector::zeros(),
-                max: case.tank,
-                open_top: true,
-            }),
-            solids: vec![SolidShape::Cuboid {
-                min: case.box_min,
-                max: case.box_max,
-            }],
-            moving_solids: Vec::new(),
-        });
+        solver = solver.with_wall_surface(scene.wall_geometry());
     }
     // Start from a moving flow, not from rest.
     for _ in 0..20 {

@@ -4,33 +4,25 @@
 //! diffusion 0.1, artificial viscosity) at dp = 0.025.
 //!
 //! ```text
-//! cargo bench --bench sph                             # ~1e5 particles
-//! MESHFREE_BENCH_LARGE=1 cargo bench --bench sph      # and ~1.2e6
+//! cargo bench --features scene --bench sph                         # ~1e5 particles
+//! MESHFREE_BENCH_LARGE=1 cargo bench --features scene --bench sph  # and ~1.2e6
 //! ```
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use meshfree::cases::Kleefsman2005;
-use meshfree::core::{BoundaryModel, ParticleKind, Real};
-use meshfree::sph::{
-    DensityDiffusion, DynamicBoundary, EscapePolicy, PairEvaluation, SphParameters, SphSolver,
-};
+use meshfree::core::{ParticleKind, Real};
+use meshfree::scene::{cases, Method};
+use meshfree::sph::{DensityDiffusion, EscapePolicy, PairEvaluation, SphSolver};
 use std::time::Duration;
 
 fn kleefsman<T: Real>(dp: f64, h_over_dp: f64, diffusion: DensityDiffusion<T>) -> SphSolver<T, 3> {
-    let case = Kleefsman2005::<T>::marin();
-    let dp = T::of(dp);
-    let support = T::of(2.0 * h_over_dp) * dp;
-    let layers = BoundaryModel::<T, 3>::layer_kinds(&DynamicBoundary, support, dp);
-    let mut particles = case.particles(dp, &layers, T::of(1000.0)).unwrap();
-    let (lo, hi) = case.domain(dp, layers.len());
-    let mut params = SphParameters::new(dp, case.column_height, lo, hi);
-    params.h_over_dp = T::of(h_over_dp);
+    // The scene's own Kleefsman case (one builder per case), with DBC and `h_over_dp`.
+    let mut scene = cases::kleefsman(Method::Sph, dp, 10.0).unwrap();
+    scene.sph.boundary = Some("dbc".into());
+    scene.sph.h_over_dp = Some(h_over_dp);
+    let particles = scene.initial_particles().unwrap().particles.convert::<T>();
+    let mut params = scene.sph_parameters().convert::<T>();
     params.density_diffusion = diffusion;
     params.escape = EscapePolicy::Remove;
-    for i in 0..particles.len() {
-        let depth = case.depth_of_water_above(&particles.positions()[i], dp);
-        particles.densities_mut()[i] = params.hydrostatic_density(depth);
-    }
     let mut solver = SphSolver::new(particles, params).unwrap();
     // Start from a moving flow, not from rest.
     for _ in 0..5 {

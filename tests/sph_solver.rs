@@ -502,7 +502,6 @@ fn positions_by_id<const D: usize>(solver: &SphSolver<f64, D>) -> Vec<Vector<f64
 /// or given the wrong sign moves particles by micrometres within a step.
 #[test]
 fn once_per_pair_pass_matches_the_both_sides_pass() {
-    use meshfree::cases::Kleefsman2005;
     use meshfree::sph::PairEvaluation;
     let models: [(DensityDiffusion<f64>, Viscosity<f64>); 3] = [
         (
@@ -544,21 +543,17 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
         );
     }
 
-    let case = Kleefsman2005::<f64>::marin();
-    let dp = 0.05;
+    // The scene's Kleefsman case with DBC and h = 2 dp.
+    let mut scene = meshfree::scene::cases::kleefsman(meshfree::scene::Method::Sph, 0.05, 1.0)
+        .unwrap();
+    scene.sph.boundary = Some("dbc".into());
+    scene.sph.h_over_dp = Some(2.0);
+    scene.sph.diffusion = Some("fourtakas".into());
+    let particles = scene.initial_particles().unwrap().particles;
     let run = |evaluation: PairEvaluation| {
-        let layers = [ParticleKind::Boundary; 3];
-        let mut particles = case.particles(dp, &layers, 1000.0).unwrap();
-        let (lo, hi) = case.domain(dp, layers.len());
-        let mut params = SphParameters::new(dp, case.column_height, lo, hi);
-        params.h_over_dp = 2.0;
-        params.density_diffusion = DensityDiffusion::Fourtakas { delta: 0.1 };
+        let mut params = scene.sph_parameters();
         params.pair_evaluation = evaluation;
-        for i in 0..particles.len() {
-            let depth = case.depth_of_water_above(&particles.positions()[i], dp);
-            particles.densities_mut()[i] = params.hydrostatic_density(depth);
-        }
-        let mut solver = SphSolver::new(particles, params).unwrap();
+        let mut solver = SphSolver::new(particles.clone(), params).unwrap();
         for _ in 0..40 {
             solver.step().unwrap();
         }
