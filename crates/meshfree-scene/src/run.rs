@@ -428,7 +428,7 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
                     failure = Some(e);
                     break;
                 }
-                state.previous = Some((t, values.clone()));
+                state.remember_sample(t, &values);
             }
             if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
                 if let Err(e) = series.write(t, ctx.particles) {
@@ -476,9 +476,11 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
         // solver goes one step at a time.
         let mut near_sample = false;
         if state.csv.is_some() {
-            let next_sample = state.samples.time();
-            near_sample = t >= next_sample - 1.5 * recent_dt;
-            target = target.min(next_sample);
+            // About a step and a half before the next sample time (the time itself before
+            // the first step).
+            let approach = state.samples.time() - 1.5 * recent_dt;
+            near_sample = t >= approach;
+            target = target.min(approach);
         }
         for s in [
             state.snapshots.as_ref().map(|(_, s)| *s),
@@ -517,13 +519,6 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
                 }
             }
         } else {
-            // Stop about a step and a half before the next sample time.
-            if state.csv.is_some() && recent_dt > 0.0 {
-                let approach = state.samples.time() - 1.5 * recent_dt;
-                if approach > t {
-                    target = target.min(approach);
-                }
-            }
             let call = Instant::now();
             match engine.advance_to(target) {
                 Ok(steps) => {

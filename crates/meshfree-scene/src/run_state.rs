@@ -62,6 +62,18 @@ pub(crate) struct RunState {
 }
 
 impl RunState {
+    /// Keeps `values`, sampled at `t`, as the lower end of the next row's interpolation
+    /// (reusing the buffer of the last one).
+    pub(crate) fn remember_sample(&mut self, t: f64, values: &[f64]) {
+        match &mut self.previous {
+            Some((tp, kept)) => {
+                *tp = t;
+                kept.copy_from_slice(values);
+            }
+            None => self.previous = Some((t, values.to_vec())),
+        }
+    }
+
     /// Adds the run's own state to a checkpoint: output lengths, schedules, counters. Probe
     /// rows are flushed first, so the recorded length is what the file holds.
     pub(crate) fn save_into(
