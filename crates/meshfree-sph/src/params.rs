@@ -1,6 +1,6 @@
 use crate::error::SphError;
 use meshfree_core::guard::GuardAction;
-use meshfree_core::{ParameterError, Real, Vector};
+use meshfree_core::{ParameterError, Real, SphKernel, Vector};
 
 /// Viscosity model of the momentum equation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -182,6 +182,21 @@ impl<T: Real> DensityDiffusion<T> {
 }
 
 impl<T: Real, const D: usize> SphParameters<T, D> {
+    /// Checks that `kernel`'s smoothing length is these parameters' `h_over_dp · dp` (to
+    /// 1e-6 relative), from which every constant of the pair law is derived.
+    pub fn check_kernel<K: SphKernel<T, D>>(&self, kernel: &K) -> Result<(), ParameterError> {
+        let h = self.smoothing_length();
+        let kh = kernel.smoothing_length();
+        if (kh - h).abs() > T::of(1e-6) * h {
+            return Err(ParameterError::Invalid {
+                name: "kernel smoothing length",
+                value: kh.to_f64(),
+                expected: "the smoothing length h_over_dp · dp of the parameters",
+            });
+        }
+        Ok(())
+    }
+
     /// The same parameters in another precision (every field: the GPU backend runs the f32
     /// copy of a scene's f64 parameters).
     pub fn convert<U: Real>(&self) -> SphParameters<U, D> {

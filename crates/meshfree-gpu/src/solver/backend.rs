@@ -49,17 +49,14 @@ impl Solver<f32, 3> for GpuSphSolver {
         Ok(())
     }
 
-    /// Downloads the state, sets each pressure from its density (Eq. (6)) and sorts the
-    /// particles into a cell list of radius `2h` over all of them (kept between calls).
+    /// Downloads the state (pressures from the densities, Eq. (7)) and sorts the particles
+    /// into a cell list of radius `2h` over all of them (kept between calls).
     fn probe_context(&mut self) -> Result<ProbeContext<'_, f32, 3>, GpuError> {
         let mut view = self.probe_view.take().unwrap_or_default();
         let built = (|| {
+            // The download sets each pressure from its density (Eq. (7)), as the GPU does.
             self.read_state(&mut view.particles)?;
             let p = &self.params;
-            for i in 0..view.particles.len() {
-                let rho = view.particles.densities()[i];
-                view.particles.pressures_mut()[i] = p.pressure(rho);
-            }
             let search = match view.search.as_mut() {
                 Some(search) => search,
                 None => view.search.insert(

@@ -183,17 +183,7 @@ impl GpuSphSolver {
         kernel: &K,
     ) -> Result<Self, GpuError> {
         params.validate()?;
-        let h = params.smoothing_length();
-        let kh = kernel.smoothing_length();
-        if (kh - h).abs() > 1e-6 * h {
-            return Err(GpuError::Sph(meshfree_sph::SphError::Parameter(
-                meshfree_core::ParameterError::Invalid {
-                    name: "kernel smoothing length",
-                    value: f64::from(kh),
-                    expected: "the smoothing length h_over_dp · dp of the parameters",
-                },
-            )));
-        }
+        params.check_kernel(kernel)?;
         if let Integrator::Verlet { .. } = params.integrator {
             return Err(GpuError::Unsupported {
                 feature: "the Verlet integrator",

@@ -167,17 +167,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 },
             ));
         }
-        let h = params.smoothing_length();
-        let kh = kernel.smoothing_length();
-        if (kh - h).abs() > T::of(1e-6) * h {
-            return Err(SphError::Parameter(
-                meshfree_core::ParameterError::Invalid {
-                    name: "kernel smoothing length",
-                    value: kh.to_f64(),
-                    expected: "the smoothing length h_over_dp · dp of the parameters",
-                },
-            ));
-        }
+        params.check_kernel(&kernel)?;
         check_particles(&particles)?;
 
         let constants = PairConstants::new(&params, &kernel);
