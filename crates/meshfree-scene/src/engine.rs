@@ -453,20 +453,22 @@ impl Engine {
         &mut self,
         record: &mut meshfree_core::StateRecord,
     ) -> Result<(), SceneError> {
-        let name = self.solver.name().to_string();
-        match self.solver.checkpoint() {
-            Some(c) => Ok(c.save_state(record)?),
-            None => Err(no_checkpoint(&name)),
-        }
+        Ok(self.checkpoint()?.save_state(record)?)
     }
 
     /// Replaces the solver's state by the one saved in `record`.
     pub fn restore_state(&mut self, record: &meshfree_core::StateRecord) -> Result<(), SceneError> {
+        Ok(self.checkpoint()?.restore_state(record)?)
+    }
+
+    /// The solver's checkpoint; a solver without one is a [`SceneError::Backend`].
+    fn checkpoint(&mut self) -> Result<&mut dyn meshfree_core::Checkpoint, SceneError> {
         let name = self.solver.name().to_string();
-        match self.solver.checkpoint() {
-            Some(c) => Ok(c.restore_state(record)?),
-            None => Err(no_checkpoint(&name)),
-        }
+        self.solver.checkpoint().ok_or_else(|| {
+            SceneError::Backend(format!(
+                "the solver `{name}` keeps no checkpoints (its `Solver::checkpoint` is `None`)"
+            ))
+        })
     }
 
     /// The current state as probes read it (the GPU backend downloads its state here).
@@ -532,12 +534,6 @@ fn solver_error(e: meshfree_core::SolverError) -> SceneError {
         Err(e) => e,
     };
     SceneError::Solver(e)
-}
-
-fn no_checkpoint(name: &str) -> SceneError {
-    SceneError::Backend(format!(
-        "the solver `{name}` keeps no checkpoints (its `Solver::checkpoint` is `None`)"
-    ))
 }
 
 fn linear(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, 3> {
