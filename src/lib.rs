@@ -12,7 +12,7 @@
 //! | `sph` (yes) | [`sph`] | `meshfree-sph`: weakly-compressible SPH on the CPU |
 //! | `mps` (yes) | [`mps`] | `meshfree-mps`: MPS with its pressure Poisson equation |
 //! | `probes` (yes) | [`probes`] | `meshfree-probes`: gauges, pressure sensors, forces |
-//! | `scene` (yes) | [`scene`] | `meshfree-scene`: scenes, TOML, outputs, the `meshfree` command |
+//! | `scene` (no) | [`scene`] | `meshfree-scene`: scenes (3D and 2D), TOML, outputs, the `meshfree` command |
 //!
 //! The physics reference is "A comparison between SPH and MPS methods for dam-breaking event"
 //! (Amaro Jr, Cheng, Buruchenko); doc comments cite its equations by number.

@@ -344,7 +344,8 @@ fn the_scene_documented_in_docs_scenes_md_is_valid() {
         generated.particles.count_of(ParticleKind::Fluid),
         5 * 10 * 10
     );
-    assert_eq!(scene.probes.len(), 3);
+    assert_eq!(scene.probes.len(), 4);
+    assert_eq!(scene.probes[3].column(), "front_m");
 }
 
 #[test]

@@ -152,6 +152,39 @@ where
     best.map(|(_, p)| p)
 }
 
+/// Surge-front position along `axis`: the largest coordinate (`upper`; the smallest
+/// otherwise) of a particle with `is_fluid(b)` that has another fluid particle within the
+/// query's radius, so that isolated spray does not count: the front of the Koshizuka & Oka and
+/// Martin & Moyce comparisons, as [`meshfree_core::measure::front_position`] takes it from a
+/// fluid-only search. `None` when no fluid particle has a fluid neighbour.
+pub fn surge_front<T: Real, const D: usize, Q>(
+    query: &Q,
+    positions: &[Vector<T, D>],
+    is_fluid: impl Fn(usize) -> bool,
+    axis: usize,
+    upper: bool,
+) -> Option<T>
+where
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let sign = if upper { T::one() } else { -T::one() };
+    let mut front: Option<T> = None;
+    for (i, x) in positions.iter().enumerate() {
+        let reach = sign * x[axis];
+        if !is_fluid(i) || front.is_some_and(|f| reach <= f) {
+            continue;
+        }
+        let mut connected = false;
+        query.visit_near_point(positions, x, &mut |nb| {
+            connected |= nb.index != i && is_fluid(nb.index);
+        });
+        if connected {
+            front = Some(reach);
+        }
+    }
+    front.map(|f| sign * f)
+}
+
 /// Force of a pressure on a face discretised by particles: `Σ P_b A_b n` over the particles
 /// with `pressure_area(b) = Some((P_b, A_b))`, `n` the unit normal pointing into the solid.
 /// The MPS force of the reference paper (Section 3.2): wall-particle pressure × the area each
@@ -336,6 +369,31 @@ mod tests {
             &Vector::from([0.2, 0.5])
         )
         .is_none());
+    }
+
+    #[test]
+    fn surge_front_ignores_spray_and_solids_and_agrees_with_the_fluid_only_front() {
+        // The layer spans x in [0.005, 0.395]; a lone drop at x = 0.39 + 0.2 has no neighbour
+        // (3 dp away from nothing), and "solids" (all particles with x > 0.3, declared not
+        // fluid) do not count as fluid: the front is then the last fluid column, 0.295.
+        let dp = 0.01;
+        let (mut positions, _) = layer(dp, 0.1);
+        positions.push(Vector::from([0.39, 0.8]));
+        let mut search =
+            CellList::new(Vector::zeros(), Vector::from([0.4, 1.0]), 3.0 * dp).unwrap();
+        let order = search.update(&positions).unwrap().clone();
+        order.apply(&mut positions, &mut Vec::new());
+        let all = |_: usize| true;
+        let front = surge_front(&search, &positions, all, 0, true).unwrap();
+        let fluid_only = meshfree_core::measure::front_position(&positions, &search, 0).unwrap();
+        assert_eq!(front, fluid_only, "the same definition as front_position");
+        assert!((front - 0.395).abs() < 1e-12, "the drop is spray: {front}");
+        let back = surge_front(&search, &positions, all, 0, false).unwrap();
+        assert!((back - 0.005).abs() < 1e-12, "the front towards -x: {back}");
+        let fluid = |b: usize| positions[b].x < 0.3;
+        let wet = surge_front(&search, &positions, fluid, 0, true).unwrap();
+        assert!((wet - 0.295).abs() < 1e-12, "solids are not water: {wet}");
+        assert_eq!(surge_front(&search, &positions, |_| false, 0, true), None);
     }
 
     #[test]

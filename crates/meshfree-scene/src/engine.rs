@@ -1,5 +1,6 @@
 //! The solver a scene runs with, built from its settings and particles.
 
+use crate::dims::project;
 use crate::error::SceneError;
 use crate::generate::SceneParticles;
 use crate::spec::{Method, Scene, Shape, DEFAULT_SPH_BOUNDARY};
@@ -7,7 +8,7 @@ use meshfree_boundary::{
     ModifiedDynamicBoundary, Slip, SolidShape, SphWall, TankBox, Tension, WallGeometry,
 };
 use meshfree_core::motion::LinearMotion;
-use meshfree_core::{BoundaryModel, DynSolver, ParticleSet, ProbeContext, StepReport, Vector};
+use meshfree_core::{BoundaryModel, DynSolver, ParticleSet, ProbeContext, StepReport};
 use meshfree_kernels::WendlandC2;
 use meshfree_mps::{
     MpsParameters, MpsSolver, Preconditioner, PressureGradient, SourceTerm, SurfacePressure,
@@ -19,14 +20,15 @@ use meshfree_sph::{
 };
 
 /// The CPU SPH solver of a scene: Wendland C2 and the scene's boundary model.
-pub type SceneSphSolver = SphSolver<f64, 3, WendlandC2<f64, 3>, SphWall<f64, 3>>;
+pub type SceneSphSolver<const D: usize = 3> =
+    SphSolver<f64, D, WendlandC2<f64, D>, SphWall<f64, D>>;
 
 /// A scene's solver, whatever it is: the built-in SPH (CPU or GPU) and MPS, or a user's
 /// [`Solver`](meshfree_core::Solver) boxed with [`meshfree_core::boxed`] and handed to
 /// [`Engine::from_solver`]. The run loop ([`crate::run_engine`]) drives it through
-/// [`DynSolver`] only.
-pub struct Engine {
-    solver: Box<dyn DynSolver<f64, 3>>,
+/// [`DynSolver`] only. `D` is the scene's dimensions.
+pub struct Engine<const D: usize = 3> {
+    solver: Box<dyn DynSolver<f64, D>>,
     /// `None` for a user's solver.
     backend: Option<ComputeBackend>,
     description: String,
@@ -67,10 +69,6 @@ impl std::str::FromStr for ComputeBackend {
     }
 }
 
-fn vector(p: [f64; 3]) -> Vector<f64, 3> {
-    Vector::from(p)
-}
-
 impl Scene {
     /// Water height of the sound speed (SPH) and of the MPS time-step cap: the highest top of
     /// a fluid block above the tank floor (or above the block's own bottom without a tank).
@@ -85,14 +83,20 @@ impl Scene {
             .fold(0.0, f64::max)
     }
 
-    /// The SPH parameters of the scene: the library defaults, overridden by `[sph]`.
+    /// The SPH parameters of a 3D scene: [`sph_parameters_in`](Self::sph_parameters_in)`::<3>`.
     pub fn sph_parameters(&self) -> SphParameters<f64, 3> {
+        self.sph_parameters_in::<3>()
+    }
+
+    /// The SPH parameters of the scene in `D` dimensions: the library defaults, overridden by
+    /// `[sph]`.
+    pub fn sph_parameters_in<const D: usize>(&self) -> SphParameters<f64, D> {
         let (lo, hi) = self.domain_bounds();
         let s = &self.sph;
         let height = s.reference_height.unwrap_or_else(|| self.water_height());
-        let mut p = SphParameters::new(self.dp, height, vector(lo), vector(hi));
+        let mut p = SphParameters::new(self.dp, height, project(lo), project(hi));
         p.rho0 = self.fluid.rho0;
-        p.gravity = vector(self.fluid.gravity);
+        p.gravity = project(self.fluid.gravity);
         if let Some(v) = s.h_over_dp {
             p.h_over_dp = v;
         }
@@ -133,8 +137,14 @@ impl Scene {
         self.sph.boundary.as_deref().unwrap_or(DEFAULT_SPH_BOUNDARY)
     }
 
-    /// The wall surfaces of the scene (tank and solids), where mDBC mirrors its ghost nodes.
+    /// The wall surfaces of a 3D scene: [`wall_geometry_in`](Self::wall_geometry_in)`::<3>`.
     pub fn wall_geometry(&self) -> WallGeometry<3> {
+        self.wall_geometry_in::<3>()
+    }
+
+    /// The wall surfaces of the scene (tank and solids) in `D` dimensions, where mDBC mirrors
+    /// its ghost nodes.
+    pub fn wall_geometry_in<const D: usize>(&self) -> WallGeometry<D> {
         let (moving, fixed): (Vec<_>, Vec<_>) =
             self.solids.iter().partition(|s| s.motion.is_some());
         let shapes = |solids: Vec<&crate::spec::Solid>| {
@@ -142,8 +152,8 @@ impl Scene {
         };
         WallGeometry {
             tank: self.tank.as_ref().map(|t| TankBox {
-                min: vector(t.min),
-                max: vector(t.max),
+                min: project(t.min),
+                max: project(t.max),
                 open_top: t.open_top,
             }),
             solids: shapes(fixed),
@@ -154,14 +164,14 @@ impl Scene {
 
 impl Shape {
     /// The shape as the boundary models see it.
-    fn wall_shape(&self) -> SolidShape<3> {
+    fn wall_shape<const D: usize>(&self) -> SolidShape<D> {
         match *self {
             Shape::Cuboid { min, max } => SolidShape::Cuboid {
-                min: vector(min),
-                max: vector(max),
+                min: project(min),
+                max: project(max),
             },
             Shape::Ball { centre, radius } => SolidShape::Ball {
-                centre: vector(centre),
+                centre: project(centre),
                 radius,
             },
             Shape::Cylinder {
@@ -169,7 +179,7 @@ impl Shape {
                 radius,
                 height,
             } => SolidShape::Cylinder {
-                base: vector(base),
+                base: project(base),
                 radius,
                 height,
             },
@@ -178,7 +188,10 @@ impl Shape {
 }
 
 impl Scene {
-    pub(crate) fn sph_wall(&self, particles: &ParticleSet<f64, 3>) -> SphWall<f64, 3> {
+    pub(crate) fn sph_wall<const D: usize>(
+        &self,
+        particles: &ParticleSet<f64, D>,
+    ) -> SphWall<f64, D> {
         match self.sph_boundary_name() {
             "mdbc" => {
                 let slip = match self.sph.slip.as_deref() {
@@ -189,7 +202,7 @@ impl Scene {
                 SphWall::Modified(
                     ModifiedDynamicBoundary::from_geometry(
                         particles,
-                        &self.wall_geometry(),
+                        &self.wall_geometry_in::<D>(),
                         self.dp,
                         slip,
                     )
@@ -212,14 +225,20 @@ impl Scene {
         }
     }
 
-    /// The MPS parameters of the scene: the library defaults, overridden by `[mps]`.
+    /// The MPS parameters of a 3D scene: [`mps_parameters_in`](Self::mps_parameters_in)`::<3>`.
     pub fn mps_parameters(&self) -> MpsParameters<3> {
+        self.mps_parameters_in::<3>()
+    }
+
+    /// The MPS parameters of the scene in `D` dimensions: the library defaults, overridden by
+    /// `[mps]`.
+    pub fn mps_parameters_in<const D: usize>(&self) -> MpsParameters<D> {
         let (lo, hi) = self.domain_bounds();
         let s = &self.mps;
-        let mut p = MpsParameters::new(self.dp, self.water_height(), vector(lo), vector(hi));
+        let mut p = MpsParameters::new(self.dp, self.water_height(), project(lo), project(hi));
         p.rho = self.fluid.rho0;
         p.nu = self.fluid.nu;
-        p.gravity = vector(self.fluid.gravity);
+        p.gravity = project(self.fluid.gravity);
         if let Some(v) = s.re_over_l0 {
             p.re_over_l0 = v;
         }
@@ -267,17 +286,24 @@ impl Scene {
 }
 
 impl Scene {
-    /// The scene's particles as its method starts from them: the lattice with the method's
-    /// boundary layers, and for SPH the hydrostatic density of Eq. (6) at each particle's depth
-    /// (what [`Engine::build`] does before it builds the solver; a user's solver starts here).
+    /// The particles of a 3D scene as its method starts from them:
+    /// [`initial_particles_in`](Self::initial_particles_in)`::<3>`.
     pub fn initial_particles(&self) -> Result<SceneParticles, SceneError> {
+        self.initial_particles_in::<3>()
+    }
+
+    /// The scene's particles as its method starts from them, in `D` dimensions (the scene's,
+    /// or an error): the lattice with the method's boundary layers, and for SPH the
+    /// hydrostatic density of Eq. (6) at each particle's depth (what [`Engine::build`] does
+    /// before it builds the solver; a user's solver starts here).
+    pub fn initial_particles_in<const D: usize>(&self) -> Result<SceneParticles<D>, SceneError> {
         match self.method {
             Method::Sph => {
-                let params = self.sph_parameters();
+                let params = self.sph_parameters_in::<D>();
                 let support = 2.0 * params.smoothing_length();
                 let layers =
-                    BoundaryModel::<f64, 3>::layer_kinds(&DynamicBoundary, support, self.dp);
-                let mut generated = self.generate(&layers)?;
+                    BoundaryModel::<f64, D>::layer_kinds(&DynamicBoundary, support, self.dp);
+                let mut generated = self.generate_in::<D>(&layers)?;
                 let depths: Vec<f64> = (0..generated.particles.len())
                     .map(|i| {
                         let x = generated.particles.positions()[i];
@@ -291,13 +317,13 @@ impl Scene {
                 Ok(generated)
             }
             Method::Mps => {
-                let params = self.mps_parameters();
-                let layers = BoundaryModel::<f64, 3>::layer_kinds(
+                let params = self.mps_parameters_in::<D>();
+                let layers = BoundaryModel::<f64, D>::layer_kinds(
                     &WallAndDummy,
                     params.effective_radius(),
                     self.dp,
                 );
-                self.generate(&layers)
+                self.generate_in::<D>(&layers)
             }
         }
     }
@@ -306,8 +332,11 @@ impl Scene {
     /// parameters, Wendland C2, its boundary model and its imposed motions.
     ///
     /// [`initial_particles`]: Self::initial_particles
-    pub fn sph_solver(&self, particles: &SceneParticles) -> Result<SceneSphSolver, SceneError> {
-        let params = self.sph_parameters();
+    pub fn sph_solver<const D: usize>(
+        &self,
+        particles: &SceneParticles<D>,
+    ) -> Result<SceneSphSolver<D>, SceneError> {
+        let params = self.sph_parameters_in::<D>();
         let wall = self.sph_wall(&particles.particles);
         let kernel = WendlandC2::new(params.smoothing_length())?;
         let mut solver =
@@ -324,10 +353,14 @@ impl Scene {
     /// wall + dummy particles, the wall surfaces' collision and its imposed motions.
     ///
     /// [`initial_particles`]: Self::initial_particles
-    pub fn mps_solver(&self, particles: &SceneParticles) -> Result<MpsSolver<3>, SceneError> {
-        let mut solver = MpsSolver::new(particles.particles.clone(), self.mps_parameters())?;
+    pub fn mps_solver<const D: usize>(
+        &self,
+        particles: &SceneParticles<D>,
+    ) -> Result<MpsSolver<D>, SceneError> {
+        let mut solver =
+            MpsSolver::new(particles.particles.clone(), self.mps_parameters_in::<D>())?;
         if self.mps.wall_surface_collision.unwrap_or(true) {
-            solver = solver.with_wall_surface(self.wall_geometry());
+            solver = solver.with_wall_surface(self.wall_geometry_in::<D>());
         }
         for (s, solid) in self.solids.iter().enumerate() {
             if let Some(m) = &solid.motion {
@@ -339,19 +372,31 @@ impl Scene {
 }
 
 impl Engine {
-    /// Generates the scene's particles for its method, sets the initial state (hydrostatic
-    /// densities for SPH), builds the solver and starts the imposed motions.
+    /// Generates the particles of a 3D scene for its method, sets the initial state
+    /// (hydrostatic densities for SPH), builds the solver and starts the imposed motions.
     pub fn build(scene: &Scene) -> Result<(Self, SceneParticles), SceneError> {
         Self::build_on(scene, ComputeBackend::Cpu)
     }
 
-    /// The solver of `scene` on `backend`. The GPU backend runs SPH only; anything else is a
-    /// [`SceneError::Backend`] that says what to use instead.
+    /// The solver of a 3D `scene` on `backend`: [`build_in`](Engine::build_in)`::<3>`.
     pub fn build_on(
         scene: &Scene,
         backend: ComputeBackend,
     ) -> Result<(Self, SceneParticles), SceneError> {
+        Engine::<3>::build_in(scene, backend)
+    }
+}
+
+impl<const D: usize> Engine<D> {
+    /// The solver of `scene`, in `D` dimensions (the scene's, or an error), on `backend`. The
+    /// GPU backend runs 3D SPH only; anything else is a [`SceneError::Backend`] that says
+    /// what to use instead.
+    pub fn build_in(
+        scene: &Scene,
+        backend: ComputeBackend,
+    ) -> Result<(Self, SceneParticles<D>), SceneError> {
         scene.validate()?;
+        scene.check_dimensions::<D>()?;
         scene.check_resources()?;
         if backend == ComputeBackend::Gpu {
             if scene.method == Method::Mps {
@@ -361,6 +406,11 @@ impl Engine {
                         .into(),
                 ));
             }
+            if D != 3 {
+                return Err(SceneError::Backend(format!(
+                    "the GPU backend runs 3D scenes; this one is {D}D: run it with `--backend cpu`"
+                )));
+            }
             if !cfg!(feature = "gpu") {
                 return Err(SceneError::Backend(
                     "this build has no GPU backend: rebuild with `--features gpu`, or run with \
@@ -369,15 +419,13 @@ impl Engine {
                 ));
             }
         }
-        let generated = scene.initial_particles()?;
+        let generated = scene.initial_particles_in::<D>()?;
         let engine = match (scene.method, backend) {
             #[cfg(feature = "gpu")]
             (Method::Sph, ComputeBackend::Gpu) => {
-                let engine = crate::gpu_engine::GpuEngine::for_scene(scene, &generated)?;
-                let description = format!("gpu: {}", engine.solver.context().description());
-                let parameters = format!("{:?}", engine.solver.parameters());
+                let (solver, description, parameters) = gpu_solver(scene, &generated)?;
                 Self {
-                    solver: meshfree_core::boxed(engine),
+                    solver,
                     backend: Some(ComputeBackend::Gpu),
                     description,
                     parameters,
@@ -388,7 +436,7 @@ impl Engine {
                 let parameters = format!(
                     "{:?}, boundary: {}",
                     solver.parameters(),
-                    BoundaryModel::<f64, 3>::name(solver.boundary())
+                    BoundaryModel::<f64, D>::name(solver.boundary())
                 );
                 Self {
                     solver: meshfree_core::boxed(solver),
@@ -415,7 +463,7 @@ impl Engine {
     /// [`crate::run_engine`]. `description` names it in the run summary (its `backend` and
     /// `parameters`). Its checkpoints, when it has them, record the backend as `custom`:
     /// `meshfree resume` refuses them, since it cannot rebuild the solver.
-    pub fn from_solver(solver: Box<dyn DynSolver<f64, 3>>, description: impl Into<String>) -> Self {
+    pub fn from_solver(solver: Box<dyn DynSolver<f64, D>>, description: impl Into<String>) -> Self {
         let description = description.into();
         Self {
             parameters: description.clone(),
@@ -426,7 +474,7 @@ impl Engine {
     }
 
     /// The solver, as the run loop drives it.
-    pub fn solver(&mut self) -> &mut dyn DynSolver<f64, 3> {
+    pub fn solver(&mut self) -> &mut dyn DynSolver<f64, D> {
         self.solver.as_mut()
     }
 
@@ -472,12 +520,12 @@ impl Engine {
     }
 
     /// The current state as probes read it (the GPU backend downloads its state here).
-    pub fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, 3>, SceneError> {
+    pub fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, D>, SceneError> {
         self.solver.probe_context().map_err(solver_error)
     }
 
     /// The current particles (the GPU backend downloads them first).
-    pub fn particles(&mut self) -> Result<&ParticleSet<f64, 3>, SceneError> {
+    pub fn particles(&mut self) -> Result<&ParticleSet<f64, D>, SceneError> {
         Ok(self.probe_context()?.particles)
     }
 
@@ -517,6 +565,31 @@ impl Engine {
     }
 }
 
+/// The GPU solver of a 3D scene, boxed for an engine of `D` dimensions (the caller has checked
+/// that `D` is 3, so the casts through `Any` are identities), with its description and
+/// parameters.
+#[cfg(feature = "gpu")]
+#[allow(clippy::type_complexity)]
+fn gpu_solver<const D: usize>(
+    scene: &Scene,
+    generated: &SceneParticles<D>,
+) -> Result<(Box<dyn DynSolver<f64, D>>, String, String), SceneError> {
+    use std::any::Any;
+    let not_3d =
+        || SceneError::Backend(format!("the GPU backend runs 3D scenes; this one is {D}D"));
+    let generated = (generated as &dyn Any)
+        .downcast_ref::<SceneParticles<3>>()
+        .ok_or_else(not_3d)?;
+    let engine = crate::gpu_engine::GpuEngine::for_scene(scene, generated)?;
+    let description = format!("gpu: {}", engine.solver.context().description());
+    let parameters = format!("{:?}", engine.solver.parameters());
+    let solver: Box<dyn Any> = Box::new(meshfree_core::boxed(engine));
+    let solver = solver
+        .downcast::<Box<dyn DynSolver<f64, D>>>()
+        .map_err(|_| not_3d())?;
+    Ok((*solver, description, parameters))
+}
+
 /// A solver's failure as a scene error: the built-in solvers' own variants, anything else as
 /// [`SceneError::Solver`].
 fn solver_error(e: meshfree_core::SolverError) -> SceneError {
@@ -536,6 +609,6 @@ fn solver_error(e: meshfree_core::SolverError) -> SceneError {
     SceneError::Solver(e)
 }
 
-fn linear(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, 3> {
-    LinearMotion::new(vector(m.velocity), m.start, m.stop.unwrap_or(f64::MAX))
+fn linear<const D: usize>(m: &crate::spec::LinearMotionSpec) -> LinearMotion<f64, D> {
+    LinearMotion::new(project(m.velocity), m.start, m.stop.unwrap_or(f64::MAX))
 }

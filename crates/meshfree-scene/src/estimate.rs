@@ -3,7 +3,7 @@
 //! limits a run is refused beyond.
 
 use crate::error::SceneError;
-use crate::spec::{Method, Scene, Shape};
+use crate::spec::{axes, Method, Point, Scene, Shape};
 use serde::{Deserialize, Serialize};
 
 /// Bytes of memory per particle of each method, measured as the growth of the peak resident
@@ -101,7 +101,7 @@ pub fn available_memory() -> Option<f64> {
 }
 
 /// Lattice points of a box, `Π round(L_k / dp)` (a box gets a lattice fitted to its faces).
-fn box_count(extent: [f64; 3], dp: f64) -> f64 {
+fn box_count(extent: &[f64], dp: f64) -> f64 {
     extent.iter().map(|l| (l / dp).round().max(0.0)).product()
 }
 
@@ -118,39 +118,52 @@ impl Scene {
     /// [`validate`](Self::validate)'s field checks; it never allocates per particle.
     pub fn estimate(&self) -> ResourceEstimate {
         let dp = self.dp;
-        let cell_volume = dp * dp * dp;
+        let axes = axes(self.dimensions);
+        let cell_size = dp.powi(axes.len() as i32);
+        let extent =
+            |min: Point, max: Point| axes.iter().map(|&k| max[k] - min[k]).collect::<Vec<_>>();
         let fluid: f64 = self
             .fluid_blocks
             .iter()
             .map(|b| match b.shape {
-                Shape::Cuboid { min, max } => box_count([0, 1, 2].map(|k| max[k] - min[k]), dp),
-                ref other => other.volume() / cell_volume,
+                Shape::Cuboid { min, max } => box_count(&extent(min, max), dp),
+                ref other => other.size_inset(self.dimensions, 0.0) / cell_size,
             })
             .sum();
         let layers = self.boundary_layers() as f64;
         let wall = layers * dp;
         let tank = self.tank.as_ref().map_or(0.0, |t| {
-            let inner = [0, 1, 2].map(|k| t.max[k] - t.min[k]);
+            let inner = extent(t.min, t.max);
             let roof = if t.open_top { 1.0 } else { 2.0 };
-            let outer = [
-                inner[0] + 2.0 * wall,
-                inner[1] + 2.0 * wall,
-                inner[2] + roof * wall,
-            ];
-            box_count(outer, dp) - box_count(inner, dp)
+            // The last axis is the vertical one: walls below (and above with a roof).
+            let last = inner.len() - 1;
+            let outer: Vec<f64> = inner
+                .iter()
+                .enumerate()
+                .map(|(k, l)| l + if k == last { roof } else { 2.0 } * wall)
+                .collect();
+            box_count(&outer, dp) - box_count(&inner, dp)
         });
         let solids: f64 = self
             .solids
             .iter()
-            .map(|s| (s.shape.volume() - s.shape.volume_inset(wall)) / cell_volume)
+            .map(|s| {
+                (s.shape.size_inset(self.dimensions, 0.0)
+                    - s.shape.size_inset(self.dimensions, wall))
+                    / cell_size
+            })
             .sum();
         let particles = fluid + tank + solids;
         let support = self.support_over_dp();
-        let neighbours = 4.0 / 3.0 * std::f64::consts::PI * support.powi(3);
+        let neighbours = match axes.len() {
+            2 => std::f64::consts::PI * support.powi(2),
+            _ => 4.0 / 3.0 * std::f64::consts::PI * support.powi(3),
+        };
         let (lo, hi) = self.domain_bounds();
         let cell = support * dp;
-        let grid_cells: f64 = (0..3)
-            .map(|k| ((hi[k] - lo[k]) / cell).ceil().max(1.0))
+        let grid_cells: f64 = axes
+            .iter()
+            .map(|&k| ((hi[k] - lo[k]) / cell).ceil().max(1.0))
             .product();
         let per_particle = match self.method {
             Method::Sph => SPH_BYTES_PER_PARTICLE,

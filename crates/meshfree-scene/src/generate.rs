@@ -1,30 +1,49 @@
 //! Particles of a scene: water and solids on one lattice of spacing `dp`, shapes tested through
 //! parry3d, solids given the layers the method's boundary model asks for.
 
+use crate::dims::{lattice_indices, lift, project, scene_axes};
 use crate::error::SceneError;
 use crate::spec::{Point, Scene, Shape};
 use meshfree_core::{ParticleKind, ParticleSet, Vector};
 use parry3d::math::{Pose, Vector as PVector};
 use std::collections::{HashMap, HashSet};
 
-/// A shape as parry3d sees it.
+/// A shape as parry3d sees it. In a 2D scene it stands out of the x–z plane by
+/// [`PLANE_EXTRUSION`] on either side, so that only its outline in the plane bounds a point of
+/// the plane (a disc is then a cylinder along y, parry's own axis).
 struct ParryShape {
     shape: Box<dyn parry3d::shape::Shape>,
     pose: Pose,
 }
 
+/// Half the thickness of a 2D scene's shapes across the plane, m: far beyond any depth a
+/// layer kind depends on.
+const PLANE_EXTRUSION: f32 = 1.0e4;
+
 impl ParryShape {
-    fn new(shape: &Shape) -> Self {
+    fn new(shape: &Shape, dimensions: usize) -> Self {
         let v = |p: [f64; 3]| PVector::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        let planar = dimensions == 2;
         match *shape {
             Shape::Cuboid { min, max } => {
                 let half = [0, 1, 2].map(|k| 0.5 * (max[k] - min[k]));
                 let centre = [0, 1, 2].map(|k| 0.5 * (max[k] + min[k]));
+                let mut half = v(half);
+                if planar {
+                    half.y = PLANE_EXTRUSION;
+                }
                 Self {
-                    shape: Box::new(parry3d::shape::Cuboid::new(v(half))),
+                    shape: Box::new(parry3d::shape::Cuboid::new(half)),
                     pose: Pose::from_translation(v(centre)),
                 }
             }
+            Shape::Ball { centre, radius } if planar => Self {
+                shape: Box::new(parry3d::shape::Cylinder::new(
+                    PLANE_EXTRUSION,
+                    radius as f32,
+                )),
+                pose: Pose::from_translation(v(centre)),
+            },
             Shape::Ball { centre, radius } => Self {
                 shape: Box::new(parry3d::shape::Ball::new(radius as f32)),
                 pose: Pose::from_translation(v(centre)),
@@ -71,27 +90,30 @@ pub enum Owner {
     Solid(usize),
 }
 
-/// The particles of a scene and the part each belongs to.
+/// The particles of a scene and the part each belongs to, in the solver's coordinates
+/// (`(x, z)` in 2D).
 #[derive(Clone, Debug)]
-pub struct SceneParticles {
+pub struct SceneParticles<const D: usize = 3> {
     /// Water first, then the tank walls, then the solids in scene order; densities are zero
     /// until the method sets them (see [`SceneParticles::depth_of_water_above`]).
-    pub particles: ParticleSet<f64, 3>,
+    pub particles: ParticleSet<f64, D>,
     /// Owner of each particle, indexed by particle id.
     pub owner: Vec<Owner>,
     /// Particle spacing.
     pub dp: f64,
     /// The water as generated against the water asked for, per fluid block.
     pub water: Vec<GeneratedWater>,
-    /// Top of the water column over each lattice column, for hydrostatic initial states.
-    column_top: HashMap<(i64, i64), f64>,
+    /// Top of the water column over each lattice column (its index with the vertical one
+    /// zero), for hydrostatic initial states.
+    column_top: HashMap<[i64; D], f64>,
     origin: Point,
     layers: usize,
 }
 
 /// One fluid block as the lattice realised it: its particles' volume (`n dp³`) and the box
 /// their cells span (each particle's cell reaches half a spacing around its centre), next to
-/// the block's own volume and bounds.
+/// the block's own volume and bounds. In a 2D scene the volumes are areas (`n dp²`, m²) and
+/// the bounds have `y = 0`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct GeneratedWater {
     /// Volume of the block, m³.
@@ -137,14 +159,24 @@ impl Scene {
         }
     }
 
+    /// Generates the particles of a 3D scene: [`generate_in`](Self::generate_in)`::<3>`.
+    pub fn generate(&self, layer_kinds: &[ParticleKind]) -> Result<SceneParticles, SceneError> {
+        self.generate_in::<3>(layer_kinds)
+    }
+
     /// Generates the scene's particles with `layer_kinds[k]` for solid particles `k` spacings
-    /// under a surface (e.g. `[Boundary; 3]` for SPH, `[Wall, Dummy, Dummy]` for MPS).
+    /// under a surface (e.g. `[Boundary; 3]` for SPH, `[Wall, Dummy, Dummy]` for MPS), in `D`
+    /// dimensions (the scene's `dimensions`, or an error).
     ///
     /// Water fills each fluid block on the lattice; the tank gets its walls outside its inner
     /// box; each solid is filled, its particles taking the layer kind of their depth (deeper
     /// ones the last kind). Errors if water overlaps a solid.
-    pub fn generate(&self, layer_kinds: &[ParticleKind]) -> Result<SceneParticles, SceneError> {
+    pub fn generate_in<const D: usize>(
+        &self,
+        layer_kinds: &[ParticleKind],
+    ) -> Result<SceneParticles<D>, SceneError> {
         self.validate()?;
+        self.check_dimensions::<D>()?;
         if layer_kinds.is_empty() {
             return Err(SceneError::field(
                 "layers",
@@ -152,69 +184,74 @@ impl Scene {
             ));
         }
         let dp = self.dp;
+        let axes = scene_axes::<D>();
         let origin = self.lattice_origin();
-        let mass = self.fluid.rho0 * dp * dp * dp;
-        let centre = |i: [i64; 3]| [0, 1, 2].map(|k| origin[k] + (i[k] as f64 + 0.5) * dp);
+        let mass = (0..D).fold(self.fluid.rho0, |m, _| m * dp);
+        let centre = |i: [i64; D]| {
+            lift::<D>(&std::array::from_fn(|k| {
+                origin[axes[k]] + (i[k] as f64 + 0.5) * dp
+            }))
+        };
+        let ranges = |lo: Point, hi: Point| axes.map(|a| index_range(lo[a], hi[a], origin[a], dp));
         let solids: Vec<ParryShape> = self
             .solids
             .iter()
-            .map(|s| ParryShape::new(&s.shape))
+            .map(|s| ParryShape::new(&s.shape, D))
             .collect();
         let mut particles = ParticleSet::new();
         let mut owner = Vec::new();
         let mut taken = HashSet::new();
-        let mut column_top: HashMap<(i64, i64), f64> = HashMap::new();
+        let mut column_top: HashMap<[i64; D], f64> = HashMap::new();
         let mut water = Vec::with_capacity(self.fluid_blocks.len());
 
         for (b, block) in self.fluid_blocks.iter().enumerate() {
-            let shape = ParryShape::new(&block.shape);
+            let shape = ParryShape::new(&block.shape, D);
             let (lo, hi) = block.shape.bounds();
             let first = particles.len();
-            for ix in index_range(lo[0], hi[0], origin[0], dp) {
-                for iy in index_range(lo[1], hi[1], origin[1], dp) {
-                    for iz in index_range(lo[2], hi[2], origin[2], dp) {
-                        let x = centre([ix, iy, iz]);
-                        if shape.depth(&x).is_none() || !taken.insert([ix, iy, iz]) {
-                            continue;
-                        }
-                        if let Some(s) = solids.iter().position(|s| s.depth(&x).is_some()) {
-                            return Err(SceneError::field(
-                                format!("fluid_block[{b}]"),
-                                format!(
-                                    "water at {x:?} lies inside solid `{}`: fluid and solids must not overlap",
-                                    self.solids[s].name
-                                ),
-                            ));
-                        }
-                        particles.push(ParticleKind::Fluid, Vector::from(x), mass);
-                        owner.push(Owner::Fluid);
-                        let top = column_top.entry((ix, iy)).or_insert(f64::NEG_INFINITY);
-                        *top = top.max(x[2] + 0.5 * dp);
-                    }
+            for i in lattice_indices(ranges(lo, hi)) {
+                let x = centre(i);
+                if shape.depth(&x).is_none() || !taken.insert(i) {
+                    continue;
                 }
+                if let Some(s) = solids.iter().position(|s| s.depth(&x).is_some()) {
+                    return Err(SceneError::field(
+                        format!("fluid_block[{b}]"),
+                        format!(
+                            "water at {x:?} lies inside solid `{}`: fluid and solids must not overlap",
+                            self.solids[s].name
+                        ),
+                    ));
+                }
+                particles.push(ParticleKind::Fluid, project(x), mass);
+                owner.push(Owner::Fluid);
+                let mut column = i;
+                column[D - 1] = 0;
+                let top = column_top.entry(column).or_insert(f64::NEG_INFINITY);
+                *top = top.max(x[2] + 0.5 * dp);
             }
-            let (mut realised_min, mut realised_max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            let (mut realised_min, mut realised_max) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
             for x in &particles.positions()[first..] {
-                for k in 0..3 {
+                for k in 0..D {
                     realised_min[k] = realised_min[k].min(x[k] - 0.5 * dp);
                     realised_max[k] = realised_max[k].max(x[k] + 0.5 * dp);
                 }
             }
+            let count = (particles.len() - first) as f64;
             water.push(GeneratedWater {
-                requested_volume_m3: block.shape.volume(),
-                realised_volume_m3: (particles.len() - first) as f64 * dp * dp * dp,
+                requested_volume_m3: block.shape.size_inset(D, 0.0),
+                realised_volume_m3: (0..D).fold(count, |v, _| v * dp),
                 requested_min: lo,
                 requested_max: hi,
-                realised_min,
-                realised_max,
+                realised_min: lift(&realised_min),
+                realised_max: lift(&realised_max),
             });
         }
 
         if let Some(tank) = &self.tank {
             let added = particles.fill_tank_walls(
                 layer_kinds,
-                Vector::from(tank.min),
-                Vector::from(tank.max),
+                project(tank.min),
+                project(tank.max),
                 dp,
                 tank.open_top,
                 self.fluid.rho0,
@@ -223,7 +260,7 @@ impl Scene {
         }
 
         let inside_tank = |x: &Point| match &self.tank {
-            Some(t) => (0..3).all(|k| x[k] > t.min[k] && x[k] < t.max[k]),
+            Some(t) => axes.iter().all(|&k| x[k] > t.min[k] && x[k] < t.max[k]),
             None => true,
         };
         for (s, (solid, shape)) in self.solids.iter().zip(&solids).enumerate() {
@@ -233,7 +270,7 @@ impl Scene {
             let mut add = |x: Point, depth: f64, layer: f64, mass: f64| {
                 if inside_tank(&x) {
                     let k = ((depth / layer).floor() as usize).min(layer_kinds.len() - 1);
-                    particles.push(layer_kinds[k], Vector::from(x), mass);
+                    particles.push(layer_kinds[k], project(x), mass);
                     owner.push(Owner::Solid(s));
                 }
             };
@@ -244,30 +281,24 @@ impl Scene {
                 // lies outside its inner faces. On the scene's lattice a face could sit up to
                 // a whole spacing in front of the box's first layer (the Kleefsman box's front
                 // face at dp 0.05: 0.0495 m), which moves the wall the fluid sees.
-                let counts = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / dp).round() as i64).max(1));
-                let spacing = [0, 1, 2].map(|k| (hi[k] - lo[k]) / counts[k] as f64);
-                let solid_mass = self.fluid.rho0 * spacing[0] * spacing[1] * spacing[2];
+                let counts = axes.map(|a| (((hi[a] - lo[a]) / dp).round() as i64).max(1));
+                let spacing: [f64; D] =
+                    std::array::from_fn(|k| (hi[axes[k]] - lo[axes[k]]) / counts[k] as f64);
+                let solid_mass = spacing.iter().fold(self.fluid.rho0, |m, s| m * s);
                 let layer = spacing.iter().copied().fold(f64::INFINITY, f64::min);
-                for ix in 0..counts[0] {
-                    for iy in 0..counts[1] {
-                        for iz in 0..counts[2] {
-                            let i = [ix, iy, iz];
-                            let x = [0, 1, 2].map(|k| lo[k] + (i[k] as f64 + 0.5) * spacing[k]);
-                            add(x, shape.depth(&x).unwrap_or(0.0), layer, solid_mass);
-                        }
-                    }
+                for i in lattice_indices(counts.map(|n| 0..=n - 1)) {
+                    let x = lift::<D>(&std::array::from_fn(|k| {
+                        lo[axes[k]] + (i[k] as f64 + 0.5) * spacing[k]
+                    }));
+                    add(x, shape.depth(&x).unwrap_or(0.0), layer, solid_mass);
                 }
                 continue;
             }
-            for ix in index_range(lo[0], hi[0], origin[0], dp) {
-                for iy in index_range(lo[1], hi[1], origin[1], dp) {
-                    for iz in index_range(lo[2], hi[2], origin[2], dp) {
-                        let x = centre([ix, iy, iz]);
-                        if let Some(depth) = shape.depth(&x) {
-                            if taken.insert([ix, iy, iz]) {
-                                add(x, depth, dp, mass);
-                            }
-                        }
+            for i in lattice_indices(ranges(lo, hi)) {
+                let x = centre(i);
+                if let Some(depth) = shape.depth(&x) {
+                    if taken.insert(i) {
+                        add(x, depth, dp, mass);
                     }
                 }
             }
@@ -284,7 +315,7 @@ impl Scene {
     }
 }
 
-impl SceneParticles {
+impl<const D: usize> SceneParticles<D> {
     /// Warnings for water the lattice realised more than a quarter spacing away from where the
     /// scene put it (e.g. the Kleefsman column, 0.55 m, at dp 0.1: six layers, 0.60 m).
     pub fn warnings(&self) -> Vec<String> {
@@ -314,19 +345,23 @@ impl SceneParticles {
     /// Depth of still water above `x` at t = 0: under a water column, its top minus the height
     /// of `x`; solids beside water (within the layer thickness) take the nearest column's; 0
     /// elsewhere. SPH turns it into a hydrostatic initial density.
-    pub fn depth_of_water_above(&self, x: &Vector<f64, 3>, is_fluid: bool) -> f64 {
-        let cell = |k: usize| ((x[k] - self.origin[k]) / self.dp - 0.5).round() as i64;
-        let (ix, iy) = (cell(0), cell(1));
+    pub fn depth_of_water_above(&self, x: &Vector<f64, D>, is_fluid: bool) -> f64 {
+        let axes = scene_axes::<D>();
+        let cell: [i64; D] =
+            std::array::from_fn(|k| ((x[k] - self.origin[axes[k]]) / self.dp - 0.5).round() as i64);
         let reach = if is_fluid { 0 } else { self.layers as i64 };
+        // The columns within `reach` across the horizontal axes (the vertical index is zero).
+        let across: [_; D] =
+            std::array::from_fn(|k| if k + 1 < D { -reach..=reach } else { 0..=0 });
         let mut top = f64::NEG_INFINITY;
-        for dx in -reach..=reach {
-            for dy in -reach..=reach {
-                if let Some(&t) = self.column_top.get(&(ix + dx, iy + dy)) {
-                    top = top.max(t);
-                }
+        for offset in lattice_indices(across) {
+            let mut column: [i64; D] = std::array::from_fn(|k| cell[k] + offset[k]);
+            column[D - 1] = 0;
+            if let Some(&t) = self.column_top.get(&column) {
+                top = top.max(t);
             }
         }
-        (top - x[2]).max(0.0)
+        (top - x[D - 1]).max(0.0)
     }
 
     /// Ids of the particles of solid `index` of the scene.

@@ -11,11 +11,15 @@
 //! - Only what the scene declares is computed: no probe, no sampling; no snapshot interval, no
 //!   VTU; no moving solid, no motion bookkeeping in the solver.
 //! - Probes ([`ProbeSpec`]): wave gauges, pressure sensors (Eq. (16) for SPH, the nearest wall
-//!   particle for MPS) and forces on faces (Section 3.2 of the reference paper), computed by
-//!   `meshfree-probes`.
+//!   particle for MPS), forces on faces (Section 3.2 of the reference paper) and the surge
+//!   front, computed by `meshfree-probes`.
 //!
-//! Scenes are 3D (x along the tank, z up); every length is in metres and the solvers run in
-//! f64.
+//! Scenes are 3D (x along the tank, z up) or 2D (`dimensions = 2`: the x–z plane, every point
+//! written with `y = 0`, as DualSPHysics' 2D cases; `scenes/dambreak_2d.toml`). The same
+//! types carry the dimensions as a const parameter that defaults to 3 ([`Engine`],
+//! [`SceneParticles`], [`ProbeSet`]); [`run`] picks it from the scene, and the `_in::<D>`
+//! methods of [`Scene`] (e.g. [`Scene::initial_particles_in`]) build the parts of either.
+//! Every length is in metres and the solvers run in f64.
 //!
 //! ```no_run
 //! use meshfree_scene::{run, RunOptions, Scene};
@@ -27,6 +31,7 @@
 #![warn(missing_docs)]
 
 pub mod cases;
+mod dims;
 mod engine;
 mod error;
 pub mod estimate;

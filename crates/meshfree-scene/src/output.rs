@@ -1,6 +1,7 @@
 //! Files a run writes: `probes.csv`, VTU snapshots with their `.pvd` series, the run summary.
 //! Each is flushed as it goes, so what was written survives a later failure or Ctrl-C.
 
+use crate::dims::lift;
 use crate::error::SceneError;
 use meshfree_core::ParticleSet;
 use std::fs::File;
@@ -162,7 +163,12 @@ impl Snapshots {
 
     /// Writes the particles at `time` (position, velocity, pressure, density, kind, id) as an
     /// unstructured grid of vertices with raw appended binary data, and updates the series.
-    pub fn write(&mut self, time: f64, p: &ParticleSet<f64, 3>) -> Result<(), SceneError> {
+    /// 2D particles are written in the scene's x–z plane (`y = 0`).
+    pub fn write<const D: usize>(
+        &mut self,
+        time: f64,
+        p: &ParticleSet<f64, D>,
+    ) -> Result<(), SceneError> {
         let name = format!("snapshot_{:05}.vtu", self.series.len());
         let path = self.dir.join(&name);
         let n = p.len();
@@ -172,7 +178,7 @@ impl Snapshots {
         let positions: Vec<f64> = p
             .positions()
             .iter()
-            .flat_map(|x| x.iter().copied())
+            .flat_map(|x| lift::<D>(&std::array::from_fn(|k| x[k])))
             .collect();
         let off_points = append_array(&mut data, bytemuck_f64(&positions));
         let mut add = |xml: &mut String, name: &str, ty: &str, comps: usize, bytes: &[u8]| {
@@ -184,7 +190,7 @@ impl Snapshots {
         let velocities: Vec<f64> = p
             .velocities()
             .iter()
-            .flat_map(|x| x.iter().copied())
+            .flat_map(|x| lift::<D>(&std::array::from_fn(|k| x[k])))
             .collect();
         add(
             &mut point_data,

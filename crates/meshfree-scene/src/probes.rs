@@ -3,82 +3,99 @@
 //! force, the solver in it), so the same probes run on any solver; a user's probe joins them
 //! through [`ProbeSet::push`].
 
+use crate::dims::{project, scene_axes};
 use crate::engine::SceneSphSolver;
 use crate::error::SceneError;
 use crate::generate::{Owner, SceneParticles};
-use crate::spec::{ProbeSpec, Scene, Shape};
+use crate::spec::{Face, ProbeSpec, Scene, Shape};
 use meshfree_core::{ParticleKind, Probe, ProbeContext, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_probes::{
     kernel_fraction, nearest_pressure, pressure_force, shepard_pressure, surface_pressure,
-    WaveGauge,
+    surge_front, WaveGauge,
 };
 
-/// What a scene probe measures.
-enum Kind {
-    Gauge(WaveGauge<f64, 3>),
+/// What a scene probe measures, in the solver's coordinates.
+enum Kind<const D: usize> {
+    Gauge(WaveGauge<f64, D>),
     Pressure {
         /// The sensor on the face.
-        position: Vector<f64, 3>,
+        position: Vector<f64, D>,
         /// The point of Eq. (16), moved into the fluid (SPH).
-        shepard_point: Vector<f64, 3>,
+        shepard_point: Vector<f64, D>,
         /// `reading = "surface"`: the face's unit normal and the node's distance from it (SPH and
         /// MPS); otherwise SPH reads Eq. (16) and MPS the nearest wall particle.
-        surface: Option<(Vector<f64, 3>, f64)>,
+        surface: Option<(Vector<f64, D>, f64)>,
     },
     Force {
         /// By particle id: whether the particle belongs to the face.
         members: Vec<bool>,
-        into_solid: Vector<f64, 3>,
+        into_solid: Vector<f64, D>,
         component: usize,
+    },
+    Front {
+        /// The solver axis the front travels along.
+        axis: usize,
+        /// Whether it travels towards larger coordinates.
+        upper: bool,
     },
 }
 
 /// How the method's particles are read.
 #[derive(Clone, Debug)]
-enum Reading {
+enum Reading<const D: usize> {
     /// SPH: volumes `m/ρ` and pressures of Eq. (6) from the densities, over the fluid.
     Sph {
-        params: Box<meshfree_sph::SphParameters<f64, 3>>,
-        kernel: WendlandC2<f64, 3>,
+        params: Box<meshfree_sph::SphParameters<f64, D>>,
+        kernel: WendlandC2<f64, D>,
     },
-    /// MPS: volumes `l0³` of the fluid and the PPE's pressures; gauges through a smooth
+    /// MPS: volumes `l0^D` of the fluid and the PPE's pressures; gauges through a smooth
     /// kernel of support `r_e` on the number density.
-    Mps { l0: f64, kernel: WendlandC2<f64, 3> },
+    Mps { l0: f64, kernel: WendlandC2<f64, D> },
 }
 
 /// One probe of a scene, a [`Probe`] with one column.
-struct SceneProbe {
-    kind: Kind,
-    reading: Reading,
+struct SceneProbe<const D: usize> {
+    kind: Kind<D>,
+    reading: Reading<D>,
     column: String,
 }
 
-impl Probe<f64, 3> for SceneProbe {
+impl<const D: usize> Probe<f64, D> for SceneProbe<D> {
     fn columns(&self) -> Vec<String> {
         vec![self.column.clone()]
     }
 
-    /// Dry sensors read 0.
-    fn sample(&mut self, ctx: &ProbeContext<'_, f64, 3>, out: &mut [f64]) {
-        out[0] = match &self.reading {
-            Reading::Sph { params, kernel } => sample_sph(&self.kind, ctx, params, kernel),
-            Reading::Mps { l0, kernel } => sample_mps(&self.kind, ctx, *l0, kernel),
+    /// Dry sensors read 0; a front with no connected water reads NaN.
+    fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
+        out[0] = match (&self.kind, &self.reading) {
+            (&Kind::Front { axis, upper }, _) => {
+                let p = ctx.particles;
+                surge_front(ctx, p.positions(), |b| p.kinds()[b].is_fluid(), axis, upper)
+                    .unwrap_or(f64::NAN)
+            }
+            (kind, Reading::Sph { params, kernel }) => sample_sph(kind, ctx, params, kernel),
+            (kind, Reading::Mps { l0, kernel }) => sample_mps(kind, ctx, *l0, kernel),
         };
     }
 }
 
-/// The probes of a run, in scene order, ready to sample, then any a user adds.
-pub struct ProbeSet {
-    probes: Vec<Box<dyn Probe<f64, 3>>>,
+/// The probes of a run, in scene order, ready to sample, then any a user adds. `D` is the
+/// scene's dimensions.
+pub struct ProbeSet<const D: usize = 3> {
+    probes: Vec<Box<dyn Probe<f64, D>>>,
     /// The column range of each probe in a row.
     widths: Vec<usize>,
     columns: Vec<String>,
 }
 
-impl ProbeSet {
+impl<const D: usize> ProbeSet<D> {
     /// Sets up the probes of `scene` for its method, on its generated particles.
-    pub fn new(scene: &Scene, generated: &SceneParticles) -> Result<Self, SceneError> {
+    pub fn new(scene: &Scene, generated: &SceneParticles<D>) -> Result<Self, SceneError> {
+        scene.check_dimensions::<D>()?;
+        let axes = scene_axes::<D>();
+        // The solver axis of a scene axis (validated: a 2D scene has no y face or component).
+        let solver_axis = |a: usize| axes.iter().position(|&b| b == a).unwrap_or(0);
         let (lo, hi) = scene.domain_bounds();
         let (floor, top) = match &scene.tank {
             Some(t) => (t.min[2], t.max[2]),
@@ -87,13 +104,13 @@ impl ProbeSet {
         let dp = scene.dp;
         let is_mps = scene.method == crate::spec::Method::Mps;
         let reading = if is_mps {
-            let params = scene.mps_parameters();
+            let params = scene.mps_parameters_in::<D>();
             Reading::Mps {
                 l0: params.l0,
                 kernel: WendlandC2::new(0.5 * params.effective_radius())?,
             }
         } else {
-            let params = scene.sph_parameters();
+            let params = scene.sph_parameters_in::<D>();
             Reading::Sph {
                 kernel: WendlandC2::new(params.smoothing_length())?,
                 params: Box::new(params),
@@ -112,7 +129,7 @@ impl ProbeSet {
                 ProbeSpec::Gauge {
                     x, y, z_min, z_max, ..
                 } => {
-                    let base = Vector::from([*x, *y, z_min.unwrap_or(floor)]);
+                    let base = project([*x, *y, z_min.unwrap_or(floor)]);
                     Kind::Gauge(
                         WaveGauge::new(base, z_max.unwrap_or(top), 0.25 * dp)
                             .map_err(|e| SceneError::field(field, e.to_string()))?,
@@ -125,9 +142,9 @@ impl ProbeSet {
                     reading,
                     ..
                 } => {
-                    let n = Vector::from(*normal).normalize();
+                    let n = project::<D>(*normal).normalize();
                     let h = scene.sph.h_over_dp.unwrap_or(1.5) * dp;
-                    let position = Vector::from(*position);
+                    let position = project(*position);
                     Kind::Pressure {
                         position,
                         shepard_point: position + n * offset.unwrap_or(h),
@@ -140,7 +157,8 @@ impl ProbeSet {
                     component,
                     ..
                 } => {
-                    let (k, upper) = face.axis_and_side();
+                    let (axis, upper) = face.axis_and_side();
+                    let k = solver_axis(axis);
                     let mut members = vec![false; generated.owner.len()];
                     let thickness = if is_mps { dp } else { layers as f64 * dp };
                     let (owner, into_solid_sign, plane, lateral) = if solid == "tank" {
@@ -149,12 +167,12 @@ impl ProbeSet {
                             .as_ref()
                             .expect("validated: the scene has a tank");
                         // The wall outside the inner box: fluid pushes it outwards.
-                        let plane = if upper { t.max[k] } else { t.min[k] };
+                        let plane = if upper { t.max[axis] } else { t.min[axis] };
                         (
                             Owner::Tank,
                             if upper { 1.0 } else { -1.0 },
                             plane,
-                            Some((t.min, t.max)),
+                            Some((project::<D>(t.min), project::<D>(t.max))),
                         )
                     } else {
                         let s = scene
@@ -165,7 +183,7 @@ impl ProbeSet {
                         let Shape::Cuboid { min, max } = scene.solids[s].shape else {
                             unreachable!("validated: force probes are on cuboids")
                         };
-                        let plane = if upper { max[k] } else { min[k] };
+                        let plane = if upper { max[axis] } else { min[axis] };
                         (Owner::Solid(s), if upper { -1.0 } else { 1.0 }, plane, None)
                     };
                     for j in 0..initial.len() {
@@ -182,7 +200,7 @@ impl ProbeSet {
                         // reported). MPS: the wall particles that tile the face's area.
                         let reach = if is_mps { 0.0 } else { thickness };
                         let in_face = lateral.is_none_or(|(a, b)| {
-                            (0..3)
+                            (0..D)
                                 .filter(|&m| m != k)
                                 .all(|m| x[m] > a[m] - reach && x[m] < b[m] + reach)
                         });
@@ -194,7 +212,14 @@ impl ProbeSet {
                     Kind::Force {
                         members,
                         into_solid,
-                        component: component.unwrap_or(k),
+                        component: component.map_or(k, solver_axis),
+                    }
+                }
+                ProbeSpec::Front { toward, .. } => {
+                    let (axis, upper) = toward.unwrap_or(Face::MaxX).axis_and_side();
+                    Kind::Front {
+                        axis: solver_axis(axis),
+                        upper,
                     }
                 }
             };
@@ -208,7 +233,7 @@ impl ProbeSet {
     }
 
     /// Adds a probe (a user's): its columns follow those already in the set.
-    pub fn push(&mut self, probe: Box<dyn Probe<f64, 3>>) {
+    pub fn push(&mut self, probe: Box<dyn Probe<f64, D>>) {
         let columns = probe.columns();
         self.widths.push(columns.len());
         self.columns.extend(columns);
@@ -221,7 +246,7 @@ impl ProbeSet {
     }
 
     /// Samples every probe into `out` (one value per column).
-    pub fn sample(&mut self, ctx: &ProbeContext<'_, f64, 3>, out: &mut [f64]) {
+    pub fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
         let mut at = 0;
         for (probe, &width) in self.probes.iter_mut().zip(&self.widths) {
             probe.sample(ctx, &mut out[at..at + width]);
@@ -230,11 +255,11 @@ impl ProbeSet {
     }
 }
 
-fn sample_sph(
-    probe: &Kind,
-    ctx: &ProbeContext<'_, f64, 3>,
-    params: &meshfree_sph::SphParameters<f64, 3>,
-    kernel: &WendlandC2<f64, 3>,
+fn sample_sph<const D: usize>(
+    probe: &Kind<D>,
+    ctx: &ProbeContext<'_, f64, D>,
+    params: &meshfree_sph::SphParameters<f64, D>,
+    kernel: &WendlandC2<f64, D>,
 ) -> f64 {
     let p = ctx.particles;
     let positions = p.positions();
@@ -287,7 +312,7 @@ fn sample_sph(
             let solid = p.kinds().partition_point(|k| !k.is_fluid());
             // Which walls may pull: the solver's, when the context carries a scene solver
             // (a solver that wraps one passes on its context); otherwise every wall may.
-            let tension: &[bool] = match ctx.solver::<SceneSphSolver>() {
+            let tension: &[bool] = match ctx.solver::<SceneSphSolver<D>>() {
                 Some(s) => s.solid_tension(),
                 None => gpu_tension(ctx),
             };
@@ -295,27 +320,30 @@ fn sample_sph(
                 members[id as usize]
             })[*component]
         }
+        Kind::Front { .. } => unreachable!("sampled by SceneProbe::sample"),
     }
 }
 
 #[cfg(feature = "gpu")]
-fn gpu_tension<'a>(ctx: &ProbeContext<'a, f64, 3>) -> &'a [bool] {
+fn gpu_tension<'a, const D: usize>(ctx: &ProbeContext<'a, f64, D>) -> &'a [bool] {
     ctx.solver::<crate::gpu_engine::GpuEngine>()
         .map_or(&[], |g| &g.solid_tension)
 }
 
 #[cfg(not(feature = "gpu"))]
-fn gpu_tension<'a>(_: &ProbeContext<'a, f64, 3>) -> &'a [bool] {
+fn gpu_tension<'a, const D: usize>(_: &ProbeContext<'a, f64, D>) -> &'a [bool] {
     &[]
 }
 
-fn sample_mps(
-    probe: &Kind,
-    ctx: &ProbeContext<'_, f64, 3>,
+fn sample_mps<const D: usize>(
+    probe: &Kind<D>,
+    ctx: &ProbeContext<'_, f64, D>,
     l0: f64,
-    kernel: &WendlandC2<f64, 3>,
+    kernel: &WendlandC2<f64, D>,
 ) -> f64 {
     let p = ctx.particles;
+    // The volume l0^D of a particle (written as the product, as in 3D l0 · l0 · l0).
+    let volume = (0..D).fold(1.0, |v, _| v * l0);
     match probe {
         Kind::Gauge(gauge) => gauge.height(|x| {
             kernel_fraction(
@@ -324,7 +352,7 @@ fn sample_mps(
                 p.positions(),
                 |b| {
                     if p.kinds()[b].is_fluid() {
-                        l0 * l0 * l0
+                        volume
                     } else {
                         0.0
                     }
@@ -340,11 +368,7 @@ fn sample_mps(
             kernel,
             ctx,
             p.positions(),
-            |b| {
-                p.kinds()[b]
-                    .is_fluid()
-                    .then(|| (l0 * l0 * l0, p.pressures()[b]))
-            },
+            |b| p.kinds()[b].is_fluid().then(|| (volume, p.pressures()[b])),
             position,
             normal,
             *distance,
@@ -362,7 +386,8 @@ fn sample_mps(
             into_solid,
             component,
         } => {
-            let area = l0 * l0;
+            // The face area of a wall particle, l0^(D-1) (per unit width in 2D).
+            let area = (1..D).fold(1.0, |a, _| a * l0);
             let force = pressure_force(
                 p.len(),
                 |b| members[p.ids()[b] as usize].then(|| (p.pressures()[b], area)),
@@ -370,5 +395,6 @@ fn sample_mps(
             );
             force[*component]
         }
+        Kind::Front { .. } => unreachable!("sampled by SceneProbe::sample"),
     }
 }

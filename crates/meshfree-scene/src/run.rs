@@ -184,8 +184,19 @@ fn execute(
     options: &RunOptions,
     resume_from: Option<StateRecord>,
 ) -> Result<RunSummary, SceneError> {
+    match scene.dimensions {
+        2 => execute_in::<2>(scene, options, resume_from),
+        _ => execute_in::<3>(scene, options, resume_from),
+    }
+}
+
+fn execute_in<const D: usize>(
+    scene: &Scene,
+    options: &RunOptions,
+    resume_from: Option<StateRecord>,
+) -> Result<RunSummary, SceneError> {
     let (estimate, lock) = claim_output(scene)?;
-    let (engine, generated) = Engine::build_on(scene, options.backend)?;
+    let (engine, generated) = Engine::<D>::build_in(scene, options.backend)?;
     let probes = ProbeSet::new(scene, &generated)?;
     drive(
         scene,
@@ -205,15 +216,16 @@ fn execute(
 /// wrapped; see [`Engine::from_solver`]), its probes (the scene's from [`ProbeSet::new`], with
 /// any a user [`push`](ProbeSet::push)ed) and the particles it started from
 /// ([`Scene::initial_particles`]): the same outputs, summary and stop handling as [`run`].
-/// `options.backend` is not used.
-pub fn run_engine(
+/// `options.backend` is not used. `D` is the scene's dimensions.
+pub fn run_engine<const D: usize>(
     scene: &Scene,
-    engine: Engine,
-    generated: SceneParticles,
-    probes: ProbeSet,
+    engine: Engine<D>,
+    generated: SceneParticles<D>,
+    probes: ProbeSet<D>,
     options: &RunOptions,
 ) -> Result<RunSummary, SceneError> {
     scene.validate()?;
+    scene.check_dimensions::<D>()?;
     let (estimate, lock) = claim_output(scene)?;
     drive(
         scene,
@@ -238,10 +250,10 @@ fn claim_output(scene: &Scene) -> Result<(ResourceEstimate, OutputLock), SceneEr
 }
 
 /// What a run starts with.
-struct Drive {
-    engine: Engine,
-    generated: SceneParticles,
-    probes: ProbeSet,
+struct Drive<const D: usize> {
+    engine: Engine<D>,
+    generated: SceneParticles<D>,
+    probes: ProbeSet<D>,
     resume_from: Option<StateRecord>,
     estimate: ResourceEstimate,
     _lock: OutputLock,
@@ -251,7 +263,11 @@ struct Drive {
 /// the progress bar waits no longer than about this (or one step).
 const CHUNK_WALL_S: f64 = 0.2;
 
-fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary, SceneError> {
+fn drive<const D: usize>(
+    scene: &Scene,
+    options: &RunOptions,
+    start: Drive<D>,
+) -> Result<RunSummary, SceneError> {
     let Drive {
         mut engine,
         generated,
@@ -355,7 +371,7 @@ fn drive(scene: &Scene, options: &RunOptions, start: Drive) -> Result<RunSummary
     // Simulated seconds an advance_to call aims at: one step at first.
     let mut chunk = 1e-12_f64;
     let mut recent_dt = 0.0_f64;
-    let summary_of = |engine: &Engine, state: &RunState, status: String| {
+    let summary_of = |engine: &Engine<D>, state: &RunState, status: String| {
         let wall = state.wall_before + started.elapsed().as_secs_f64();
         let (steps, time) = (engine.steps(), engine.time());
         RunSummary {
@@ -651,10 +667,10 @@ fn write_summary(dir: &Path, summary: &RunSummary) -> Result<(), SceneError> {
 }
 
 /// Saves the solver and the run's own state (schedules, output lengths, counters, the scene).
-fn write_checkpoint(
+fn write_checkpoint<const D: usize>(
     scene: &Scene,
     dir: &Path,
-    engine: &mut Engine,
+    engine: &mut Engine<D>,
     state: &mut RunState,
     started: Instant,
 ) -> Result<(), SceneError> {

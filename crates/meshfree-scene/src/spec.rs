@@ -8,6 +8,16 @@ use serde::{Deserialize, Deserializer, Serialize};
 /// A point or vector in metres.
 pub type Point = [f64; 3];
 
+/// The axes of [`Point`]s a scene of `dimensions` runs along: x, y, z in 3D; x, z in 2D (a
+/// 2D scene lies in the x–z plane).
+pub(crate) fn axes(dimensions: usize) -> &'static [usize] {
+    if dimensions == 2 {
+        &[0, 2]
+    } else {
+        &[0, 1, 2]
+    }
+}
+
 /// Reads a [`Point`] from exactly three numbers: a list of two or four is an error naming the
 /// count, never a point with a coordinate dropped or missing.
 fn point<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Point, D::Error> {
@@ -80,6 +90,14 @@ impl std::str::FromStr for Guards {
     }
 }
 
+fn three() -> usize {
+    3
+}
+
+fn is_three(value: &usize) -> bool {
+    *value == 3
+}
+
 fn is_default<T: Default + PartialEq>(value: &T) -> bool {
     *value == T::default()
 }
@@ -96,6 +114,12 @@ pub struct Scene {
     pub dp: f64,
     /// Simulated time, s.
     pub t_end: f64,
+    /// 3 (default) or 2. A 2D scene lies in the x–z plane, z up, as DualSPHysics' 2D cases do:
+    /// its points keep the `[x, y, z]` form with `y = 0` (any other `y` is an error), its
+    /// shapes are cuboids (rectangles) and balls (discs), and it runs the 2D solvers, whose
+    /// particle coordinates are `(x, z)`.
+    #[serde(default = "three", skip_serializing_if = "is_three")]
+    pub dimensions: usize,
     /// What tripped run-time guards do (default: stop).
     #[serde(default, skip_serializing_if = "is_default")]
     pub guards: Guards,
@@ -344,11 +368,19 @@ impl Shape {
 
     /// Volume of the shape shrunk by `depth` on every side (0 once it vanishes), m³.
     pub fn volume_inset(&self, depth: f64) -> f64 {
+        self.size_inset(3, depth)
+    }
+
+    /// Volume (3D) or area in the x–z plane (2D, m²) of the shape shrunk by `depth` on every
+    /// side. A cylinder has no 2D size (2D scenes refuse it).
+    pub(crate) fn size_inset(&self, dimensions: usize, depth: f64) -> f64 {
         use std::f64::consts::PI;
         match *self {
-            Self::Cuboid { min, max } => (0..3)
-                .map(|k| (max[k] - min[k] - 2.0 * depth).max(0.0))
+            Self::Cuboid { min, max } => axes(dimensions)
+                .iter()
+                .map(|&k| (max[k] - min[k] - 2.0 * depth).max(0.0))
                 .product(),
+            Self::Ball { radius, .. } if dimensions == 2 => PI * (radius - depth).max(0.0).powi(2),
             Self::Ball { radius, .. } => 4.0 / 3.0 * PI * (radius - depth).max(0.0).powi(3),
             Self::Cylinder { radius, height, .. } => {
                 PI * (radius - depth).max(0.0).powi(2) * (height - 2.0 * depth).max(0.0)
@@ -358,8 +390,16 @@ impl Shape {
 
     /// The smallest side of the axis-aligned bounds, m.
     pub fn thinnest_side(&self) -> f64 {
+        self.thinnest_side_in(3)
+    }
+
+    /// The smallest side of the bounds along the scene's axes ([`axes`]), m.
+    pub(crate) fn thinnest_side_in(&self, dimensions: usize) -> f64 {
         let (a, b) = self.bounds();
-        (0..3).map(|k| b[k] - a[k]).fold(f64::INFINITY, f64::min)
+        axes(dimensions)
+            .iter()
+            .map(|&k| b[k] - a[k])
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Axis-aligned bounds.
@@ -519,22 +559,34 @@ pub enum ProbeSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         component: Option<usize>,
     },
+    /// The surge front (column `<name>_m`): the farthest coordinate along `toward` (default
+    /// `+x`: the largest x; `-x`: the smallest) of a fluid particle that has another fluid
+    /// particle within the method's support, so that spray alone does not count (the front of
+    /// the Koshizuka & Oka and Martin & Moyce comparisons).
+    Front {
+        /// Name (the column is `<name>_m`).
+        name: String,
+        /// The direction the front travels, by the face it travels towards.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        toward: Option<Face>,
+    },
 }
 
 impl ProbeSpec {
     /// The probe's name.
     pub fn name(&self) -> &str {
         match self {
-            Self::Gauge { name, .. } | Self::Pressure { name, .. } | Self::Force { name, .. } => {
-                name
-            }
+            Self::Gauge { name, .. }
+            | Self::Pressure { name, .. }
+            | Self::Force { name, .. }
+            | Self::Front { name, .. } => name,
         }
     }
 
     /// The column of `probes.csv`: the name and the unit.
     pub fn column(&self) -> String {
         let unit = match self {
-            Self::Gauge { .. } => "m",
+            Self::Gauge { .. } | Self::Front { .. } => "m",
             Self::Pressure { .. } => "Pa",
             Self::Force { .. } => "N",
         };
@@ -643,6 +695,7 @@ impl Scene {
                 method,
                 dp,
                 t_end,
+                dimensions: 3,
                 guards: Guards::Stop,
                 fluid: FluidProperties::default(),
                 sph: SphSettings::default(),
@@ -686,6 +739,12 @@ pub struct SceneBuilder {
 }
 
 impl SceneBuilder {
+    /// A 2D scene (`dimensions = 2`): the x–z plane, every point with `y = 0`.
+    pub fn two_dimensional(mut self) -> Self {
+        self.scene.dimensions = 2;
+        self
+    }
+
     /// An open tank with inner corners `min`, `max`.
     pub fn tank(mut self, min: Point, max: Point) -> Self {
         self.scene.tank = Some(Tank {

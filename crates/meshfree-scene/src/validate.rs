@@ -2,7 +2,7 @@
 //! from the builder.
 
 use crate::error::SceneError;
-use crate::spec::{Method, Point, ProbeSpec, Scene, Shape};
+use crate::spec::{axes, Face, Method, Point, ProbeSpec, Scene, Shape};
 
 fn finite_point(field: &str, p: &Point) -> Result<(), SceneError> {
     if p.iter().all(|c| c.is_finite()) {
@@ -26,10 +26,10 @@ fn positive(field: &str, value: f64) -> Result<(), SceneError> {
     }
 }
 
-fn check_box(field: &str, min: &Point, max: &Point) -> Result<(), SceneError> {
+fn check_box(field: &str, min: &Point, max: &Point, dimensions: usize) -> Result<(), SceneError> {
     finite_point(&format!("{field}.min"), min)?;
     finite_point(&format!("{field}.max"), max)?;
-    for k in 0..3 {
+    for &k in axes(dimensions) {
         if max[k] <= min[k] {
             return Err(SceneError::field(
                 format!("{field}.max"),
@@ -40,9 +40,9 @@ fn check_box(field: &str, min: &Point, max: &Point) -> Result<(), SceneError> {
     Ok(())
 }
 
-fn check_shape(field: &str, shape: &Shape) -> Result<(), SceneError> {
+fn check_shape(field: &str, shape: &Shape, dimensions: usize) -> Result<(), SceneError> {
     match shape {
-        Shape::Cuboid { min, max } => check_box(field, min, max),
+        Shape::Cuboid { min, max } => check_box(field, min, max, dimensions),
         Shape::Ball { centre, radius } => {
             finite_point(&format!("{field}.centre"), centre)?;
             positive(&format!("{field}.radius"), *radius)
@@ -128,6 +128,7 @@ impl Scene {
         }
         positive("dp", self.dp)?;
         positive("t_end", self.t_end)?;
+        self.check_plane()?;
         if let Some(c) = self.output.checkpoint_interval {
             positive("output.checkpoint_interval", c)?;
         }
@@ -205,10 +206,10 @@ impl Scene {
             }
         }
         if let Some(tank) = &self.tank {
-            check_box("tank", &tank.min, &tank.max)?;
+            check_box("tank", &tank.min, &tank.max, self.dimensions)?;
         }
         if let Some(d) = &self.domain {
-            check_box("domain", &d.min, &d.max)?;
+            check_box("domain", &d.min, &d.max, self.dimensions)?;
         }
         if self.fluid_blocks.is_empty() {
             return Err(SceneError::field(
@@ -220,7 +221,7 @@ impl Scene {
         let tolerance = 1e-9 * (hi[0] - lo[0]).abs().max(1.0);
         for (i, block) in self.fluid_blocks.iter().enumerate() {
             let field = format!("fluid_block[{i}].shape");
-            check_shape(&field, &block.shape)?;
+            check_shape(&field, &block.shape, self.dimensions)?;
             let (a, b) = block.shape.bounds();
             if !(inside(&a, &lo, &hi, tolerance) && inside(&b, &lo, &hi, tolerance)) {
                 return Err(SceneError::field(
@@ -243,7 +244,7 @@ impl Scene {
             }
         }
         for (i, block) in self.fluid_blocks.iter().enumerate() {
-            let thinnest = block.shape.thinnest_side();
+            let thinnest = block.shape.thinnest_side_in(self.dimensions);
             if thinnest < MIN_SPACINGS_ACROSS_WATER * self.dp {
                 return Err(SceneError::field(
                     format!("fluid_block[{i}].shape"),
@@ -274,9 +275,13 @@ impl Scene {
                     format!("`{}` is used by another solid", solid.name),
                 ));
             }
-            check_shape(&format!("{field}.shape"), &solid.shape)?;
+            check_shape(&format!("{field}.shape"), &solid.shape, self.dimensions)?;
             let (a, b) = solid.shape.bounds();
-            let overlaps = |lo: &Point, hi: &Point| (0..3).all(|k| b[k] > lo[k] && a[k] < hi[k]);
+            let overlaps = |lo: &Point, hi: &Point| {
+                axes(self.dimensions)
+                    .iter()
+                    .all(|&k| b[k] > lo[k] && a[k] < hi[k])
+            };
             if !overlaps(&lo, &hi) {
                 return Err(SceneError::field(
                     format!("{field}.shape"),
@@ -401,13 +406,19 @@ impl Scene {
                             Some(_) => {}
                         }
                     }
-                    if component.is_some_and(|c| c > 2) {
+                    if component.is_some_and(|c| c > 2 || !axes(self.dimensions).contains(&c)) {
                         return Err(SceneError::field(
                             format!("{field}.component"),
-                            format!("{component:?} (expected 0, 1 or 2 for x, y, z)"),
+                            match self.dimensions {
+                                2 => format!(
+                                    "{component:?} (expected 0 or 2 for x, z: the scene is 2D)"
+                                ),
+                                _ => format!("{component:?} (expected 0, 1 or 2 for x, y, z)"),
+                            },
                         ));
                     }
                 }
+                ProbeSpec::Front { .. } => {}
             }
         }
         for (i, c) in self.output.compare.iter().enumerate() {
@@ -416,6 +427,95 @@ impl Scene {
                     format!("output.compare[{i}].probe"),
                     format!("no probe is named `{}`", c.probe),
                 ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// `dimensions` is 2 or 3, and a 2D scene lies in the x–z plane: every point with `y = 0`,
+    /// no cylinder, no face or direction along y.
+    fn check_plane(&self) -> Result<(), SceneError> {
+        match self.dimensions {
+            3 => return Ok(()),
+            2 => {}
+            d => {
+                return Err(SceneError::field(
+                    "dimensions",
+                    format!("{d} (expected 2 or 3)"),
+                ))
+            }
+        }
+        let in_plane = |field: String, p: &Point| {
+            if p[1] == 0.0 {
+                Ok(())
+            } else {
+                Err(SceneError::field(
+                    field,
+                    format!(
+                        "{p:?} has y = {}: a 2D scene lies in the x–z plane (y = 0)",
+                        p[1]
+                    ),
+                ))
+            }
+        };
+        let along_y = |field: String, face: &Face| {
+            if face.axis_and_side().0 == 1 {
+                Err(SceneError::field(
+                    field,
+                    format!("{face:?} is along y: a 2D scene has only x and z"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let shape_in_plane = |field: String, shape: &Shape| {
+            match shape {
+            Shape::Cuboid { min, max } => {
+                in_plane(format!("{field}.min"), min)?;
+                in_plane(format!("{field}.max"), max)
+            }
+            Shape::Ball { centre, .. } => in_plane(format!("{field}.centre"), centre),
+            Shape::Cylinder { .. } => Err(SceneError::field(
+                field,
+                "a cylinder has no 2D section of its own: use a cuboid (its x–z rectangle) in a 2D scene",
+            )),
+        }
+        };
+        in_plane("fluid.gravity".into(), &self.fluid.gravity)?;
+        if let Some(t) = &self.tank {
+            in_plane("tank.min".into(), &t.min)?;
+            in_plane("tank.max".into(), &t.max)?;
+        }
+        if let Some(d) = &self.domain {
+            in_plane("domain.min".into(), &d.min)?;
+            in_plane("domain.max".into(), &d.max)?;
+        }
+        for (i, block) in self.fluid_blocks.iter().enumerate() {
+            shape_in_plane(format!("fluid_block[{i}].shape"), &block.shape)?;
+        }
+        for (i, solid) in self.solids.iter().enumerate() {
+            shape_in_plane(format!("solid[{i}].shape"), &solid.shape)?;
+            if let Some(m) = &solid.motion {
+                in_plane(format!("solid[{i}].motion.velocity"), &m.velocity)?;
+            }
+        }
+        for (i, probe) in self.probes.iter().enumerate() {
+            let field = format!("probe[{i}]");
+            match probe {
+                ProbeSpec::Gauge { y, .. } => in_plane(format!("{field}.y"), &[0.0, *y, 0.0])?,
+                ProbeSpec::Pressure {
+                    position, normal, ..
+                } => {
+                    in_plane(format!("{field}.position"), position)?;
+                    in_plane(format!("{field}.normal"), normal)?;
+                }
+                ProbeSpec::Force { face, .. } => along_y(format!("{field}.face"), face)?,
+                ProbeSpec::Front {
+                    toward: Some(face), ..
+                } => along_y(format!("{field}.toward"), face)?,
+                ProbeSpec::Front { .. } => {}
             }
         }
         Ok(())
@@ -473,7 +573,7 @@ impl Scene {
     pub fn warnings(&self) -> Vec<String> {
         let mut warnings = Vec::new();
         for (i, block) in self.fluid_blocks.iter().enumerate() {
-            let thinnest = block.shape.thinnest_side();
+            let thinnest = block.shape.thinnest_side_in(self.dimensions);
             if thinnest < FEW_SPACINGS_ACROSS_WATER * self.dp {
                 warnings.push(format!(
                     "fluid_block[{i}].shape: its thinnest side, {thinnest} m, is only {:.2} \

@@ -1,0 +1,106 @@
+//! A scene's points are `[x, y, z]` whatever its dimensions; a D-dimensional solver runs along
+//! the scene's axes ([`crate::spec::axes`]): x, y, z in 3D, x and z in 2D. These map between
+//! the two.
+
+use crate::error::SceneError;
+use crate::spec::{Point, Scene};
+use meshfree_core::Vector;
+use std::ops::RangeInclusive;
+
+/// The scene axis of each solver axis: `[0, 1, 2]` in 3D, `[0, 2]` in 2D.
+pub(crate) fn scene_axes<const D: usize>() -> [usize; D] {
+    std::array::from_fn(|k| if D == 2 && k == 1 { 2 } else { k })
+}
+
+/// A scene point (or vector) in the solver's coordinates.
+pub(crate) fn project<const D: usize>(p: Point) -> Vector<f64, D> {
+    Vector::from(scene_axes::<D>().map(|a| p[a]))
+}
+
+/// Solver coordinates as a scene point (`y = 0` in 2D).
+pub(crate) fn lift<const D: usize>(x: &[f64; D]) -> Point {
+    let mut p = [0.0; 3];
+    for (k, a) in scene_axes::<D>().into_iter().enumerate() {
+        p[a] = x[k];
+    }
+    p
+}
+
+/// Every index of the box `ranges`, the last axis fastest (the order of loops over x, y, z
+/// nested in that order).
+pub(crate) fn lattice_indices<const D: usize>(
+    ranges: [RangeInclusive<i64>; D],
+) -> impl Iterator<Item = [i64; D]> {
+    let mut next = (!ranges.iter().any(RangeInclusive::is_empty))
+        .then(|| std::array::from_fn(|k| *ranges[k].start()));
+    std::iter::from_fn(move || {
+        let current: [i64; D] = next?;
+        let mut index = current;
+        next = None;
+        for k in (0..D).rev() {
+            if index[k] < *ranges[k].end() {
+                index[k] += 1;
+                next = Some(index);
+                break;
+            }
+            index[k] = *ranges[k].start();
+        }
+        Some(current)
+    })
+}
+
+impl Scene {
+    /// An error unless the scene has `D` dimensions (a 2D scene asked for as 3D, or the other
+    /// way round).
+    pub(crate) fn check_dimensions<const D: usize>(&self) -> Result<(), SceneError> {
+        if self.dimensions == D {
+            Ok(())
+        } else {
+            Err(SceneError::field(
+                "dimensions",
+                format!(
+                    "the scene is {}D, but was asked for as {D}D (the `_in::<{}>` methods, or \
+                     `run`, which picks by itself)",
+                    self.dimensions, self.dimensions
+                ),
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lattice_indices_run_like_nested_loops() {
+        let mut nested = Vec::new();
+        for i in 0..=1 {
+            for j in -1..=0 {
+                for k in 2..=4 {
+                    nested.push([i, j, k]);
+                }
+            }
+        }
+        let visited: Vec<_> = lattice_indices([0..=1, -1..=0, 2..=4]).collect();
+        #[allow(clippy::reversed_empty_ranges)]
+        let empty = 1..=0;
+        assert_eq!(visited, nested);
+        assert_eq!(
+            lattice_indices([0..=3, empty.clone()]).count(),
+            0,
+            "an empty axis is an empty box"
+        );
+        assert_eq!(
+            lattice_indices::<2>([0..=0, 5..=5]).collect::<Vec<_>>(),
+            vec![[0, 5]]
+        );
+    }
+
+    #[test]
+    fn two_dimensional_points_lie_in_the_x_z_plane() {
+        assert_eq!(project::<2>([1.0, 0.0, 3.0]), Vector::from([1.0, 3.0]));
+        assert_eq!(lift::<2>(&[1.0, 3.0]), [1.0, 0.0, 3.0]);
+        assert_eq!(lift::<3>(&[1.0, 2.0, 3.0]), [1.0, 2.0, 3.0]);
+    }
+}
