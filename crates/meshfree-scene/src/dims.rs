@@ -3,7 +3,7 @@
 //! the two.
 
 use crate::error::SceneError;
-use crate::spec::{Point, Scene};
+use crate::spec::{Face, Point, ProbeSpec, Scene, Shape};
 use meshfree_core::Vector;
 use std::ops::RangeInclusive;
 
@@ -65,6 +65,95 @@ impl Scene {
                 ),
             ))
         }
+    }
+}
+
+impl Scene {
+    /// `dimensions` is 2 or 3, and a 2D scene lies in the x–z plane: every point with `y = 0`,
+    /// no cylinder, no face or direction along y.
+    pub(crate) fn check_plane(&self) -> Result<(), SceneError> {
+        match self.dimensions {
+            3 => return Ok(()),
+            2 => {}
+            d => {
+                return Err(SceneError::field(
+                    "dimensions",
+                    format!("{d} (expected 2 or 3)"),
+                ))
+            }
+        }
+        let in_plane = |field: String, p: &Point| {
+            if p[1] == 0.0 {
+                Ok(())
+            } else {
+                Err(SceneError::field(
+                    field,
+                    format!(
+                        "{p:?} has y = {}: a 2D scene lies in the x–z plane (y = 0)",
+                        p[1]
+                    ),
+                ))
+            }
+        };
+        let along_y = |field: String, face: &Face| {
+            if face.axis_and_side().0 == 1 {
+                Err(SceneError::field(
+                    field,
+                    format!("{face:?} is along y: a 2D scene has only x and z"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let shape_in_plane = |field: String, shape: &Shape| {
+            match shape {
+            Shape::Cuboid { min, max } => {
+                in_plane(format!("{field}.min"), min)?;
+                in_plane(format!("{field}.max"), max)
+            }
+            Shape::Ball { centre, .. } => in_plane(format!("{field}.centre"), centre),
+            Shape::Cylinder { .. } => Err(SceneError::field(
+                field,
+                "a cylinder has no 2D section of its own: use a cuboid (its x–z rectangle) in a 2D scene",
+            )),
+        }
+        };
+        in_plane("fluid.gravity".into(), &self.fluid.gravity)?;
+        if let Some(t) = &self.tank {
+            in_plane("tank.min".into(), &t.min)?;
+            in_plane("tank.max".into(), &t.max)?;
+        }
+        if let Some(d) = &self.domain {
+            in_plane("domain.min".into(), &d.min)?;
+            in_plane("domain.max".into(), &d.max)?;
+        }
+        for (i, block) in self.fluid_blocks.iter().enumerate() {
+            shape_in_plane(format!("fluid_block[{i}].shape"), &block.shape)?;
+        }
+        for (i, solid) in self.solids.iter().enumerate() {
+            shape_in_plane(format!("solid[{i}].shape"), &solid.shape)?;
+            if let Some(m) = &solid.motion {
+                in_plane(format!("solid[{i}].motion.velocity"), &m.velocity)?;
+            }
+        }
+        for (i, probe) in self.probes.iter().enumerate() {
+            let field = format!("probe[{i}]");
+            match probe {
+                ProbeSpec::Gauge { y, .. } => in_plane(format!("{field}.y"), &[0.0, *y, 0.0])?,
+                ProbeSpec::Pressure {
+                    position, normal, ..
+                } => {
+                    in_plane(format!("{field}.position"), position)?;
+                    in_plane(format!("{field}.normal"), normal)?;
+                }
+                ProbeSpec::Force { face, .. } => along_y(format!("{field}.face"), face)?,
+                ProbeSpec::Front {
+                    toward: Some(face), ..
+                } => along_y(format!("{field}.toward"), face)?,
+                ProbeSpec::Front { .. } => {}
+            }
+        }
+        Ok(())
     }
 }
 

@@ -42,8 +42,10 @@ mod lock;
 mod output;
 pub mod plot;
 mod probes;
+mod report;
 mod run;
 mod run_state;
+mod settings;
 mod spec;
 mod validate;
 
@@ -53,7 +55,8 @@ pub use estimate::{Limits, ResourceEstimate};
 pub use generate::{GeneratedWater, Owner, SceneParticles};
 pub use output::{write_atomic, ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
-pub use run::{resume, run, run_engine, RunOptions, RunSummary, CHECKPOINT_FILE};
+pub use report::RunSummary;
+pub use run::{resume, run, run_engine, RunOptions, CHECKPOINT_FILE};
 pub use spec::{
     Comparison, Domain, Face, FluidBlock, FluidProperties, Guards, LinearMotionSpec, Method,
     MpsSettings, OutputSettings, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid, SphSettings,
