@@ -494,7 +494,7 @@ fn positions_by_id<const D: usize>(solver: &SphSolver<f64, D>) -> Vec<Vector<f64
 
 /// Each fluid pair evaluated once (the default) gives the flow of the both-sides pass: the
 /// same sums in another order. 2D dam break (400 steps, 0.05 s: a collapsing column against a wall),
-/// with each density diffusion and viscosity model, and a 3D Kleefsman dam break (40 steps,
+/// with each density diffusion and viscosity model and the Riemann dissipation, and a 3D Kleefsman dam break (40 steps,
 /// the box in the way), the once-per-pair schedule cutting its slabs along x.
 ///
 /// Tolerance: 1e-12 m on every position, a thousand times the differences seen (1.4e-15 m in
@@ -503,25 +503,39 @@ fn positions_by_id<const D: usize>(solver: &SphSolver<f64, D>) -> Vec<Vector<f64
 #[test]
 fn once_per_pair_pass_matches_the_both_sides_pass() {
     use meshfree::sph::PairEvaluation;
-    let models: [(DensityDiffusion<f64>, Viscosity<f64>); 3] = [
+    use meshfree::sph::PressureDissipation;
+    let models: [(
+        DensityDiffusion<f64>,
+        Viscosity<f64>,
+        PressureDissipation<f64>,
+    ); 4] = [
         (
             DensityDiffusion::MolteniColagrossi { delta: 0.1 },
             Viscosity::Artificial { alpha: 0.01 },
+            PressureDissipation::None,
         ),
         (
             DensityDiffusion::Fourtakas { delta: 0.1 },
             Viscosity::Laminar { nu: 1e-6 },
+            PressureDissipation::None,
         ),
         (
             DensityDiffusion::FourtakasFull { delta: 0.1 },
             Viscosity::Artificial { alpha: 0.05 },
+            PressureDissipation::None,
+        ),
+        (
+            DensityDiffusion::MolteniColagrossi { delta: 0.1 },
+            Viscosity::Artificial { alpha: 0.01 },
+            PressureDissipation::Riemann { eta: 3.0 },
         ),
     ];
-    for (diffusion, viscosity) in models {
+    for (diffusion, viscosity, dissipation) in models {
         let run = |evaluation: PairEvaluation| {
             let (particles, mut params) = dam_break(0.04);
             params.density_diffusion = diffusion;
             params.viscosity = viscosity;
+            params.pressure_dissipation = dissipation;
             params.pair_evaluation = evaluation;
             let mut solver = SphSolver::new(particles, params).unwrap();
             for _ in 0..400 {
@@ -539,7 +553,7 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
             .fold(0.0, f64::max);
         assert!(
             worst < 1e-12,
-            "{diffusion:?}, {viscosity:?}: positions differ by {worst} m"
+            "{diffusion:?}, {viscosity:?}, {dissipation:?}: positions differ by {worst} m"
         );
     }
 

@@ -53,7 +53,8 @@ struct Params {
     reach: u32,
     // 1 / cell size.
     inv_cell: f32,
-    pad0: u32,
+    // Slope η of the Riemann dissipation between fluid particles; 0: none.
+    riemann_eta: f32,
     pad1: u32,
     // Imposed linear motions of solids: [2k] velocity and start, [2k + 1].x stop.
     bodies: array<vec4<f32>, 16>,
@@ -680,6 +681,13 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
             viscous_rate = max(viscous_rate, v_dot_r * inv_r2_eta2);
             let rho_b = xb.w;
             var pressure_sum = pa + side_b.x;
+            if (params.riemann_eta > 0.0 && kind_b == FLUID && v_dot_r < 0.0) {
+                // Zhang et al.'s low-dissipation Riemann term: ρ0 min(η u, c0) u for a pair
+                // approaching at u (meshfree_sph's PairConstants::riemann_pressure).
+                let approach = -v_dot_r / r;
+                pressure_sum = pressure_sum
+                    + params.rho0 * min(params.riemann_eta * approach, params.c0) * approach;
+            }
             let pulls = fract(side_b.w) == 0.0;
             if (!pulls) {
                 // A wall that may not pull only ever pushes the fluid particle away.

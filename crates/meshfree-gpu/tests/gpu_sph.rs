@@ -249,7 +249,7 @@ fn the_gpu_backend_refuses_boundary_models_it_does_not_run_naming_them() {
 }
 
 #[test]
-fn one_step_matches_the_cpu_with_fourtakas_diffusion_and_laminar_viscosity() {
+fn one_step_matches_the_cpu_with_other_diffusion_viscosity_and_dissipation() {
     one_step_case("Fourtakas δ = 0.1, artificial α = 0.1", |p| {
         p.density_diffusion = meshfree_sph::DensityDiffusion::Fourtakas { delta: 0.1 };
         p.viscosity = meshfree_sph::Viscosity::Artificial { alpha: 0.1 };
@@ -266,6 +266,24 @@ fn one_step_matches_the_cpu_with_fourtakas_diffusion_and_laminar_viscosity() {
         p.density_diffusion = meshfree_sph::DensityDiffusion::None;
         p.viscosity = meshfree_sph::Viscosity::Artificial { alpha: 0.0 };
     });
+    // The Riemann dissipation: the GPU agrees with the CPU, and the term changes the step by
+    // far more than that agreement (so a GPU that left it out would fail).
+    let riemann = one_step_case_with_kernel(
+        "the Riemann dissipation, η = 3",
+        |p| p.pressure_dissipation = meshfree_sph::PressureDissipation::Riemann { eta: 3.0 },
+        WendlandC2::new,
+    );
+    let plain = one_step_case_with_kernel("no Riemann dissipation", |_| {}, WendlandC2::new);
+    if let (Some(riemann), Some(plain)) = (riemann, plain) {
+        let v_max = (0..plain.len())
+            .map(|i| plain.velocities()[i].norm())
+            .fold(0.0, f32::max);
+        let (effect, _) = worst_relative(&plain, &riemann, 0.01 * v_max, |p, i| p.velocities()[i]);
+        assert!(
+            effect > 1e-3,
+            "the dissipation moved velocities by only {effect:e}"
+        );
+    }
 }
 
 /// The probes of the small dam break on one state: a gauge at x = 0.1 m (in the column), the

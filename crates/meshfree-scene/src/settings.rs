@@ -11,7 +11,8 @@ use meshfree_mps::{
     MpsParameters, Preconditioner, PressureGradient, SourceTerm, SurfacePressure, TimeStep,
 };
 use meshfree_sph::{
-    DensityDiffusion, DynamicBoundary, EscapePolicy, PairEvaluation, SphParameters, Viscosity,
+    DensityDiffusion, DynamicBoundary, EscapePolicy, PairEvaluation, PressureDissipation,
+    SphParameters, Viscosity,
 };
 
 impl Scene {
@@ -67,6 +68,11 @@ impl Scene {
             Some("fourtakas_full") => DensityDiffusion::FourtakasFull { delta },
             _ => DensityDiffusion::MolteniColagrossi { delta },
         };
+        if s.riemann == Some(true) {
+            p.pressure_dissipation = PressureDissipation::Riemann {
+                eta: s.riemann_eta.unwrap_or(3.0),
+            };
+        }
         p.escape = if s.remove_escaped.unwrap_or(true) {
             EscapePolicy::Remove
         } else {

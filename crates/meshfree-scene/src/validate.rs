@@ -536,6 +536,13 @@ impl Scene {
             1.0,
             "density diffusion, 0.1 in the reference paper",
         )?;
+        within(
+            "sph.riemann_eta",
+            s.riemann_eta,
+            0.0,
+            100.0,
+            "the slope of the Riemann limiter, 3 in Zhang et al. 2017",
+        )?;
         if let Some(h) = s.reference_height {
             positive("sph.reference_height", h)?;
         }

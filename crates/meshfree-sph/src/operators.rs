@@ -8,7 +8,7 @@
 //! derived once from the parameters and the kernel: the CPU step loop and the GPU backend's
 //! uniforms both take it from here.
 
-use crate::params::{DensityDiffusion, Power, SphParameters, Viscosity};
+use crate::params::{DensityDiffusion, Power, PressureDissipation, SphParameters, Viscosity};
 use meshfree_core::{Real, SphKernel, Vector};
 
 /// What the time-step criteria need from one interaction pass.
@@ -81,6 +81,8 @@ pub struct PairConstants<T: Real, const D: usize> {
     pub viscosity: Viscosity<T>,
     /// The density diffusion, if any.
     pub diffusion: Option<Diffusion<T>>,
+    /// The Riemann dissipation's slope `η`, if any (see [`PairConstants::riemann_pressure`]).
+    pub riemann: Option<T>,
     /// `ρ0 |g| / B`, for Fourtakas' hydrostatic density difference.
     pub hydrostatic_gz: T,
     /// Taylor coefficients of `(1 + x)^(1/γ) − 1` up to `x⁴`, used instead of `powf` in the
@@ -139,6 +141,10 @@ impl<T: Real, const D: usize> PairConstants<T, D> {
             up: -params.gravity / g,
             viscosity: params.viscosity,
             diffusion,
+            riemann: match params.pressure_dissipation {
+                PressureDissipation::None => None,
+                PressureDissipation::Riemann { eta } => Some(eta),
+            },
             hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
             hydrostatic_series: None,
         };
@@ -174,6 +180,18 @@ impl<T: Real, const D: usize> PairConstants<T, D> {
     #[inline(always)]
     pub fn sound_speed(&self, rho: T) -> T {
         self.c0 * self.sound_power.of(rho / self.rho0)
+    }
+
+    /// What the Riemann dissipation of slope `eta` adds to a fluid pair's `p_a + p_b`
+    /// ([`PressureDissipation`]): `ρ0 β u` with `β = min(η u, c0)` for a pair approaching at
+    /// `u = −v_ab·r_ab / r > 0`, 0 for a separating one. Symmetric in the pair.
+    #[inline(always)]
+    pub fn riemann_pressure(&self, eta: T, v_dot_r: T, r: T) -> T {
+        if r <= T::zero() || v_dot_r >= T::zero() {
+            return T::zero();
+        }
+        let approach = -v_dot_r / r;
+        self.rho0 * (eta * approach).min(self.c0) * approach
     }
 }
 
@@ -295,6 +313,9 @@ pub fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
     sums.viscous_rate = sums.viscous_rate.max(v_dot_r * inv_r2_eta2);
 
     let mut pressure_sum = a.pressure + b.pressure;
+    if let Some(eta) = c.riemann.filter(|_| b_is_fluid) {
+        pressure_sum += c.riemann_pressure(eta, v_dot_r, r);
+    }
     if !b.pulls {
         // A wall that cannot pull: the pair only ever pushes the fluid particle away.
         pressure_sum = pressure_sum.max(T::zero());
@@ -397,7 +418,11 @@ pub fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
     sums_a.viscous_rate = sums_a.viscous_rate.max(viscous_rate);
     sums_b.viscous_rate = sums_b.viscous_rate.max(viscous_rate);
 
-    let mut coefficient = (a.pressure + b.pressure) * a.inverse_density * b.inverse_density;
+    let mut pressure_sum = a.pressure + b.pressure;
+    if let Some(eta) = c.riemann {
+        pressure_sum += c.riemann_pressure(eta, v_dot_r, r);
+    }
+    let mut coefficient = pressure_sum * a.inverse_density * b.inverse_density;
     match c.viscosity {
         Viscosity::Artificial { alpha } => {
             if v_dot_r < T::zero() {
@@ -430,5 +455,102 @@ pub fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
         let shared = offset.dot(&grad) * inv_r2_eta2;
         sums_a.diffusion += difference_a * shared * b.mass * b.inverse_density;
         sums_b.diffusion += difference_b * shared * a.mass * a.inverse_density;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::PressureDissipation;
+
+    fn constants() -> PairConstants<f64, 2> {
+        let mut params = SphParameters::new(
+            0.01,
+            0.55,
+            Vector::from([0.0, 0.0]),
+            Vector::from([1.0, 1.0]),
+        );
+        params.pressure_dissipation = PressureDissipation::Riemann { eta: 3.0 };
+        PairConstants::with_support(&params, 0.03)
+    }
+
+    /// `ρ0 min(η u, c0) u` on approaching pairs, 0 on separating ones: exact to rounding (1e-9
+    /// relative) at 1 m/s (the quadratic branch) and 30 m/s (c0 ≈ 46.5 m/s caps it).
+    #[test]
+    fn riemann_pressure_is_the_limited_acoustic_jump() {
+        let c = constants();
+        let (eta, r) = (3.0, 0.02);
+        for (u, expected) in [(1.0, 1000.0 * 3.0), (30.0, 1000.0 * c.c0 * 30.0)] {
+            let approach = -u * r;
+            let got = c.riemann_pressure(eta, approach, r);
+            assert!(
+                (got - expected).abs() <= 1e-9 * expected,
+                "{u} m/s: {got} vs {expected}"
+            );
+            assert_eq!(
+                c.riemann_pressure(eta, -approach, r),
+                0.0,
+                "separating: nothing"
+            );
+        }
+        assert_eq!(c.riemann_pressure(eta, 0.0, 0.0), 0.0, "coincident: no 0/0");
+    }
+
+    /// The pair law with the dissipation: an approaching fluid pair is pushed apart harder by
+    /// exactly `m_b ρ0 β u |∇W| / (ρ_a ρ_b)`, both particles of a once-evaluated pair get
+    /// equal and opposite shares, the gathering pass agrees (to 1e-12 relative), and a wall
+    /// neighbour gets no dissipation.
+    #[test]
+    fn riemann_dissipation_enters_the_fluid_pair_law_antisymmetrically() {
+        let kernel = meshfree_kernels::WendlandC2::<f64, 2>::new(0.015).unwrap();
+        let c = constants();
+        let mut plain = c;
+        plain.riemann = None;
+        let side = |v: [f64; 2]| PairSide::new(&c, Vector::from(v), 1002.0, 0.1, true);
+        let (a, b) = (side([1.0, 0.0]), side([-1.0, 0.0]));
+        let offset = Vector::from([-0.012, 0.0]);
+        let r = 0.012;
+        let pair = |c: &PairConstants<f64, 2>| {
+            let (mut sa, mut sb) = (FluidPartial::default(), FluidPartial::default());
+            fluid_pair_once(c, &kernel, &a, &b, &offset, r, &mut sa, &mut sb);
+            (sa, sb)
+        };
+        let ((with, with_b), (without, _)) = (pair(&c), pair(&plain));
+        let extra = with.acceleration - without.acceleration;
+        let u: f64 = 2.0;
+        let expected = 0.1 * 1000.0 * (3.0 * u).min(c.c0) * u / (1002.0 * 1002.0)
+            * kernel.gradient_factor(r).abs()
+            * r;
+        assert!(
+            extra.x < 0.0,
+            "a is pushed back from b (towards −x): {extra:?}"
+        );
+        assert!(
+            (extra.x.abs() - expected).abs() <= 1e-12 * expected,
+            "{extra:?} vs {expected}"
+        );
+        let sum = with.acceleration + with_b.acceleration;
+        assert!(
+            sum.norm() <= 1e-12 * with.acceleration.norm(),
+            "Newton's third law: {sum:?}"
+        );
+        let gather = |c: &PairConstants<f64, 2>, b_is_fluid: bool| {
+            let mut sums = FluidSums {
+                acceleration: Vector::zeros(),
+                density_rate: 0.0,
+                push_only_rate: 0.0,
+                diffusion: 0.0,
+                near_solid: false,
+                viscous_rate: 0.0,
+            };
+            fluid_pair(c, &kernel, &a, &b, &offset, r, b_is_fluid, &mut sums);
+            sums.acceleration
+        };
+        assert!((gather(&c, true) - with.acceleration).norm() <= 1e-12 * expected);
+        assert_eq!(
+            gather(&c, false),
+            gather(&plain, false),
+            "walls: no dissipation"
+        );
     }
 }

@@ -70,6 +70,41 @@ pub enum DensityDiffusion<T> {
     },
 }
 
+/// Dissipation of the pressure term across each fluid pair, from the acoustic Riemann problem
+/// along the line between the two particles (Zhang, Hu & Adams 2017, "A weakly compressible
+/// SPH method based on a low-dissipation Riemann solver", J. Comput. Phys. 335): Eq. (3)'s
+/// `p_a + p_b` becomes `2 p* = p_a + p_b + ρ0 β u` for a pair approaching at a speed
+/// `u = −v_ab·r_ab/r` above 0 (the left state of the pair's Riemann problem overtaking the
+/// right one: a compression),
+/// with their low-dissipation limiter `β = min(η u, c0)`; separating pairs are left alone.
+/// Unlike the artificial viscosity (linear in `u`) it grows like `u²` until `u = c0/η`, so it
+/// leaves the slow bulk flow alone and damps the fast approaches of an impact. It acts between
+/// fluid particles only: against a wall particle the line of centres is not the wall's normal,
+/// and the term would drag water sliding along the wall (measured on the Kleefsman case: the
+/// front reached the box late; docs/validation.md, "The impact noise").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PressureDissipation<T> {
+    /// Eq. (3) as printed.
+    None,
+    /// The Riemann dissipation.
+    Riemann {
+        /// The limiter's slope `η` (3 in Zhang et al.).
+        eta: T,
+    },
+}
+
+impl<T: Real> PressureDissipation<T> {
+    /// The same dissipation in another precision.
+    pub fn convert<U: Real>(self) -> PressureDissipation<U> {
+        match self {
+            Self::None => PressureDissipation::None,
+            Self::Riemann { eta } => PressureDissipation::Riemann {
+                eta: U::of(eta.to_f64()),
+            },
+        }
+    }
+}
+
 /// Time integration scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
@@ -140,6 +175,8 @@ pub struct SphParameters<T: Real, const D: usize> {
     pub neighbour_skin: T,
     /// How the fluid–fluid pairs are evaluated; once per pair by default.
     pub pair_evaluation: PairEvaluation,
+    /// Dissipation of the pressure term across pairs (none by default).
+    pub pressure_dissipation: PressureDissipation<T>,
     /// Relative density error `|ρ/ρ0 − 1|` of a fluid particle at which the density guard
     /// trips (default 0.3, the [700, 1300] kg/m³ window outside which DualSPHysics excludes
     /// particles: weakly-compressible SPH aims at ~1 %, and 30 % means the run is blowing up
@@ -222,6 +259,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             cells_per_support: self.cells_per_support,
             neighbour_skin: real(self.neighbour_skin),
             pair_evaluation: self.pair_evaluation,
+            pressure_dissipation: self.pressure_dissipation.convert(),
             density_error_limit: self.density_error_limit.map(real),
             wall_guard: self.wall_guard,
             guard_action: self.guard_action,
@@ -260,6 +298,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             cells_per_support: 2,
             neighbour_skin: T::zero(),
             pair_evaluation: PairEvaluation::Once,
+            pressure_dissipation: PressureDissipation::None,
             density_error_limit: Some(T::of(0.3)),
             wall_guard: true,
             guard_action: GuardAction::Stop,
@@ -344,6 +383,9 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             DensityDiffusion::MolteniColagrossi { delta }
             | DensityDiffusion::Fourtakas { delta }
             | DensityDiffusion::FourtakasFull { delta } => non_negative("delta", delta)?,
+        }
+        if let PressureDissipation::Riemann { eta } = self.pressure_dissipation {
+            non_negative("eta", eta)?;
         }
         if let Integrator::Verlet { euler_interval } = self.integrator {
             if euler_interval == 0 {

@@ -44,7 +44,8 @@ pub(super) struct Params {
     pub(super) inv_gamma: f32,
     pub(super) reach: u32,
     pub(super) inv_cell: f32,
-    pub(super) pad: [u32; 2],
+    pub(super) riemann_eta: f32,
+    pub(super) pad: u32,
     /// Imposed linear motions: `[2k]` velocity and start, `[2k + 1][0]` stop.
     pub(super) bodies: [[f32; 4]; 2 * MAX_BODIES],
 }
@@ -187,7 +188,11 @@ pub(super) fn uniform_block(
             inv_gamma: 1.0 / params.gamma,
             reach,
             inv_cell: 1.0 / cell,
-            pad: [0; 2],
+            riemann_eta: match params.pressure_dissipation {
+                meshfree_sph::PressureDissipation::Riemann { eta } => eta,
+                meshfree_sph::PressureDissipation::None => 0.0,
+            },
+            pad: 0,
             bodies: [[0.0; 4]; 2 * MAX_BODIES],
         },
         wall_words,

@@ -241,6 +241,13 @@ pub struct SphSettings {
     /// DualSPHysics).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mdbc_every_stage: Option<bool>,
+    /// The Riemann dissipation of the pressure term between fluid particles (Zhang et al. 2017,
+    /// `meshfree_sph::PressureDissipation`; default false).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub riemann: Option<bool>,
+    /// The Riemann limiter's slope η (default 3).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub riemann_eta: Option<f64>,
 }
 
 /// The SPH boundary of a scene that does not name one: mDBC, which measures better than DBC on
