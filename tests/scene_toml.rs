@@ -411,3 +411,21 @@ fn generation_reports_the_water_it_realised_and_warns_past_a_quarter_spacing() {
     assert!(generated.water[0].largest_face_shift() < 1e-9);
     assert!(generated.warnings().is_empty());
 }
+
+/// A scene whose explicit domain was fitted to the wall layers of a finer spacing is refused
+/// by name at a coarser one: `scenes/aureli.toml`'s domain, written at dp 0.02 (3 layers of
+/// 0.02 m inside its 0.1 m margin), at dp 0.04 (3 layers of 0.04 m do not fit).
+#[test]
+fn walls_outside_an_explicit_domain_are_refused_naming_it() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/aureli.toml");
+    let mut scene = Scene::from_file(path).unwrap();
+    assert!(scene.initial_particles().is_ok(), "the file's own dp fits");
+    scene.dp = 0.04;
+    match scene.initial_particles() {
+        Err(meshfree::scene::SceneError::Field { field, problem }) => {
+            assert_eq!(field, "domain");
+            assert!(problem.contains("dp = 0.04"), "{problem}");
+        }
+        other => panic!("expected the domain refused, got {:?}", other.err()),
+    }
+}

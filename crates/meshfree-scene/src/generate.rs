@@ -303,6 +303,7 @@ impl Scene {
                 }
             }
         }
+        self.check_solids_inside_domain(&particles)?;
         Ok(SceneParticles {
             particles,
             owner,
@@ -312,6 +313,40 @@ impl Scene {
             origin,
             layers: layer_kinds.len(),
         })
+    }
+}
+
+impl Scene {
+    /// The walls' layers inside the domain: an explicit `domain` fitted to the layers of one
+    /// spacing (as `scenes/aureli.toml`'s, made at dp 0.02) is too small at a coarser one, which
+    /// the solvers would report as one particle outside their grid.
+    fn check_solids_inside_domain<const D: usize>(
+        &self,
+        particles: &ParticleSet<f64, D>,
+    ) -> Result<(), SceneError> {
+        let (lo, hi) = self.domain_bounds();
+        let (lo, hi) = (project::<D>(lo), project::<D>(hi));
+        let outside = (0..particles.len()).find(|&i| {
+            let x = particles.positions()[i];
+            !particles.kinds()[i].is_fluid() && (0..D).any(|k| x[k] < lo[k] || x[k] > hi[k])
+        });
+        match outside {
+            None => Ok(()),
+            Some(i) => Err(SceneError::field(
+                "domain",
+                format!(
+                    "the solid layers at dp = {} m reach {:?}, outside the domain {:?} to {:?}: \
+                     widen the domain by the {} layers of {} m, or leave it out (the default \
+                     fits the layers of any dp)",
+                    self.dp,
+                    lift::<D>(&std::array::from_fn(|k| particles.positions()[i][k])),
+                    self.domain_bounds().0,
+                    self.domain_bounds().1,
+                    self.boundary_layers(),
+                    self.dp
+                ),
+            )),
+        }
     }
 }
 
