@@ -11,10 +11,21 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use meshfree::core::{ParticleKind, Real};
 use meshfree::scene::{cases, Method};
-use meshfree::sph::{DensityDiffusion, EscapePolicy, PairEvaluation, SphSolver};
+use meshfree::sph::{
+    DensityDiffusion, EscapePolicy, PairEvaluation, PressureDissipation, SphSolver,
+};
 use std::time::Duration;
 
 fn kleefsman<T: Real>(dp: f64, h_over_dp: f64, diffusion: DensityDiffusion<T>) -> SphSolver<T, 3> {
+    kleefsman_with(dp, h_over_dp, diffusion, PressureDissipation::None)
+}
+
+fn kleefsman_with<T: Real>(
+    dp: f64,
+    h_over_dp: f64,
+    diffusion: DensityDiffusion<T>,
+    dissipation: PressureDissipation<T>,
+) -> SphSolver<T, 3> {
     // The scene's own Kleefsman case (one builder per case), with DBC and `h_over_dp`.
     let mut scene = cases::kleefsman(Method::Sph, dp, 10.0).unwrap();
     scene.sph.boundary = Some("dbc".into());
@@ -22,6 +33,7 @@ fn kleefsman<T: Real>(dp: f64, h_over_dp: f64, diffusion: DensityDiffusion<T>) -
     let particles = scene.initial_particles().unwrap().particles.convert::<T>();
     let mut params = scene.sph_parameters().convert::<T>();
     params.density_diffusion = diffusion;
+    params.pressure_dissipation = dissipation;
     params.escape = EscapePolicy::Remove;
     let mut solver = SphSolver::new(particles, params).unwrap();
     // Start from a moving flow, not from rest.
@@ -63,6 +75,13 @@ fn sph(c: &mut Criterion) {
         "sph_cpu_kleefsman",
         "paper_h1.5dp_f64",
         kleefsman::<f64>(0.025, 1.5, paper),
+    );
+    // The same with the Riemann term between fluid pairs (its cost per step).
+    bench_solver(
+        c,
+        "sph_cpu_kleefsman",
+        "paper_h1.5dp_f64_riemann",
+        kleefsman_with::<f64>(0.025, 1.5, paper, PressureDissipation::Riemann { eta: 3.0 }),
     );
     bench_solver(
         c,
