@@ -174,27 +174,10 @@ fn the_2d_dam_break_runs_from_its_scene_file() {
     }
 }
 
-/// `meshfree run` reads the 2D scene file like a 3D one (probes, the summary, whose scene keeps
-/// `dimensions = 2`, checkpoints), and `meshfree resume` goes on from its checkpoint.
-#[test]
-fn meshfree_run_takes_a_2d_scene_file() {
-    let dir = temp_dir("cli");
+/// Runs the `meshfree` command in the repository root; panics with its error output if it fails.
+fn meshfree(args: &[&str]) {
     let output = std::process::Command::new(env!("CARGO_BIN_EXE_meshfree"))
-        .args([
-            "run",
-            "scenes/dambreak_2d.toml",
-            "--dp",
-            "0.1",
-            "--t-end",
-            "0.05",
-        ])
-        .args([
-            "--checkpoint-interval",
-            "0.02",
-            "--out",
-            dir.to_str().unwrap(),
-            "--quiet",
-        ])
+        .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap();
@@ -203,27 +186,34 @@ fn meshfree_run_takes_a_2d_scene_file() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
+}
+
+/// `meshfree run` reads the 2D scene file like a 3D one (probes, the summary, whose scene keeps
+/// `dimensions = 2`, checkpoints), and `meshfree resume` goes on from its checkpoint.
+#[test]
+fn meshfree_run_takes_a_2d_scene_file() {
+    let dir = temp_dir("cli");
+    let out = dir.to_str().unwrap();
+    meshfree(&[
+        "run",
+        "scenes/dambreak_2d.toml",
+        "--dp",
+        "0.1",
+        "--t-end",
+        "0.05",
+        "--checkpoint-interval",
+        "0.02",
+        "--out",
+        out,
+        "--quiet",
+    ]);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "completed");
     assert_eq!(summary["scene_definition"]["dimensions"], 2);
     assert_eq!(summary["fluid_particles"], 200, "1 m × 2 m at 0.1 m");
     // A 2D run resumes from its checkpoint like a 3D one: rows at 0, 0.01, …, 0.08 s.
-    let resumed = std::process::Command::new(env!("CARGO_BIN_EXE_meshfree"))
-        .args([
-            "resume",
-            dir.to_str().unwrap(),
-            "--t-end",
-            "0.08",
-            "--quiet",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
-    );
+    meshfree(&["resume", out, "--t-end", "0.08", "--quiet"]);
     let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
     let times: Vec<f64> = csv
         .lines()

@@ -1,7 +1,7 @@
 //! Measurements on a particle state that do not depend on the method.
 
 use crate::real::{Real, Vector};
-use crate::traits::NeighbourSearch;
+use crate::traits::{NeighbourSearch, PointQuery};
 
 /// Surge-front position along `axis`: the largest coordinate of a fluid particle that still has
 /// at least one fluid neighbour within the search radius, so that isolated spray does not count
@@ -9,22 +9,44 @@ use crate::traits::NeighbourSearch;
 /// particle has a neighbour.
 ///
 /// `fluid_positions` are the fluid particles alone, and `search` must have been updated for
-/// them (as a solver's fluid neighbour search is).
+/// them (as a solver's fluid neighbour search is). [`surge_front`] with every particle fluid.
 pub fn front_position<T: Real, const D: usize, N: NeighbourSearch<T, D>>(
     fluid_positions: &[Vector<T, D>],
     search: &N,
     axis: usize,
 ) -> Option<T> {
+    surge_front(search, fluid_positions, |_| true, axis, true)
+}
+
+/// Surge-front position along `axis` over a mixed particle set: the largest coordinate
+/// (`upper`; the smallest otherwise) of a particle with `is_fluid(b)` that has another fluid
+/// particle within the query's radius, so that isolated spray and solids do not count.
+/// `positions` are those the query was built for. `None` when no fluid particle has a fluid
+/// neighbour.
+pub fn surge_front<T: Real, const D: usize, Q>(
+    query: &Q,
+    positions: &[Vector<T, D>],
+    is_fluid: impl Fn(usize) -> bool,
+    axis: usize,
+    upper: bool,
+) -> Option<T>
+where
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let sign = if upper { T::one() } else { -T::one() };
     let mut front: Option<T> = None;
-    for (i, x) in fluid_positions.iter().enumerate() {
-        if front.is_some_and(|f| x[axis] <= f) {
+    for (i, x) in positions.iter().enumerate() {
+        let reach = sign * x[axis];
+        if !is_fluid(i) || front.is_some_and(|f| reach <= f) {
             continue;
         }
         let mut connected = false;
-        search.for_each_neighbour(fluid_positions, i, |_| connected = true);
+        query.visit_near_point(positions, x, &mut |nb| {
+            connected |= nb.index != i && is_fluid(nb.index);
+        });
         if connected {
-            front = Some(x[axis]);
+            front = Some(reach);
         }
     }
-    front
+    front.map(|f| sign * f)
 }

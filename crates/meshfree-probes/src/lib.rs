@@ -152,38 +152,9 @@ where
     best.map(|(_, p)| p)
 }
 
-/// Surge-front position along `axis`: the largest coordinate (`upper`; the smallest
-/// otherwise) of a particle with `is_fluid(b)` that has another fluid particle within the
-/// query's radius, so that isolated spray does not count: the front of the Koshizuka & Oka and
-/// Martin & Moyce comparisons, as [`meshfree_core::measure::front_position`] takes it from a
-/// fluid-only search. `None` when no fluid particle has a fluid neighbour.
-pub fn surge_front<T: Real, const D: usize, Q>(
-    query: &Q,
-    positions: &[Vector<T, D>],
-    is_fluid: impl Fn(usize) -> bool,
-    axis: usize,
-    upper: bool,
-) -> Option<T>
-where
-    Q: PointQuery<T, D> + ?Sized,
-{
-    let sign = if upper { T::one() } else { -T::one() };
-    let mut front: Option<T> = None;
-    for (i, x) in positions.iter().enumerate() {
-        let reach = sign * x[axis];
-        if !is_fluid(i) || front.is_some_and(|f| reach <= f) {
-            continue;
-        }
-        let mut connected = false;
-        query.visit_near_point(positions, x, &mut |nb| {
-            connected |= nb.index != i && is_fluid(nb.index);
-        });
-        if connected {
-            front = Some(reach);
-        }
-    }
-    front.map(|f| sign * f)
-}
+/// The surge front over a probe context's particles (fluid and solids):
+/// `meshfree_core`'s definition, re-exported with the other probes.
+pub use meshfree_core::measure::surge_front;
 
 /// Force of a pressure on a face discretised by particles: `Σ P_b A_b n` over the particles
 /// with `pressure_area(b) = Some((P_b, A_b))`, `n` the unit normal pointing into the solid.

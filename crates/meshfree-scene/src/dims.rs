@@ -17,8 +17,9 @@ pub(crate) fn project<const D: usize>(p: Point) -> Vector<f64, D> {
     Vector::from(scene_axes::<D>().map(|a| p[a]))
 }
 
-/// Solver coordinates as a scene point (`y = 0` in 2D).
-pub(crate) fn lift<const D: usize>(x: &[f64; D]) -> Point {
+/// Solver coordinates (`D` of them: an array or a vector's slice) as a scene point (`y = 0`
+/// in 2D).
+pub(crate) fn lift<const D: usize>(x: &[f64]) -> Point {
     let mut p = [0.0; 3];
     for (k, a) in scene_axes::<D>().into_iter().enumerate() {
         p[a] = x[k];

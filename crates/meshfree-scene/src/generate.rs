@@ -188,7 +188,7 @@ impl Scene {
         let origin = self.lattice_origin();
         let mass = (0..D).fold(self.fluid.rho0, |m, _| m * dp);
         let centre = |i: [i64; D]| {
-            lift::<D>(&std::array::from_fn(|k| {
+            lift::<D>(&std::array::from_fn::<_, D, _>(|k| {
                 origin[axes[k]] + (i[k] as f64 + 0.5) * dp
             }))
         };
@@ -242,8 +242,8 @@ impl Scene {
                 realised_volume_m3: (0..D).fold(count, |v, _| v * dp),
                 requested_min: lo,
                 requested_max: hi,
-                realised_min: lift(&realised_min),
-                realised_max: lift(&realised_max),
+                realised_min: lift::<D>(&realised_min),
+                realised_max: lift::<D>(&realised_max),
             });
         }
 
@@ -287,7 +287,7 @@ impl Scene {
                 let solid_mass = spacing.iter().fold(self.fluid.rho0, |m, s| m * s);
                 let layer = spacing.iter().copied().fold(f64::INFINITY, f64::min);
                 for i in lattice_indices(counts.map(|n| 0..=n - 1)) {
-                    let x = lift::<D>(&std::array::from_fn(|k| {
+                    let x = lift::<D>(&std::array::from_fn::<_, D, _>(|k| {
                         lo[axes[k]] + (i[k] as f64 + 0.5) * spacing[k]
                     }));
                     add(x, shape.depth(&x).unwrap_or(0.0), layer, solid_mass);
@@ -324,8 +324,8 @@ impl Scene {
         &self,
         particles: &ParticleSet<f64, D>,
     ) -> Result<(), SceneError> {
-        let (lo, hi) = self.domain_bounds();
-        let (lo, hi) = (project::<D>(lo), project::<D>(hi));
+        let (min, max) = self.domain_bounds();
+        let (lo, hi) = (project::<D>(min), project::<D>(max));
         let outside = (0..particles.len()).find(|&i| {
             let x = particles.positions()[i];
             !particles.kinds()[i].is_fluid() && (0..D).any(|k| x[k] < lo[k] || x[k] > hi[k])
@@ -339,9 +339,9 @@ impl Scene {
                      widen the domain by the {} layers of {} m, or leave it out (the default \
                      fits the layers of any dp)",
                     self.dp,
-                    lift::<D>(&std::array::from_fn(|k| particles.positions()[i][k])),
-                    self.domain_bounds().0,
-                    self.domain_bounds().1,
+                    lift::<D>(particles.positions()[i].as_slice()),
+                    min,
+                    max,
                     self.boundary_layers(),
                     self.dp
                 ),

@@ -178,7 +178,7 @@ impl Snapshots {
         let positions: Vec<f64> = p
             .positions()
             .iter()
-            .flat_map(|x| lift::<D>(&std::array::from_fn(|k| x[k])))
+            .flat_map(|x| lift::<D>(x.as_slice()))
             .collect();
         let off_points = append_array(&mut data, bytemuck_f64(&positions));
         let mut add = |xml: &mut String, name: &str, ty: &str, comps: usize, bytes: &[u8]| {
@@ -190,7 +190,7 @@ impl Snapshots {
         let velocities: Vec<f64> = p
             .velocities()
             .iter()
-            .flat_map(|x| lift::<D>(&std::array::from_fn(|k| x[k])))
+            .flat_map(|x| lift::<D>(x.as_slice()))
             .collect();
         add(
             &mut point_data,

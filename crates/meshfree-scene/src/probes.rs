@@ -33,12 +33,6 @@ enum Kind<const D: usize> {
         into_solid: Vector<f64, D>,
         component: usize,
     },
-    Front {
-        /// The solver axis the front travels along.
-        axis: usize,
-        /// Whether it travels towards larger coordinates.
-        upper: bool,
-    },
 }
 
 /// How the method's particles are read.
@@ -66,17 +60,39 @@ impl<const D: usize> Probe<f64, D> for SceneProbe<D> {
         vec![self.column.clone()]
     }
 
-    /// Dry sensors read 0; a front with no connected water reads NaN.
+    /// Dry sensors read 0.
     fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
-        out[0] = match (&self.kind, &self.reading) {
-            (&Kind::Front { axis, upper }, _) => {
-                let p = ctx.particles;
-                surge_front(ctx, p.positions(), |b| p.kinds()[b].is_fluid(), axis, upper)
-                    .unwrap_or(f64::NAN)
-            }
-            (kind, Reading::Sph { params, kernel }) => sample_sph(kind, ctx, params, kernel),
-            (kind, Reading::Mps { l0, kernel }) => sample_mps(kind, ctx, *l0, kernel),
+        out[0] = match &self.reading {
+            Reading::Sph { params, kernel } => sample_sph(&self.kind, ctx, params, kernel),
+            Reading::Mps { l0, kernel } => sample_mps(&self.kind, ctx, *l0, kernel),
         };
+    }
+}
+
+/// The surge front of a scene (`type = "front"`), the same for every method: the farthest
+/// fluid particle along the solver axis `axis` (towards larger coordinates when `upper`) with
+/// a fluid neighbour; NaN when no water is connected.
+struct FrontProbe {
+    axis: usize,
+    upper: bool,
+    column: String,
+}
+
+impl<const D: usize> Probe<f64, D> for FrontProbe {
+    fn columns(&self) -> Vec<String> {
+        vec![self.column.clone()]
+    }
+
+    fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
+        let p = ctx.particles;
+        out[0] = surge_front(
+            ctx,
+            p.positions(),
+            |b| p.kinds()[b].is_fluid(),
+            self.axis,
+            self.upper,
+        )
+        .unwrap_or(f64::NAN);
     }
 }
 
@@ -217,10 +233,12 @@ impl<const D: usize> ProbeSet<D> {
                 }
                 ProbeSpec::Front { toward, .. } => {
                     let (axis, upper) = toward.unwrap_or(Face::MaxX).axis_and_side();
-                    Kind::Front {
+                    set.push(Box::new(FrontProbe {
                         axis: solver_axis(axis),
                         upper,
-                    }
+                        column: spec.column(),
+                    }));
+                    continue;
                 }
             };
             set.push(Box::new(SceneProbe {
@@ -320,7 +338,6 @@ fn sample_sph<const D: usize>(
                 members[id as usize]
             })[*component]
         }
-        Kind::Front { .. } => unreachable!("sampled by SceneProbe::sample"),
     }
 }
 
@@ -395,6 +412,5 @@ fn sample_mps<const D: usize>(
             );
             force[*component]
         }
-        Kind::Front { .. } => unreachable!("sampled by SceneProbe::sample"),
     }
 }
