@@ -46,6 +46,8 @@ struct Level {
     smoother: Vec<f64>,
     prolongation: CsrMatrix,
     restriction: CsrMatrix,
+    /// `A P`, kept between setups for its buffers.
+    product: CsrMatrix,
 }
 
 /// Vectors of one level used by a V-cycle.
@@ -123,8 +125,21 @@ impl AlgebraicMultigrid {
                 aggregates.count,
                 &mut level.restriction,
             );
-            let ap = multiply(operator, &level.prolongation, aggregates.count);
-            let next = multiply(&level.restriction, &ap, aggregates.count);
+            multiply(
+                operator,
+                &level.prolongation,
+                aggregates.count,
+                false,
+                &mut level.product,
+            );
+            let mut next = CsrMatrix::default();
+            multiply(
+                &level.restriction,
+                &level.product,
+                aggregates.count,
+                true,
+                &mut next,
+            );
             level.dim = operator.dim();
             level.values.clear();
             level
@@ -387,82 +402,115 @@ fn aggregate(a: &CsrMatrix) -> Aggregates {
     }
 }
 
-/// A sparse accumulator for one row at a time: dense values over `width` columns and the list
-/// of the columns touched.
+/// A sparse accumulator for one row at a time (Gustavson): dense values over `width` columns,
+/// the row that last wrote each column (so nothing is cleared between rows), and the columns
+/// the current row touched.
 struct RowAccumulator {
     dense: Vec<f64>,
-    touched: Vec<bool>,
+    owner: Vec<u32>,
     columns: Vec<u32>,
+    row: u32,
 }
 
 impl RowAccumulator {
     fn new(width: usize) -> Self {
         Self {
             dense: vec![0.0; width],
-            touched: vec![false; width],
-            columns: Vec::new(),
+            owner: vec![u32::MAX; width],
+            columns: Vec::with_capacity(64),
+            row: u32::MAX,
         }
+    }
+
+    /// Starts row `row` (rows below `u32::MAX`, each started once per accumulator).
+    fn start(&mut self, row: usize) {
+        self.row = row as u32;
+        self.columns.clear();
     }
 
     #[inline]
     fn add(&mut self, column: u32, value: f64) {
         let c = column as usize;
-        if !self.touched[c] {
-            self.touched[c] = true;
+        if self.owner[c] == self.row {
+            self.dense[c] += value;
+        } else {
+            self.owner[c] = self.row;
+            self.dense[c] = value;
             self.columns.push(column);
         }
-        self.dense[c] += value;
     }
 
-    /// Appends the row, columns sorted, and clears the accumulator.
-    fn drain_into(&mut self, columns: &mut Vec<u32>, values: &mut Vec<f64>) {
-        self.columns.sort_unstable();
-        for &c in &self.columns {
-            columns.push(c);
-            values.push(self.dense[c as usize]);
-            self.dense[c as usize] = 0.0;
-            self.touched[c as usize] = false;
+    /// Appends the row, its columns sorted when `sorted`.
+    fn drain_into(&mut self, sorted: bool, columns: &mut Vec<u32>, values: &mut Vec<f64>) {
+        if sorted {
+            self.columns.sort_unstable();
         }
-        self.columns.clear();
+        columns.extend_from_slice(&self.columns);
+        values.extend(self.columns.iter().map(|&c| self.dense[c as usize]));
     }
 }
 
+/// The rows one task of [`build_rows`] accumulated.
+struct RowBlock {
+    lengths: Vec<usize>,
+    columns: Vec<u32>,
+    values: Vec<f64>,
+}
+
 /// Row-parallel assembly of a CSR matrix with `width` columns whose row `i` is accumulated by
-/// `row(i, accumulator)`.
+/// `row(i, accumulator)`; each row's columns come out sorted only when `sorted` (the
+/// intermediate products need no order, the level operators do: their diagonal is found by
+/// binary search).
 fn build_rows(
     n: usize,
     out: &mut CsrMatrix,
     row: impl Fn(usize, &mut RowAccumulator) + Sync,
     width: usize,
+    sorted: bool,
 ) {
-    let pieces: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..n.div_ceil(ROWS_PER_TASK))
+    let blocks: Vec<RowBlock> = (0..n.div_ceil(ROWS_PER_TASK))
         .into_par_iter()
         .map(|task| {
             let rows = task * ROWS_PER_TASK..((task + 1) * ROWS_PER_TASK).min(n);
-            let (mut lengths, mut columns, mut values) = (Vec::new(), Vec::new(), Vec::new());
+            let mut block = RowBlock {
+                lengths: Vec::with_capacity(rows.len()),
+                columns: Vec::new(),
+                values: Vec::new(),
+            };
             let mut accumulator = RowAccumulator::new(width);
             for i in rows {
-                let before = columns.len();
+                accumulator.start(i);
                 row(i, &mut accumulator);
-                accumulator.drain_into(&mut columns, &mut values);
-                lengths.push(columns.len() - before);
+                block.lengths.push(accumulator.columns.len());
+                accumulator.drain_into(sorted, &mut block.columns, &mut block.values);
             }
-            (lengths, columns, values)
+            block
         })
         .collect();
     out.row_start.clear();
-    out.column.clear();
-    out.value.clear();
     out.row_start.push(0);
     let mut running = 0;
-    for (lengths, columns, values) in pieces {
-        for l in lengths {
+    for block in &blocks {
+        for l in &block.lengths {
             running += l;
             out.row_start.push(running);
         }
-        out.column.extend(columns);
-        out.value.extend(values);
     }
+    out.column.resize(running, 0);
+    out.value.resize(running, 0.0);
+    // Each block's entries go to their own disjoint slice of the output, in parallel.
+    let mut targets = Vec::with_capacity(blocks.len());
+    let (mut columns, mut values) = (&mut out.column[..], &mut out.value[..]);
+    for block in &blocks {
+        let (c, rest_c) = columns.split_at_mut(block.columns.len());
+        let (v, rest_v) = values.split_at_mut(block.values.len());
+        (columns, values) = (rest_c, rest_v);
+        targets.push((c, v, block));
+    }
+    targets.into_par_iter().for_each(|(c, v, block)| {
+        c.copy_from_slice(&block.columns);
+        v.copy_from_slice(&block.values);
+    });
 }
 
 /// `P = (I − ω D⁻¹ A) P₀`, `P₀` the aggregates' piecewise constants.
@@ -474,11 +522,14 @@ fn smoothed_prolongation(a: &CsrMatrix, aggregates: &Aggregates, omega: f64, out
         |i, row| {
             let scale = omega / a.diagonal(i);
             row.add(of[i], 1.0);
-            for k in a.row_start[i]..a.row_start[i + 1] {
-                row.add(of[a.column[k] as usize], -scale * a.value[k]);
+            let entries = a.row_start[i]..a.row_start[i + 1];
+            for (&j, &v) in a.column[entries.clone()].iter().zip(&a.value[entries]) {
+                row.add(of[j as usize], -scale * v);
             }
         },
         aggregates.count,
+        // Sorted rows keep the prolongation's sums in the V-cycle in a fixed column order.
+        true,
     );
 }
 
@@ -506,23 +557,24 @@ fn transpose(a: &CsrMatrix, columns: usize, out: &mut CsrMatrix) {
     }
 }
 
-/// `a b` for `b` with `width` columns (Gustavson, a dense accumulator per task).
-fn multiply(a: &CsrMatrix, b: &CsrMatrix, width: usize) -> CsrMatrix {
-    let mut out = CsrMatrix::default();
+/// `out = a b` for `b` with `width` columns (Gustavson, a dense accumulator per task), rows
+/// sorted when `sorted`.
+fn multiply(a: &CsrMatrix, b: &CsrMatrix, width: usize, sorted: bool, out: &mut CsrMatrix) {
     build_rows(
         a.dim(),
-        &mut out,
+        out,
         |i, row| {
-            for k in a.row_start[i]..a.row_start[i + 1] {
-                let (j, v) = (a.column[k] as usize, a.value[k]);
-                for m in b.row_start[j]..b.row_start[j + 1] {
-                    row.add(b.column[m], v * b.value[m]);
+            let entries = a.row_start[i]..a.row_start[i + 1];
+            for (&j, &v) in a.column[entries.clone()].iter().zip(&a.value[entries]) {
+                let (start, end) = (b.row_start[j as usize], b.row_start[j as usize + 1]);
+                for (&c, &w) in b.column[start..end].iter().zip(&b.value[start..end]) {
+                    row.add(c, v * w);
                 }
             }
         },
         width,
+        sorted,
     );
-    out
 }
 
 /// Dense Cholesky factor of `a` into `factor` (row-major lower triangle of an `n × n` array);
@@ -572,5 +624,159 @@ fn cholesky_solve(factor: &[f64], n: usize, x: &mut [f64]) {
             s -= factor[k * n + i] * x[k];
         }
         x[i] = s / factor[i * n + i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dense(a: &CsrMatrix, columns: usize) -> Vec<Vec<f64>> {
+        let mut out = vec![vec![0.0; columns]; a.dim()];
+        for (i, row) in out.iter_mut().enumerate() {
+            for k in a.row_start[i]..a.row_start[i + 1] {
+                row[a.column[k] as usize] += a.value[k];
+            }
+        }
+        out
+    }
+
+    fn dense_product(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        a.iter()
+            .map(|row| {
+                (0..b[0].len())
+                    .map(|j| row.iter().zip(b).map(|(x, b_row)| x * b_row[j]).sum())
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The 5-point Laplacian of an `m × m` grid plus `shift` on the diagonal, rows sorted.
+    fn laplacian(m: usize, shift: f64) -> CsrMatrix {
+        let mut a = CsrMatrix::default();
+        a.row_start.push(0);
+        for y in 0..m {
+            for x in 0..m {
+                let i = y * m + x;
+                let mut entries = vec![(i, 4.0 + shift)];
+                if y > 0 {
+                    entries.push((i - m, -1.0));
+                }
+                if x > 0 {
+                    entries.push((i - 1, -1.0));
+                }
+                if x + 1 < m {
+                    entries.push((i + 1, -1.0));
+                }
+                if y + 1 < m {
+                    entries.push((i + m, -1.0));
+                }
+                entries.sort_by_key(|e| e.0);
+                for (j, v) in entries {
+                    a.column.push(j as u32);
+                    a.value.push(v);
+                }
+                a.row_start.push(a.column.len());
+            }
+        }
+        a
+    }
+
+    /// A pseudo-random sparse `rows × columns` matrix with rows in no particular column order
+    /// and repeated columns (which a product must add up).
+    fn scattered(rows: usize, columns: usize, per_row: usize, seed: u64) -> CsrMatrix {
+        let mut state = seed;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        let mut a = CsrMatrix::default();
+        a.row_start.push(0);
+        for _ in 0..rows {
+            for _ in 0..per_row {
+                a.column.push((next() % columns) as u32);
+                a.value.push((next() % 1000) as f64 / 250.0 - 2.0);
+            }
+            a.row_start.push(a.column.len());
+        }
+        a
+    }
+
+    /// Sums of at most a few dozen products of numbers below 4: rounding is 1e-13 at most.
+    const PRODUCT_TOLERANCE: f64 = 1e-12;
+
+    #[test]
+    fn sparse_products_and_transpose_match_dense_ones() {
+        // More rows than one task holds, so several blocks are stitched together.
+        let a = scattered(5000, 300, 7, 1);
+        let b = scattered(300, 40, 5, 2);
+        for sorted in [false, true] {
+            let mut ab = CsrMatrix::default();
+            multiply(&a, &b, 40, sorted, &mut ab);
+            assert_eq!(ab.dim(), 5000);
+            let expected = dense_product(&dense(&a, 300), &dense(&b, 40));
+            for (i, (got, want)) in dense(&ab, 40).iter().zip(&expected).enumerate() {
+                for (g, w) in got.iter().zip(want) {
+                    assert!((g - w).abs() <= PRODUCT_TOLERANCE, "row {i}: {g} vs {w}");
+                }
+                let columns = &ab.column[ab.row_start[i]..ab.row_start[i + 1]];
+                // Each column once per row, and in order when asked.
+                let mut unique = columns.to_vec();
+                unique.sort_unstable();
+                unique.dedup();
+                assert_eq!(unique.len(), columns.len(), "row {i} repeats a column");
+                if sorted {
+                    assert_eq!(unique, columns, "row {i} unsorted");
+                }
+            }
+        }
+        let mut t = CsrMatrix::default();
+        transpose(&b, 40, &mut t);
+        let (db, dt) = (dense(&b, 40), dense(&t, 300));
+        for (i, row) in db.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                assert_eq!(dt[j][i], v);
+            }
+        }
+    }
+
+    /// The coarse operator the setup factorises is `Pᵀ A P` of its own prolongator, and the
+    /// prolongator is `(I − ω D⁻¹ A) P₀`: each row sums to `1 − ω Σ_j a_ij / a_ii`.
+    #[test]
+    fn the_coarse_operator_is_the_galerkin_product() {
+        let a = laplacian(30, 0.01);
+        let mut multigrid = AlgebraicMultigrid::default();
+        assert!(multigrid.setup(&a, 1));
+        assert_eq!(multigrid.level_count(), 2, "{:?}", multigrid.level_sizes());
+        let n_c = multigrid.coarse_dim;
+        let p = dense(&multigrid.levels[0].prolongation, n_c);
+        let pt: Vec<Vec<f64>> = (0..n_c)
+            .map(|j| p.iter().map(|row| row[j]).collect())
+            .collect();
+        let galerkin = dense_product(&pt, &dense_product(&dense(&a, 900), &p));
+        // L Lᵀ from the dense Cholesky factor.
+        let l = &multigrid.coarse_factor;
+        let mut largest: f64 = 0.0;
+        for i in 0..n_c {
+            for j in 0..=i {
+                let llt: f64 = (0..=j).map(|k| l[i * n_c + k] * l[j * n_c + k]).sum();
+                largest = largest.max((llt - galerkin[i][j]).abs());
+            }
+        }
+        assert!(largest < 1e-12, "|L Lᵀ − Pᵀ A P| = {largest:e}");
+        let mut bound = Vec::new();
+        let lambda = smoother(&a, &mut bound).unwrap();
+        let omega = 4.0 / (3.0 * lambda);
+        for (i, row) in p.iter().enumerate() {
+            let row_sum: f64 = a.value[a.row_start[i]..a.row_start[i + 1]].iter().sum();
+            let expected = 1.0 - omega * row_sum / a.diagonal(i);
+            let got: f64 = row.iter().sum();
+            assert!(
+                (got - expected).abs() < 1e-14,
+                "row {i}: {got} vs {expected}"
+            );
+        }
     }
 }

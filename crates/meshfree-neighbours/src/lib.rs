@@ -5,6 +5,8 @@
 //! `radius` of particle `i`" by scanning the 3^D surrounding cells. Because cells are stored
 //! with axis 0 fastest, the cells of each row of the stencil are contiguous in memory, so a
 //! query reads 3^(D−1) contiguous ranges. [`BruteForce`] is the O(N²) reference.
+//! [`CachedSearch`] wraps either and stores the neighbours it finds, for solvers that make
+//! several passes over positions that have not moved (MPS after its second rebuild).
 //!
 //! Both implement [`NeighbourSearch`](meshfree_core::NeighbourSearch): `update` returns the
 //! [`Permutation`](meshfree_core::Permutation) that the caller applies to every per-particle
@@ -42,7 +44,9 @@
 #![warn(missing_docs)]
 
 mod brute_force;
+mod cached;
 mod cell_list;
 
 pub use brute_force::BruteForce;
+pub use cached::CachedSearch;
 pub use cell_list::CellList;

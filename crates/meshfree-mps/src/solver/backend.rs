@@ -84,7 +84,7 @@ impl<
 
     fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, D>, MpsError> {
         let this: &Self = self;
-        Ok(ProbeContext::new(this.time, &this.particles, &this.search).with_solver(this))
+        Ok(ProbeContext::new(this.time, &this.particles, this.search.inner()).with_solver(this))
     }
 
     fn set_end_time(&mut self, end: Option<f64>) {

@@ -20,7 +20,7 @@ use meshfree_core::{
     ProbeContext, Reorder, Solver, StepReport, Vector, WallSurface,
 };
 use meshfree_kernels::StandardWeight;
-use meshfree_neighbours::CellList;
+use meshfree_neighbours::{CachedSearch, CellList};
 use rayon::prelude::*;
 
 mod backend;
@@ -82,7 +82,9 @@ pub struct MpsSolver<
     boundary: B,
     particles: ParticleSet<f64, D>,
     fields: Fields<D>,
-    search: S,
+    /// The search, with the neighbours of the pressure-solving particles stored from the
+    /// second rebuild of a step to its pressure gradient (five passes over fixed positions).
+    search: CachedSearch<S>,
     unknown: Vec<u32>,
     /// Particle of each unknown, and each unknown's row size (assembly buffers).
     row_particle: Vec<usize>,
@@ -206,7 +208,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             operators,
             boundary,
             particles,
-            search,
+            search: CachedSearch::new(search),
             unknown: Vec::with_capacity(n),
             row_particle: Vec::with_capacity(n),
             row_size: Vec::with_capacity(n),
@@ -274,7 +276,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
 
     /// The neighbour search over all particles (radius `r_e`), valid after any step.
     pub fn neighbour_search(&self) -> &S {
-        &self.search
+        self.search.inner()
     }
 
     /// Simulated time (s).

@@ -30,9 +30,17 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             self.apply_velocity_change(dt, false);
         }
         self.refresh_neighbours()?;
+        // Positions stay fixed until the pressure gradient is applied: the five passes in
+        // between (number density and NPCD, surface pressure, row sizes, assembly, gradient)
+        // read stored neighbour lists instead of searching.
+        let (boundary, kinds) = (self.boundary, self.particles.kinds());
+        self.search.cache(self.particles.positions(), |i| {
+            boundary.solves_pressure(kinds[i])
+        });
         self.detect_surface();
         let report = self.solve_pressure(dt)?;
         self.pressure_gradient(dt);
+        self.search.clear_cache();
         self.apply_velocity_change(dt, false);
         self.check_state()?;
         self.check_guards()?;
