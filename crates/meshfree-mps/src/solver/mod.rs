@@ -66,7 +66,9 @@ pub struct MpsStepInfo {
 ///    where its matrix is ill-conditioned), and the corrections of Eqs. (15) and (16).
 ///
 /// All particles share one cell list (rebuilt at `r` and at `r*`), sorted by cell with every
-/// field; the step loop reuses its buffers.
+/// field; after the second rebuild the neighbours of the fluid and wall particles are stored
+/// ([`CachedSearch`]) for the five passes that read them before anything moves (steps 3–5). The
+/// step loop reuses its buffers.
 pub struct MpsSolver<
     const D: usize,
     W = StandardWeight<f64>,
