@@ -23,9 +23,9 @@ struct Block {
 /// one's neighbour indices in the order the search visited them; until
 /// [`clear_cache`](Self::clear_cache) or the next [`update`](NeighbourSearch::update),
 /// [`for_each_neighbour`](NeighbourSearch::for_each_neighbour) of a stored particle walks its
-/// list, recomputing `offset = x_i − x_j` and `distance = √(offset · offset)` from the positions
-/// it is given (as [`CellList`](crate::CellList) and [`BruteForce`](crate::BruteForce) compute
-/// them, so a pass over the list gives the same bits as a pass over the search). Particles not
+/// list, recomputing offset and distance from the positions it is given with
+/// [`Neighbour::at`], as [`CellList`](crate::CellList) and [`BruteForce`](crate::BruteForce)
+/// compute them, so a pass over the list gives the same bits as a pass over the search. Particles not
 /// stored, and every point query, go to the inner search.
 ///
 /// The list describes the positions it was built from: the caller clears it before moving
@@ -176,12 +176,7 @@ impl<T: Real, const D: usize, S: NeighbourSearch<T, D>> NeighbourSearch<T, D> fo
                 let list = &block.neighbours[block.start[k] as usize..block.start[k + 1] as usize];
                 for &j in list {
                     let j = j as usize;
-                    let offset = point - positions[j];
-                    visit(Neighbour {
-                        index: j,
-                        offset,
-                        distance: offset.norm_squared().sqrt(),
-                    });
+                    visit(Neighbour::at(j, point, &positions[j]));
                 }
                 return;
             }

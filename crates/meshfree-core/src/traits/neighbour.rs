@@ -13,6 +13,21 @@ pub struct Neighbour<T: Real, const D: usize> {
     pub distance: T,
 }
 
+impl<T: Real, const D: usize> Neighbour<T, D> {
+    /// Neighbour `index`, at `position`, of the particle or point at `point`:
+    /// `offset = point − position` and `distance = √(offset · offset)`, the arithmetic every
+    /// search of the workspace uses, so that they hand out the same bits for the same pair.
+    #[inline]
+    pub fn at(index: usize, point: &Vector<T, D>, position: &Vector<T, D>) -> Self {
+        let offset = point - position;
+        Self {
+            index,
+            offset,
+            distance: offset.norm_squared().sqrt(),
+        }
+    }
+}
+
 /// Queries around an arbitrary point, object-safe so that probes can hold `&dyn PointQuery`.
 pub trait PointQuery<T: Real, const D: usize>: Send + Sync {
     /// Calls `visit` for every particle within the search radius of `point`

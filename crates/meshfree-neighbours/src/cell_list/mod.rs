@@ -456,12 +456,7 @@ impl<T: Real, const D: usize> CellList<T, D> {
         let flush = |hits: &[u32], visit: &mut F| {
             for &j in hits {
                 let j = j as usize;
-                let offset = point - positions[j];
-                visit(Neighbour {
-                    index: j,
-                    offset,
-                    distance: offset.norm_squared().sqrt(),
-                });
+                visit(Neighbour::at(j, point, &positions[j]));
             }
         };
         for row in rows {
