@@ -21,7 +21,7 @@
 //! iteration count stays roughly flat as the resolution grows, unlike IC(0)'s or Jacobi's
 //! (which grow like `1/l0`).
 
-use crate::ppe::CsrMatrix;
+use crate::ppe::{row_dot, CsrMatrix};
 use rayon::prelude::*;
 use std::sync::Mutex;
 
@@ -224,11 +224,8 @@ impl AlgebraicMultigrid {
             .enumerate()
             .with_min_len(2048)
             .for_each(|(i, x)| {
-                let mut sum = 0.0;
-                for k in p.row_start[i]..p.row_start[i + 1] {
-                    sum += p.value[k] * coarse[p.column[k] as usize];
-                }
-                *x += sum;
+                let row = p.row_start[i]..p.row_start[i + 1];
+                *x += row_dot(&p.value[row.clone()], &p.column[row], coarse);
             });
         for _ in 0..self.sweeps {
             jacobi_sweep(structure, level, v);
@@ -270,11 +267,8 @@ fn residual(a: &CsrMatrix, values: &[f32], b: &[f64], x: &[f64], r: &mut [f64]) 
         .enumerate()
         .with_min_len(2048)
         .for_each(|(i, ri)| {
-            let mut sum = b[i];
-            for k in a.row_start[i]..a.row_start[i + 1] {
-                sum -= f64::from(values[k]) * x[a.column[k] as usize];
-            }
-            *ri = sum;
+            let row = a.row_start[i]..a.row_start[i + 1];
+            *ri = b[i] - row_dot(&values[row.clone()], &a.column[row], x);
         });
 }
 

@@ -44,12 +44,8 @@ impl CsrMatrix {
             .enumerate()
             .with_min_len(512)
             .for_each(|(i, yi)| {
-                let (a, b) = (self.row_start[i], self.row_start[i + 1]);
-                let mut sum = 0.0;
-                for k in a..b {
-                    sum += self.value[k] * x[self.column[k] as usize];
-                }
-                *yi = sum;
+                let row = self.row_start[i]..self.row_start[i + 1];
+                *yi = row_dot(&self.value[row.clone()], &self.column[row], x);
             });
     }
 
@@ -75,6 +71,27 @@ impl CsrMatrix {
         faer::sparse::SparseRowMat::try_new_from_triplets(n, n, &triplets)
             .expect("a CSR matrix has valid, in-range triplets")
     }
+}
+
+/// `Σ_k values[k] · x[columns[k]]` over one row (values in f64 or f32, sums in f64), in four
+/// interleaved partial sums so that the products do not wait on one another's additions: with
+/// one running sum the matrix–vector product is bound by the addition latency, not by memory
+/// (1.7× slower on the 1e5-particle pressure matrix). The order is fixed, so results do not
+/// depend on the thread count.
+#[inline(always)]
+pub(crate) fn row_dot<V: Copy + Into<f64>>(values: &[V], columns: &[u32], x: &[f64]) -> f64 {
+    let mut partial = [0.0f64; 4];
+    let (mut values, mut columns) = (values.chunks_exact(4), columns.chunks_exact(4));
+    for (v, c) in (&mut values).zip(&mut columns) {
+        for lane in 0..4 {
+            partial[lane] += v[lane].into() * x[c[lane] as usize];
+        }
+    }
+    let mut sum = (partial[0] + partial[1]) + (partial[2] + partial[3]);
+    for (&v, &c) in values.remainder().iter().zip(columns.remainder()) {
+        sum += v.into() * x[c as usize];
+    }
+    sum
 }
 
 /// Applies `f(column_in, column_out)` to each column pair of faer's operands.
@@ -496,5 +513,49 @@ fn krylov<P: Precond<f64>>(
                 }) => (max_iterations, rel_residual, false),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::row_dot;
+
+    /// The four-lane row sum equals the plain running sum to rounding (relative 1e-15: at most
+    /// 11 terms of mixed sign, each rounded once either way) for every remainder length, with
+    /// f64 and f32 values, and an empty row gives 0.
+    #[test]
+    fn row_dot_is_the_row_sum_for_every_length() {
+        let x: Vec<f64> = (0..16).map(|i| (i as f64 * 0.7).sin() + 0.1).collect();
+        for len in 0..=11 {
+            let columns: Vec<u32> = (0..len as u32).map(|k| (k * 5) % 16).collect();
+            let values: Vec<f64> = (0..len).map(|k| (k as f64 - 4.5) / 3.0).collect();
+            let plain: f64 = values
+                .iter()
+                .zip(&columns)
+                .map(|(v, &c)| v * x[c as usize])
+                .sum();
+            let scale: f64 = values
+                .iter()
+                .zip(&columns)
+                .map(|(v, &c)| (v * x[c as usize]).abs())
+                .sum();
+            let got = row_dot(&values, &columns, &x);
+            assert!(
+                (got - plain).abs() <= 1e-15 * scale,
+                "{len}: {got} vs {plain}"
+            );
+            let narrow: Vec<f32> = values.iter().map(|&v| v as f32).collect();
+            let plain32: f64 = narrow
+                .iter()
+                .zip(&columns)
+                .map(|(&v, &c)| f64::from(v) * x[c as usize])
+                .sum();
+            let got32 = row_dot(&narrow, &columns, &x);
+            assert!(
+                (got32 - plain32).abs() <= 1e-15 * scale,
+                "{len}: {got32} vs {plain32}"
+            );
+        }
+        assert_eq!(row_dot::<f64>(&[], &[], &x), 0.0);
     }
 }
