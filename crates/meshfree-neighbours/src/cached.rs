@@ -83,13 +83,18 @@ impl<S> CachedSearch<S> {
 
     /// Whether particle `i`'s neighbours are stored.
     pub fn is_cached(&self, i: usize) -> bool {
-        self.cached
-            && self
-                .blocks
-                .get(i / BLOCK)
-                .and_then(|b| b.stored.get(i % BLOCK))
-                .copied()
-                .unwrap_or(false)
+        self.stored(i).is_some()
+    }
+
+    /// Particle `i`'s stored neighbour indices, if it has a list.
+    #[inline]
+    fn stored(&self, i: usize) -> Option<&[u32]> {
+        if !self.cached {
+            return None;
+        }
+        let (block, k) = (self.blocks.get(i / BLOCK)?, i % BLOCK);
+        (*block.stored.get(k)?)
+            .then(|| &block.neighbours[block.start[k] as usize..block.start[k + 1] as usize])
     }
 
     /// Number of stored neighbour indices.
@@ -168,18 +173,13 @@ impl<T: Real, const D: usize, S: NeighbourSearch<T, D>> NeighbourSearch<T, D> fo
         i: usize,
         mut visit: F,
     ) {
-        if self.cached {
-            let block = &self.blocks[i / BLOCK];
-            let k = i % BLOCK;
-            if block.stored[k] {
-                let point = &positions[i];
-                let list = &block.neighbours[block.start[k] as usize..block.start[k + 1] as usize];
-                for &j in list {
-                    let j = j as usize;
-                    visit(Neighbour::at(j, point, &positions[j]));
-                }
-                return;
+        if let Some(list) = self.stored(i) {
+            let point = &positions[i];
+            for &j in list {
+                let j = j as usize;
+                visit(Neighbour::at(j, point, &positions[j]));
             }
+            return;
         }
         self.search.for_each_neighbour(positions, i, visit);
     }
