@@ -576,3 +576,68 @@ fn a_wall_does_not_pull_a_lone_drop_unless_told_to() {
     assert_eq!(kept, 990.0);
     assert!(stretched < 990.0 - 1e-3, "{stretched}");
 }
+
+#[test]
+fn a_resolved_wall_does_not_hold_water_that_runs_into_it() {
+    // The expanded water of the test above (0.99 ρ0, negative pressure everywhere), moving as
+    // a whole at 0.5 m/s towards the left wall or away from it. With English et al.'s pair
+    // law the wall pulls the particle beside it either way. Where resolved, it holds the
+    // water that leaves it (the sums of `Everywhere`, to rounding: every ghost node within
+    // reach lies in the water) but not water that runs into it: the left wall's pairs'
+    // negative pressure sums are clamped, and only the water behind pulls the particle
+    // (away from the wall). The floor, along which the water slides, still holds it.
+    let (mut particles, params, tank_hi) = still_tank();
+    for i in 0..particles.len() {
+        if particles.kinds()[i].is_fluid() {
+            particles.densities_mut()[i] = 990.0;
+        }
+    }
+    let probe_id = (0..particles.len())
+        .find(|&i| {
+            let x = particles.positions()[i];
+            particles.kinds()[i].is_fluid() && x.x < DP && (x.y - 0.11).abs() < 1e-9
+        })
+        .unwrap() as u32;
+    let floor_id = (0..particles.len())
+        .find(|&i| {
+            let x = particles.positions()[i];
+            particles.kinds()[i].is_fluid() && (x.x - 0.21).abs() < 1e-9 && x.y < DP
+        })
+        .unwrap() as u32;
+    let step = |tension: Tension, vx: f64, id: u32| {
+        let mut particles = particles.clone();
+        for i in 0..particles.len() {
+            if particles.kinds()[i].is_fluid() {
+                particles.velocities_mut()[i] = Vector::from([vx, 0.0]);
+            }
+        }
+        one_mdbc_step(particles, &params, tank_hi, tension, id).0
+    };
+    let leaving = (
+        step(Tension::Everywhere, 0.5, probe_id).x - 0.5,
+        step(Tension::WhereResolved, 0.5, probe_id).x - 0.5,
+    );
+    let arriving = (
+        step(Tension::Everywhere, -0.5, probe_id).x + 0.5,
+        step(Tension::WhereResolved, -0.5, probe_id).x + 0.5,
+    );
+    let sliding = (
+        step(Tension::Everywhere, -0.5, floor_id).y,
+        step(Tension::WhereResolved, -0.5, floor_id).y,
+    );
+    println!(
+        "one step beside the left wall, x-velocity change: leaving {:.4e} / {:.4e}, arriving {:.4e} / {:.4e}; on the floor, y-velocity sliding {:.4e} / {:.4e} (everywhere / where resolved)",
+        leaving.0, leaving.1, arriving.0, arriving.1, sliding.0, sliding.1
+    );
+    assert!(
+        (leaving.1 - leaving.0).abs() <= 1e-9 * leaving.0.abs(),
+        "leaving: {leaving:?}"
+    );
+    assert!(
+        (sliding.1 - sliding.0).abs() <= 1e-9 * sliding.0.abs(),
+        "sliding: {sliding:?}"
+    );
+    // Arriving, the wall's pull (towards −x; 0.035 m/s at rest in the test above) is gone:
+    // the change is more positive by at least a quarter of it.
+    assert!(arriving.1 > arriving.0 + 0.009, "arriving: {arriving:?}");
+}

@@ -30,9 +30,14 @@ pub enum Tension {
     /// Nowhere: the pair's pressure sum is clamped at zero.
     Nowhere,
     /// Only at boundary particles whose ghost node is resolved, i.e. where the first-order
-    /// correction is regular (|det| above the limit): the wall holds a continuous body of
-    /// water under tension, as the atmosphere holds it against a real wall, but not a drop or
-    /// a jet of a few particles, whose ghost falls back to Shepard.
+    /// correction is regular (|det| above the limit), and whose ghost's water does not run
+    /// into the wall (its Shepard velocity relative to the wall has no component towards it
+    /// along the normal): the wall holds a continuous body of water under tension, as the
+    /// atmosphere holds it against a real wall, but not a drop or a jet of a few particles,
+    /// whose ghost falls back to Shepard, nor water that slams into it. A negative pressure
+    /// sum there is the fluid particle's own (at a splash's edge, the kernel's truncation):
+    /// with it the wall drew a splash particle at 3 m/s and −7.5 kPa through the Kleefsman
+    /// box's face at dp 0.04. Water at rest or sliding along the wall is held as before.
     #[default]
     WhereResolved,
 }
@@ -53,7 +58,7 @@ pub enum Tension {
 /// instead of behind the gap that DBC opens.
 ///
 /// Where a wall may pull the fluid ([`Tension`]): by default only where the ghost node is
-/// resolved (a regular correction matrix). A solid that may not pull clamps the pair's pressure
+/// resolved (a regular correction matrix) and its water does not run into the wall. A solid that may not pull clamps the pair's pressure
 /// sum `p_a + p_b` at zero, and its share of the fluid particle's continuity sum may compress
 /// the particle but not stretch it below ρ0 (the solver's rule for
 /// [`WallTension::PerSolid`] and [`WallTension::Nowhere`] solids): with English et al.'s pair
@@ -90,8 +95,9 @@ pub struct ModifiedDynamicBoundary<T: Real, const D: usize> {
 struct Corrected<T: Real, const D: usize> {
     density: T,
     velocity: Vector<T, D>,
-    /// The ghost node's correction matrix was regular (first order).
-    resolved: bool,
+    /// The wall may pull here under [`Tension::WhereResolved`]: the ghost node's correction
+    /// matrix was regular (first order) and its fluid does not run into the wall.
+    pulls: bool,
 }
 
 impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
@@ -220,12 +226,14 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             return Corrected {
                 density: pass.rho0,
                 velocity: wall_velocity,
-                resolved: false,
+                pulls: false,
             };
         }
         let ghost = pass.solid_positions[i] + offset;
         let support = kernel.support_radius();
-        let wants_velocity = self.slip != Slip::WallVelocity;
+        // The ghost's velocity: for the slip conditions, and for where a wall may pull.
+        let wants_velocity =
+            self.slip != Slip::WallVelocity || self.tension == Tension::WhereResolved;
         let mut moments = Moments::<D>::new();
         let mut velocity_sum = Vector::<T, D>::zeros();
         let (x, v, rho, m) = (
@@ -264,7 +272,12 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             None => (pass.rho0, false),
         };
         let sum = T::of(moments.kernel_sum());
-        let velocity = if !wants_velocity || sum <= T::zero() {
+        // A resolved wall holds the water at its ghost node unless that water runs into it
+        // (its Shepard velocity relative to the wall points against the offset, which points
+        // into the fluid).
+        let pulls = resolved
+            && (sum <= T::zero() || (velocity_sum / sum - wall_velocity).dot(&offset) >= T::zero());
+        let velocity = if self.slip == Slip::WallVelocity || sum <= T::zero() {
             wall_velocity
         } else {
             let ghost_velocity = velocity_sum / sum;
@@ -283,7 +296,7 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
                 density
             },
             velocity,
-            resolved,
+            pulls,
         }
     }
 }
@@ -377,7 +390,7 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
             Corrected {
                 density: rho0,
                 velocity: Vector::zeros(),
-                resolved: false,
+                pulls: false,
             },
         );
         let this = &*self;
@@ -403,7 +416,7 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
                 .par_iter_mut()
                 .zip(corrected.par_iter())
                 .with_min_len(1024)
-                .for_each(|(pulls, c)| *pulls = c.resolved);
+                .for_each(|(pulls, c)| *pulls = c.pulls);
         }
         self.corrected = corrected;
     }

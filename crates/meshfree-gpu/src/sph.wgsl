@@ -73,7 +73,8 @@ const HYDROSTATIC_SERIES: u32 = 32u;
 // integrated.
 const MDBC: u32 = 64u;
 // mDBC wall tension (meshfree-boundary's `Tension`): only boundary particles whose ghost node
-// is resolved (a regular first-order correction) may pull the fluid, or none. Neither flag:
+// is resolved (a regular first-order correction) and whose water does not run into the wall
+// may pull the fluid, or none. Neither flag:
 // every pair keeps its pressure sum.
 const MDBC_TENSION_RESOLVED: u32 = 128u;
 const MDBC_TENSION_NOWHERE: u32 = 256u;
@@ -500,10 +501,12 @@ fn mdbc(@builtin(global_invocation_id) gid: vec3<u32>) {
     let xa = position_density[a];
     var rho = params.rho0;
     var resolved = false;
+    var runs_in = false;
     if (g.w != 0.0) {
         let node = xa.xyz + g.xyz;
         var m = array<vec4<f32>, 4>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
         var rhs = vec4<f32>(0.0);
+        var velocity_sum = vec3<f32>(0.0);
         let cell = cell_coords(node);
         let rows = stencil_rows();
         for (var row = 0u; row < rows; row = row + 1u) {
@@ -525,9 +528,15 @@ fn mdbc(@builtin(global_invocation_id) gid: vec3<u32>) {
                     m[k] = m[k] + basis[k] * vec4<f32>(1.0, offset);
                 }
                 rhs = rhs + basis * xb.w;
+                velocity_sum = velocity_sum + velocity_mass[b].xyz * basis.x;
             }
         }
         let sum = m[0].x;
+        // Water that runs into the wall at the ghost node (its Shepard velocity relative to
+        // the wall against the offset, which points into the fluid) is not held by it.
+        if (sum > 0.0 && dot(velocity_sum / sum - velocity_mass[a].xyz, g.xyz) < 0.0) {
+            runs_in = true;
+        }
         // Before the elimination rewrites rhs.
         let shepard = rhs.x / sum;
         if (sum > 0.0) {
@@ -589,7 +598,7 @@ fn mdbc(@builtin(global_invocation_id) gid: vec3<u32>) {
     let pressure = params.tait_b * (power(ratio, params.gamma, params.tait_int) - 1.0);
     let sound = params.c0 * power(ratio, params.sound_exponent, params.sound_int);
     let pulls = (params.flags & MDBC_TENSION_NOWHERE) == 0u
-        && (resolved || (params.flags & MDBC_TENSION_RESOLVED) == 0u);
+        && ((resolved && !runs_in) || (params.flags & MDBC_TENSION_RESOLVED) == 0u);
     var kind = f32(BOUNDARY);
     if (!pulls) {
         kind = kind + NO_PULL;
