@@ -487,24 +487,37 @@ fn one_mdbc_step(
     (p.velocities()[i], p.densities()[i])
 }
 
-#[test]
-fn wall_tension_decides_whether_a_wall_pulls_water_under_tension() {
-    // Water expanded to 0.99 ρ0 (negative pressure everywhere) beside a wall at ρ0 (p = 0):
-    // with English et al.'s pair law the wall pulls the next particle towards itself; with
-    // `Tension::Nowhere` it does not, and only the water behind pulls the particle away. The
-    // default (`WhereResolved`) pulls as English et al. do: the water is a resolved body.
+/// The still tank with its water expanded to 0.99 ρ0: negative pressure everywhere, beside
+/// walls at ρ0 (p = 0).
+fn expanded_still_tank() -> (ParticleSet<f64, 2>, SphParameters<f64, 2>, Vector<f64, 2>) {
     let (mut particles, params, tank_hi) = still_tank();
     for i in 0..particles.len() {
         if particles.kinds()[i].is_fluid() {
             particles.densities_mut()[i] = 990.0;
         }
     }
-    let probe_id = (0..particles.len())
+    (particles, params, tank_hi)
+}
+
+/// The id of the fluid particle within a quarter spacing of `(x, y)`.
+fn fluid_id_near(particles: &ParticleSet<f64, 2>, x: f64, y: f64) -> u32 {
+    let at = Vector::from([x, y]);
+    (0..particles.len())
         .find(|&i| {
-            let x = particles.positions()[i];
-            particles.kinds()[i].is_fluid() && x.x < DP && (x.y - 0.11).abs() < 1e-9
+            particles.kinds()[i].is_fluid() && (particles.positions()[i] - at).norm() < 0.25 * DP
         })
-        .unwrap() as u32;
+        .map(|i| particles.ids()[i])
+        .unwrap()
+}
+
+#[test]
+fn wall_tension_decides_whether_a_wall_pulls_water_under_tension() {
+    // Water expanded to 0.99 ρ0 (negative pressure everywhere) beside a wall at ρ0 (p = 0):
+    // with English et al.'s pair law the wall pulls the next particle towards itself; with
+    // `Tension::Nowhere` it does not, and only the water behind pulls the particle away. The
+    // default (`WhereResolved`) pulls as English et al. do: the water is a resolved body.
+    let (particles, params, tank_hi) = expanded_still_tank();
+    let probe_id = fluid_id_near(&particles, 0.5 * DP, 0.11);
     let push = |tension: Tension| {
         one_mdbc_step(particles.clone(), &params, tank_hi, tension, probe_id)
             .0
@@ -586,24 +599,9 @@ fn a_resolved_wall_does_not_hold_water_that_runs_into_it() {
     // reach lies in the water) but not water that runs into it: the left wall's pairs'
     // negative pressure sums are clamped, and only the water behind pulls the particle
     // (away from the wall). The floor, along which the water slides, still holds it.
-    let (mut particles, params, tank_hi) = still_tank();
-    for i in 0..particles.len() {
-        if particles.kinds()[i].is_fluid() {
-            particles.densities_mut()[i] = 990.0;
-        }
-    }
-    let probe_id = (0..particles.len())
-        .find(|&i| {
-            let x = particles.positions()[i];
-            particles.kinds()[i].is_fluid() && x.x < DP && (x.y - 0.11).abs() < 1e-9
-        })
-        .unwrap() as u32;
-    let floor_id = (0..particles.len())
-        .find(|&i| {
-            let x = particles.positions()[i];
-            particles.kinds()[i].is_fluid() && (x.x - 0.21).abs() < 1e-9 && x.y < DP
-        })
-        .unwrap() as u32;
+    let (particles, params, tank_hi) = expanded_still_tank();
+    let probe_id = fluid_id_near(&particles, 0.5 * DP, 0.11);
+    let floor_id = fluid_id_near(&particles, 0.21, 0.5 * DP);
     let step = |tension: Tension, vx: f64, id: u32| {
         let mut particles = particles.clone();
         for i in 0..particles.len() {
