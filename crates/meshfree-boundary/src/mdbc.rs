@@ -58,12 +58,13 @@ pub enum Tension {
 /// instead of behind the gap that DBC opens.
 ///
 /// Where a wall may pull the fluid ([`Tension`]): by default only where the ghost node is
-/// resolved (a regular correction matrix) and its water does not run into the wall. A solid that may not pull clamps the pair's pressure
-/// sum `p_a + p_b` at zero, and its share of the fluid particle's continuity sum may compress
-/// the particle but not stretch it below ρ0 (the solver's rule for
-/// [`WallTension::PerSolid`] and [`WallTension::Nowhere`] solids): with English et al.'s pair
-/// law everywhere, a splash particle under tension was pulled through the Kleefsman tank's wall
-/// at dp 0.05 and 0.04, and a lone particle sliding off a wall was stretched to 0.7 ρ0.
+/// resolved (a regular correction matrix) and its water does not run into the wall. A solid
+/// that may not pull clamps the pair's pressure sum `p_a + p_b` at zero, and its share of the
+/// fluid particle's continuity sum may compress the particle but not stretch it below ρ0 (the
+/// solver's rule for [`WallTension::PerSolid`] and [`WallTension::Nowhere`] solids): with
+/// English et al.'s pair law everywhere, a splash particle under tension was pulled through
+/// the Kleefsman tank's wall at dp 0.05 and 0.04, and a lone particle sliding off a wall was
+/// stretched to 0.7 ρ0.
 ///
 /// Boundary densities are not integrated ([`SolidDensity::Imposed`]). Ghost offsets are taken
 /// at t = 0 and move with the particle, which is exact for the translations of
@@ -272,22 +273,20 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             None => (pass.rho0, false),
         };
         let sum = T::of(moments.kernel_sum());
+        // The Shepard velocity at the ghost node, where it was summed and there is fluid.
+        let ghost_velocity = (wants_velocity && sum > T::zero()).then(|| velocity_sum / sum);
         // A resolved wall holds the water at its ghost node unless that water runs into it
-        // (its Shepard velocity relative to the wall points against the offset, which points
-        // into the fluid).
+        // (its velocity relative to the wall points against the offset, which points into the
+        // fluid).
         let pulls = resolved
-            && (sum <= T::zero() || (velocity_sum / sum - wall_velocity).dot(&offset) >= T::zero());
-        let velocity = if self.slip == Slip::WallVelocity || sum <= T::zero() {
-            wall_velocity
-        } else {
-            let ghost_velocity = velocity_sum / sum;
-            match self.slip {
-                Slip::NoSlip => wall_velocity * T::of(2.0) - ghost_velocity,
-                _ => {
-                    let n = offset / offset.norm();
-                    ghost_velocity - n * (T::of(2.0) * (ghost_velocity - wall_velocity).dot(&n))
-                }
+            && ghost_velocity.is_none_or(|u| (u - wall_velocity).dot(&offset) >= T::zero());
+        let velocity = match (self.slip, ghost_velocity) {
+            (Slip::NoSlip, Some(u)) => wall_velocity * T::of(2.0) - u,
+            (Slip::FreeSlip, Some(u)) => {
+                let n = offset / offset.norm();
+                u - n * (T::of(2.0) * (u - wall_velocity).dot(&n))
             }
+            _ => wall_velocity,
         };
         Corrected {
             density: if self.density_floor {

@@ -74,8 +74,7 @@ const HYDROSTATIC_SERIES: u32 = 32u;
 const MDBC: u32 = 64u;
 // mDBC wall tension (meshfree-boundary's `Tension`): only boundary particles whose ghost node
 // is resolved (a regular first-order correction) and whose water does not run into the wall
-// may pull the fluid, or none. Neither flag:
-// every pair keeps its pressure sum.
+// may pull the fluid, or none. Neither flag: every pair keeps its pressure sum.
 const MDBC_TENSION_RESOLVED: u32 = 128u;
 const MDBC_TENSION_NOWHERE: u32 = 256u;
 // Added to a boundary particle's kind in `pair_side.w` when it may not pull (u32() truncates
@@ -534,9 +533,7 @@ fn mdbc(@builtin(global_invocation_id) gid: vec3<u32>) {
         let sum = m[0].x;
         // Water that runs into the wall at the ghost node (its Shepard velocity relative to
         // the wall against the offset, which points into the fluid) is not held by it.
-        if (sum > 0.0 && dot(velocity_sum / sum - velocity_mass[a].xyz, g.xyz) < 0.0) {
-            runs_in = true;
-        }
+        runs_in = sum > 0.0 && dot(velocity_sum / sum - velocity_mass[a].xyz, g.xyz) < 0.0;
         // Before the elimination rewrites rhs.
         let shepard = rhs.x / sum;
         if (sum > 0.0) {
