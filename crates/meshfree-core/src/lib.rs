@@ -46,5 +46,5 @@ pub use traits::{
     boxed, Backend, BoundaryError, BoundaryModel, DynSolver, Motion, MpsBoundary, MpsWeight,
     Neighbour, NeighbourSearch, PairSchedule, PointQuery, Probe, ProbeContext, SolidDensity,
     Solver, SolverError, SphBoundary, SphKernel, SphSolidPass, StepReport, WallSurface,
-    WallTension,
+    WallTension, FORWARD_BATCH,
 };

@@ -3,7 +3,10 @@
 //! errors would show: empty and single-particle sets, everything in one cell, particles exactly
 //! on cell faces and on the grid bounds, and a radius equal to the cell size.
 
-use meshfree_core::{NeighbourError, NeighbourSearch, Permutation, PointQuery, Real, Vector};
+use meshfree_core::{
+    NeighbourError, NeighbourSearch, PairSchedule, Permutation, PointQuery, Real, Vector,
+    FORWARD_BATCH,
+};
 use meshfree_neighbours::{BruteForce, CellList};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use std::collections::BTreeMap;
@@ -364,6 +367,19 @@ fn forward_pairs_and_slabs<T: Real, const D: usize>() {
                 "a particle in no slab"
             );
 
+            // The batches of `for_each_forward_batch` are the same indices in the same order
+            // (what makes the vectorised pair pass give the per-neighbour pass's bits), none
+            // longer than FORWARD_BATCH; BruteForce gets the trait's default.
+            let mut most_batches = 0;
+            for i in 0..sorted.len() {
+                most_batches = most_batches.max(assert_same_forward_batches(&cells, &sorted, i));
+                assert_same_forward_batches(&brute, &cloud, i);
+            }
+            if D == 2 {
+                // ~72 forward neighbours on average in 2D: batches do get cut.
+                assert!(most_batches > 1, "no particle filled a batch");
+            }
+
             let mut found = BTreeMap::new();
             for i in 0..sorted.len() {
                 cells.for_each_forward_neighbour(&sorted, i, |n| {
@@ -388,6 +404,27 @@ fn forward_pairs_and_slabs<T: Real, const D: usize>() {
             );
         }
     }
+}
+
+fn assert_same_forward_batches<T: Real, const D: usize, S: PairSchedule<T, D>>(
+    search: &S,
+    positions: &[Vector<T, D>],
+    i: usize,
+) -> usize {
+    let mut one_by_one = Vec::new();
+    search.for_each_forward_neighbour(positions, i, |n| one_by_one.push(n.index as u32));
+    let (mut batched, mut batches) = (Vec::new(), 0);
+    search.for_each_forward_batch(positions, i, |batch| {
+        assert!(
+            !batch.is_empty() && batch.len() <= FORWARD_BATCH,
+            "{}",
+            batch.len()
+        );
+        batched.extend_from_slice(batch);
+        batches += 1;
+    });
+    assert_eq!(batched, one_by_one, "particle {i}");
+    batches
 }
 
 #[test]

@@ -95,11 +95,21 @@ impl<T: Real, const D: usize> PairConstants<T, D> {
     /// `ρ0 [(1 + ρ0 |g| dz / B)^(1/γ) − 1]`, Fourtakas' hydrostatic density difference.
     #[inline(always)]
     pub fn hydrostatic_difference(&self, dz: T) -> T {
-        let x = self.hydrostatic_gz * dz;
         match self.hydrostatic_series {
-            Some([c1, c2, c3, c4]) => self.rho0 * x * (c1 + x * (c2 + x * (c3 + x * c4))),
-            None => self.rho0 * ((T::one() + x).powf(T::one() / self.gamma) - T::one()),
+            Some(series) => self.hydrostatic_series_difference(series, dz),
+            None => {
+                let x = self.hydrostatic_gz * dz;
+                self.rho0 * ((T::one() + x).powf(T::one() / self.gamma) - T::one())
+            }
         }
+    }
+
+    /// [`hydrostatic_difference`](Self::hydrostatic_difference) by the series `[c1, c2, c3,
+    /// c4]` (those of [`PairConstants::hydrostatic_series`]).
+    #[inline(always)]
+    fn hydrostatic_series_difference(&self, [c1, c2, c3, c4]: [T; 4], dz: T) -> T {
+        let x = self.hydrostatic_gz * dz;
+        self.rho0 * x * (c1 + x * (c2 + x * (c3 + x * c4)))
     }
 }
 
@@ -392,12 +402,234 @@ impl<T: Real, const D: usize> FluidPartial<T, D> {
     }
 }
 
+/// What one fluid pair `a`, `b` evaluated once gives each of its particles
+/// ([`fluid_pair_shares`]): each particle's share of Eq. (3), of continuity and of the diffusion
+/// term of Eq. (6). [`FluidPartial::take_a`] and [`FluidPartial::take_b`] add them.
+#[derive(Clone, Copy, Debug)]
+pub struct PairShares<T: Real, const D: usize> {
+    /// `m_b ∇W_ab (p_a + p_b + …)/(ρ_a ρ_b) − Π_ab`, subtracted from `a`'s momentum sum.
+    pub push_a: Vector<T, D>,
+    /// `m_a ∇W_ab (…)`, added to `b`'s (∇W_ba = −∇W_ab).
+    pub push_b: Vector<T, D>,
+    /// Laminar viscosity's `m_b 4ν v_ab (r·∇W)/((ρ_a + ρ_b)(r² + η²))`, added to `a`'s sum
+    /// (zero under artificial viscosity).
+    pub shear_a: Vector<T, D>,
+    /// The same with `m_a`, subtracted from `b`'s.
+    pub shear_b: Vector<T, D>,
+    /// `m_b v_ab·∇W_ab`, `a`'s continuity share.
+    pub rate_a: T,
+    /// `m_a v_ab·∇W_ab`, `b`'s.
+    pub rate_b: T,
+    /// `a`'s diffusion term, before its coefficient (zero without diffusion).
+    pub diffusion_a: T,
+    /// `b`'s.
+    pub diffusion_b: T,
+    /// `v_ab·r_ab / (r² + η²)`.
+    pub viscous_rate: T,
+}
+
 /// [`fluid_pair`] for a fluid pair `a`, `b` evaluated once: the kernel gradient, the
 /// velocity difference and the pressure and viscous coefficient (symmetric in the pair) are
 /// computed once, and each particle receives its share: `∓ m ∇W (p_a + p_b)/(ρ_a ρ_b) + Π` in
 /// momentum, `m v_ab·∇W_ab` in continuity, and its own diffusion term (the density difference
 /// and Fourtakas' hydrostatic difference change sign with the pair, the latter not exactly,
-/// so it is evaluated for each side).
+/// so it is evaluated for each side). Pure: the pass that vectorises over a particle's
+/// neighbours ([`FluidLanes`]) evaluates exactly this for each.
+#[inline(always)]
+pub fn fluid_pair_shares<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &PairConstants<T, D>,
+    kernel: &K,
+    a: &PairSide<T, D>,
+    b: &PairSide<T, D>,
+    offset: &Vector<T, D>,
+    r: T,
+) -> PairShares<T, D> {
+    let law = PairLaw::of(c);
+    with_pair_law!(law, pair_shares_with(c, &law, kernel, a, b, offset, r))
+}
+
+/// Calls `f::<RIEMANN, LAMINAR, DIFFUSION, _, D, _>(args)` with the switches of `law`, a
+/// [`PairLaw`]: one compiled loop per combination of the pair law's options, none of them
+/// branched on inside it.
+macro_rules! with_pair_law {
+    ($law:expr, $f:ident($($arg:expr),* $(,)?)) => {{
+        use diffusion_kind as L;
+        match ($law.riemann, $law.laminar, $law.diffusion) {
+            (false, false, L::NONE) => $f::<false, false, { L::NONE }, _, D, _>($($arg),*),
+            (false, false, L::MOLTENI) => $f::<false, false, { L::MOLTENI }, _, D, _>($($arg),*),
+            (false, false, L::SERIES) => $f::<false, false, { L::SERIES }, _, D, _>($($arg),*),
+            (false, false, _) => $f::<false, false, { L::POWF }, _, D, _>($($arg),*),
+            (false, true, L::NONE) => $f::<false, true, { L::NONE }, _, D, _>($($arg),*),
+            (false, true, L::MOLTENI) => $f::<false, true, { L::MOLTENI }, _, D, _>($($arg),*),
+            (false, true, L::SERIES) => $f::<false, true, { L::SERIES }, _, D, _>($($arg),*),
+            (false, true, _) => $f::<false, true, { L::POWF }, _, D, _>($($arg),*),
+            (true, false, L::NONE) => $f::<true, false, { L::NONE }, _, D, _>($($arg),*),
+            (true, false, L::MOLTENI) => $f::<true, false, { L::MOLTENI }, _, D, _>($($arg),*),
+            (true, false, L::SERIES) => $f::<true, false, { L::SERIES }, _, D, _>($($arg),*),
+            (true, false, _) => $f::<true, false, { L::POWF }, _, D, _>($($arg),*),
+            (true, true, L::NONE) => $f::<true, true, { L::NONE }, _, D, _>($($arg),*),
+            (true, true, L::MOLTENI) => $f::<true, true, { L::MOLTENI }, _, D, _>($($arg),*),
+            (true, true, L::SERIES) => $f::<true, true, { L::SERIES }, _, D, _>($($arg),*),
+            (true, true, _) => $f::<true, true, { L::POWF }, _, D, _>($($arg),*),
+        }
+    }};
+}
+use with_pair_law;
+
+/// The pair law's options, taken out of [`PairConstants`] once.
+#[derive(Clone, Copy, Debug)]
+struct PairLaw<T> {
+    /// The Riemann dissipation is on.
+    riemann: bool,
+    /// Laminar viscosity (else artificial).
+    laminar: bool,
+    /// Which density diffusion (one of [`diffusion_kind`]).
+    diffusion: u8,
+    /// The Riemann slope η.
+    eta: T,
+    /// The artificial viscosity's α.
+    alpha: T,
+    /// The laminar viscosity's ν.
+    nu: T,
+    /// The hydrostatic series (under [`diffusion_kind::SERIES`]).
+    series: [T; 4],
+}
+
+/// The density diffusions of [`PairLaw::diffusion`].
+mod diffusion_kind {
+    /// No diffusion.
+    pub const NONE: u8 = 0;
+    /// Molteni & Colagrossi's (no hydrostatic difference).
+    pub const MOLTENI: u8 = 1;
+    /// Fourtakas', the hydrostatic difference by its series.
+    pub const SERIES: u8 = 2;
+    /// Fourtakas', the hydrostatic difference by `powf`.
+    pub const POWF: u8 = 3;
+}
+
+impl<T: Real> PairLaw<T> {
+    #[inline(always)]
+    fn of<const D: usize>(c: &PairConstants<T, D>) -> Self {
+        let (laminar, alpha, nu) = match c.viscosity {
+            Viscosity::Artificial { alpha } => (false, alpha, T::zero()),
+            Viscosity::Laminar { nu } => (true, T::zero(), nu),
+        };
+        let diffusion = match (c.diffusion, c.hydrostatic_series) {
+            (None, _) => diffusion_kind::NONE,
+            (Some(d), _) if !d.hydrostatic => diffusion_kind::MOLTENI,
+            (Some(_), Some(_)) => diffusion_kind::SERIES,
+            (Some(_), None) => diffusion_kind::POWF,
+        };
+        Self {
+            riemann: c.riemann.is_some(),
+            laminar,
+            diffusion,
+            eta: c.riemann.unwrap_or(T::zero()),
+            alpha,
+            nu,
+            series: c.hydrostatic_series.unwrap_or([T::zero(); 4]),
+        }
+    }
+}
+
+/// [`fluid_pair_shares`] with its options as compile-time switches (see [`with_pair_law`]).
+#[inline(always)]
+fn pair_shares_with<
+    const RIEMANN: bool,
+    const LAMINAR: bool,
+    const DIFFUSION: u8,
+    T: Real,
+    const D: usize,
+    K: SphKernel<T, D>,
+>(
+    c: &PairConstants<T, D>,
+    law: &PairLaw<T>,
+    kernel: &K,
+    a: &PairSide<T, D>,
+    b: &PairSide<T, D>,
+    offset: &Vector<T, D>,
+    r: T,
+) -> PairShares<T, D> {
+    let grad = offset * kernel.gradient_factor(r);
+    let vab = a.velocity - b.velocity;
+    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
+    let v_dot_r = vab.dot(offset);
+
+    let mut pressure_sum = a.pressure + b.pressure;
+    if RIEMANN {
+        pressure_sum += c.riemann_pressure(law.eta, v_dot_r, r);
+    }
+    let mut coefficient = pressure_sum * a.inverse_density * b.inverse_density;
+    let (mut shear_a, mut shear_b) = (Vector::zeros(), Vector::zeros());
+    if LAMINAR {
+        let r_dot_grad = offset.dot(&grad);
+        let shared = T::of(4.0) * law.nu * r_dot_grad * inv_r2_eta2 / (a.density + b.density);
+        shear_a = vab * (b.mass * shared);
+        shear_b = vab * (a.mass * shared);
+    } else if v_dot_r < T::zero() {
+        // Π_ab = −α c̄ μ / ρ̄ with c̄ = (c_a + c_b)/2, ρ̄ = (ρ_a + ρ_b)/2: the halves cancel.
+        let mu = c.h * v_dot_r * inv_r2_eta2;
+        coefficient -= law.alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
+    }
+    let v_dot_grad = vab.dot(&grad);
+    let (mut diffusion_a, mut diffusion_b) = (T::zero(), T::zero());
+    if DIFFUSION != diffusion_kind::NONE {
+        let mut difference_a = a.density - b.density;
+        let mut difference_b = b.density - a.density;
+        if DIFFUSION == diffusion_kind::SERIES {
+            let dz = offset.dot(&c.up);
+            difference_a += c.hydrostatic_series_difference(law.series, dz);
+            difference_b += c.hydrostatic_series_difference(law.series, -dz);
+        } else if DIFFUSION == diffusion_kind::POWF {
+            let dz = offset.dot(&c.up);
+            difference_a += c.hydrostatic_difference(dz);
+            difference_b += c.hydrostatic_difference(-dz);
+        }
+        let shared = offset.dot(&grad) * inv_r2_eta2;
+        diffusion_a = difference_a * shared * b.mass * b.inverse_density;
+        diffusion_b = difference_b * shared * a.mass * a.inverse_density;
+    }
+    PairShares {
+        push_a: grad * (b.mass * coefficient),
+        push_b: grad * (a.mass * coefficient),
+        shear_a,
+        shear_b,
+        rate_a: b.mass * v_dot_grad,
+        rate_b: a.mass * v_dot_grad,
+        diffusion_a,
+        diffusion_b,
+        viscous_rate: v_dot_r * inv_r2_eta2,
+    }
+}
+
+impl<T: Real, const D: usize> FluidPartial<T, D> {
+    /// Adds particle `a`'s shares of a pair (`laminar`: whether the viscosity is laminar, so
+    /// that under artificial viscosity nothing is added that is zero).
+    #[inline(always)]
+    pub fn take_a(&mut self, s: &PairShares<T, D>, laminar: bool) {
+        self.viscous_rate = self.viscous_rate.max(s.viscous_rate);
+        if laminar {
+            self.acceleration += s.shear_a;
+        }
+        self.acceleration -= s.push_a;
+        self.density_rate += s.rate_a;
+        self.diffusion += s.diffusion_a;
+    }
+
+    /// Adds particle `b`'s shares of a pair (as [`take_a`](Self::take_a)).
+    #[inline(always)]
+    pub fn take_b(&mut self, s: &PairShares<T, D>, laminar: bool) {
+        self.viscous_rate = self.viscous_rate.max(s.viscous_rate);
+        if laminar {
+            self.acceleration -= s.shear_b;
+        }
+        self.acceleration += s.push_b;
+        self.density_rate += s.rate_b;
+        self.diffusion += s.diffusion_b;
+    }
+}
+
+/// [`fluid_pair_shares`] added to both particles' sums.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
@@ -410,58 +642,202 @@ pub fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
     sums_a: &mut FluidPartial<T, D>,
     sums_b: &mut FluidPartial<T, D>,
 ) {
-    let grad = offset * kernel.gradient_factor(r);
-    let vab = a.velocity - b.velocity;
-    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
-    let v_dot_r = vab.dot(offset);
-    let viscous_rate = v_dot_r * inv_r2_eta2;
-    sums_a.viscous_rate = sums_a.viscous_rate.max(viscous_rate);
-    sums_b.viscous_rate = sums_b.viscous_rate.max(viscous_rate);
+    let shares = fluid_pair_shares(c, kernel, a, b, offset, r);
+    let laminar = matches!(c.viscosity, Viscosity::Laminar { .. });
+    sums_a.take_a(&shares, laminar);
+    sums_b.take_b(&shares, laminar);
+}
 
-    let mut pressure_sum = a.pressure + b.pressure;
-    if let Some(eta) = c.riemann {
-        pressure_sum += c.riemann_pressure(eta, v_dot_r, r);
+/// [`FluidLanes::evaluate`] under one combination of the pair law's options: a loop over the
+/// lanes with no branch on the options and no early exit, which the compiler vectorises
+/// (a function of its own, so that everything it calls is inlined into the loop).
+#[inline(never)]
+fn evaluate_lanes<
+    const RIEMANN: bool,
+    const LAMINAR: bool,
+    const DIFFUSION: u8,
+    T: Real,
+    const D: usize,
+    K: SphKernel<T, D>,
+>(
+    lanes: &mut FluidLanes<T, D>,
+    c: &PairConstants<T, D>,
+    law: &PairLaw<T>,
+    kernel: &K,
+    a: &PairSide<T, D>,
+) {
+    // `len ≤ FLUID_LANES` always; saying so removes the bounds checks, whose panic paths
+    // would keep the loop from being vectorised.
+    for k in 0..lanes.len.min(FLUID_LANES) {
+        let b = PairSide {
+            velocity: Vector::from_fn(|d, _| lanes.velocity[d][k]),
+            density: lanes.density[k],
+            inverse_density: lanes.inverse_density[k],
+            pressure: lanes.pressure[k],
+            sound_speed: lanes.sound_speed[k],
+            mass: lanes.mass[k],
+            pulls: true,
+        };
+        let offset: Vector<T, D> = Vector::from_fn(|d, _| lanes.offset[d][k]);
+        // Neighbour::at's distance, here so that its square root is vectorised too.
+        let r = offset.norm_squared().sqrt();
+        lanes.distance[k] = r;
+        let s = pair_shares_with::<RIEMANN, LAMINAR, DIFFUSION, T, D, K>(
+            c, law, kernel, a, &b, &offset, r,
+        );
+        for d in 0..D {
+            lanes.push_a[d][k] = s.push_a[d];
+            lanes.push_b[d][k] = s.push_b[d];
+            lanes.shear_a[d][k] = s.shear_a[d];
+            lanes.shear_b[d][k] = s.shear_b[d];
+        }
+        lanes.rate_a[k] = s.rate_a;
+        lanes.rate_b[k] = s.rate_b;
+        lanes.diffusion_a[k] = s.diffusion_a;
+        lanes.diffusion_b[k] = s.diffusion_b;
+        lanes.viscous_rate[k] = s.viscous_rate;
     }
-    let mut coefficient = pressure_sum * a.inverse_density * b.inverse_density;
-    match c.viscosity {
-        Viscosity::Artificial { alpha } => {
-            if v_dot_r < T::zero() {
-                let mu = c.h * v_dot_r * inv_r2_eta2;
-                coefficient -=
-                    alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
+}
+
+/// The most neighbours [`FluidLanes`] holds: one batch of
+/// [`PairSchedule::for_each_forward_batch`](meshfree_core::PairSchedule::for_each_forward_batch).
+pub const FLUID_LANES: usize = meshfree_core::FORWARD_BATCH;
+
+/// A batch of one fluid particle's forward neighbours in structure-of-arrays form, and their
+/// pair shares: the shape in which [`fluid_pair_shares`] is evaluated over the neighbours
+/// with the compiler's vector instructions (gathered once, evaluated lane by lane in a loop
+/// with no early exit, then added in the neighbours' order, so the sums are bit for bit those
+/// of [`fluid_pair_once`] called neighbour by neighbour). About 14 KB in f64, 3D: keep one per
+/// task, not one per particle.
+#[derive(Clone, Debug)]
+pub struct FluidLanes<T: Real, const D: usize> {
+    len: usize,
+    offset: [[T; FLUID_LANES]; D],
+    distance: [T; FLUID_LANES],
+    velocity: [[T; FLUID_LANES]; D],
+    density: [T; FLUID_LANES],
+    inverse_density: [T; FLUID_LANES],
+    pressure: [T; FLUID_LANES],
+    sound_speed: [T; FLUID_LANES],
+    mass: [T; FLUID_LANES],
+    push_a: [[T; FLUID_LANES]; D],
+    push_b: [[T; FLUID_LANES]; D],
+    shear_a: [[T; FLUID_LANES]; D],
+    shear_b: [[T; FLUID_LANES]; D],
+    rate_a: [T; FLUID_LANES],
+    rate_b: [T; FLUID_LANES],
+    diffusion_a: [T; FLUID_LANES],
+    diffusion_b: [T; FLUID_LANES],
+    viscous_rate: [T; FLUID_LANES],
+}
+
+impl<T: Real, const D: usize> Default for FluidLanes<T, D> {
+    fn default() -> Self {
+        let lane = [T::zero(); FLUID_LANES];
+        Self {
+            len: 0,
+            offset: [lane; D],
+            distance: lane,
+            velocity: [lane; D],
+            density: lane,
+            inverse_density: lane,
+            pressure: lane,
+            sound_speed: lane,
+            mass: lane,
+            push_a: [lane; D],
+            push_b: [lane; D],
+            shear_a: [lane; D],
+            shear_b: [lane; D],
+            rate_a: lane,
+            rate_b: lane,
+            diffusion_a: lane,
+            diffusion_b: lane,
+            viscous_rate: lane,
+        }
+    }
+}
+
+impl<T: Real, const D: usize> FluidLanes<T, D> {
+    /// Gathers the neighbours `batch` (at most [`FLUID_LANES`]) of the particle at `point`:
+    /// offsets by [`Neighbour::at`](meshfree_core::Neighbour::at)'s arithmetic (the distances
+    /// follow in [`evaluate`](Self::evaluate)), and each neighbour's side.
+    #[inline(always)]
+    pub fn gather(
+        &mut self,
+        point: &Vector<T, D>,
+        positions: &[Vector<T, D>],
+        sides: &[PairSide<T, D>],
+        batch: &[u32],
+    ) {
+        assert!(batch.len() <= FLUID_LANES, "at most FLUID_LANES neighbours");
+        self.len = batch.len();
+        for (k, &j) in batch.iter().enumerate() {
+            let j = j as usize;
+            let offset = point - positions[j];
+            let side = &sides[j];
+            for d in 0..D {
+                self.offset[d][k] = offset[d];
+                self.velocity[d][k] = side.velocity[d];
             }
-        }
-        Viscosity::Laminar { nu } => {
-            let r_dot_grad = offset.dot(&grad);
-            let shared = T::of(4.0) * nu * r_dot_grad * inv_r2_eta2 / (a.density + b.density);
-            sums_a.acceleration += vab * (b.mass * shared);
-            sums_b.acceleration -= vab * (a.mass * shared);
+            self.density[k] = side.density;
+            self.inverse_density[k] = side.inverse_density;
+            self.pressure[k] = side.pressure;
+            self.sound_speed[k] = side.sound_speed;
+            self.mass[k] = side.mass;
         }
     }
-    sums_a.acceleration -= grad * (b.mass * coefficient);
-    sums_b.acceleration += grad * (a.mass * coefficient);
-    let v_dot_grad = vab.dot(&grad);
-    sums_a.density_rate += b.mass * v_dot_grad;
-    sums_b.density_rate += a.mass * v_dot_grad;
 
-    if let Some(d) = c.diffusion {
-        let mut difference_a = a.density - b.density;
-        let mut difference_b = b.density - a.density;
-        if d.hydrostatic {
-            let dz = offset.dot(&c.up);
-            difference_a += c.hydrostatic_difference(dz);
-            difference_b += c.hydrostatic_difference(-dz);
+    /// [`fluid_pair_shares`] of particle `a` with every gathered neighbour (those beyond the
+    /// support too: the sums skip them).
+    #[inline(always)]
+    pub fn evaluate<K: SphKernel<T, D>>(
+        &mut self,
+        c: &PairConstants<T, D>,
+        kernel: &K,
+        a: &PairSide<T, D>,
+    ) {
+        let law = PairLaw::of(c);
+        with_pair_law!(law, evaluate_lanes(self, c, &law, kernel, a));
+    }
+
+    /// Adds the evaluated shares of the neighbours within `support` (`r < support`), in the
+    /// batch's order: `a`'s to `sums_a`, each neighbour's through `neighbour(k)` (the `k`-th
+    /// of the batch).
+    #[inline(always)]
+    pub fn add_to<'s>(
+        &self,
+        support: T,
+        laminar: bool,
+        sums_a: &mut FluidPartial<T, D>,
+        mut neighbour: impl FnMut(usize) -> &'s mut FluidPartial<T, D>,
+    ) where
+        T: 's,
+    {
+        for k in 0..self.len.min(FLUID_LANES) {
+            if self.distance[k] >= support {
+                continue;
+            }
+            let shares = PairShares {
+                push_a: Vector::from_fn(|d, _| self.push_a[d][k]),
+                push_b: Vector::from_fn(|d, _| self.push_b[d][k]),
+                shear_a: Vector::from_fn(|d, _| self.shear_a[d][k]),
+                shear_b: Vector::from_fn(|d, _| self.shear_b[d][k]),
+                rate_a: self.rate_a[k],
+                rate_b: self.rate_b[k],
+                diffusion_a: self.diffusion_a[k],
+                diffusion_b: self.diffusion_b[k],
+                viscous_rate: self.viscous_rate[k],
+            };
+            sums_a.take_a(&shares, laminar);
+            neighbour(k).take_b(&shares, laminar);
         }
-        let shared = offset.dot(&grad) * inv_r2_eta2;
-        sums_a.diffusion += difference_a * shared * b.mass * b.inverse_density;
-        sums_b.diffusion += difference_b * shared * a.mass * a.inverse_density;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::PressureDissipation;
+    use crate::params::{DensityDiffusion, PressureDissipation};
 
     fn constants() -> PairConstants<f64, 2> {
         let mut params = SphParameters::new(
@@ -552,5 +928,156 @@ mod tests {
             gather(&plain, false),
             "walls: no dissipation"
         );
+    }
+
+    /// A reproducible stream of numbers in [0, 1) (no dependency for one test).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// The vectorised pass over a particle's neighbours ([`FluidLanes`]: gathered, evaluated
+    /// lane by lane, added in order) gives **the same bits** as [`fluid_pair_once`] called
+    /// neighbour by neighbour, for every combination of the pair law's options that
+    /// [`with_pair_law`] compiles: artificial or laminar viscosity, Riemann on or off, no
+    /// diffusion, Molteni's, Fourtakas' by series and by `powf`. 150 neighbours (three
+    /// batches, the last one partial), some beyond the support (which both skip); f64 in 3D
+    /// and f32 in 2D. Bitwise, since the solver's checkpoints and resumed runs rely on it.
+    #[test]
+    fn vectorised_pair_lanes_give_the_per_pair_bits() {
+        lanes_match_per_pair::<f64, 3>();
+        lanes_match_per_pair::<f32, 2>();
+    }
+
+    fn lanes_match_per_pair<T: Real, const D: usize>() {
+        let dp = 0.02;
+        let kernel = meshfree_kernels::WendlandC2::<T, D>::new(T::of(1.5 * dp)).unwrap();
+        let support = kernel.support_radius();
+        let base = SphParameters::<T, D>::new(
+            T::of(dp),
+            T::of(0.55),
+            Vector::zeros(),
+            Vector::repeat(T::one()),
+        );
+        let n = 150;
+        let mut rng = Lcg(7);
+        let point = Vector::<T, D>::repeat(T::of(0.5));
+        let c0 = PairConstants::new(&base, &kernel);
+        let mut side = || {
+            let v = Vector::<T, D>::from_fn(|_, _| T::of(2.0 * rng.next() - 1.0));
+            let rho = T::of(990.0 + 25.0 * rng.next());
+            let offset = Vector::<T, D>::from_fn(|_, _| T::of(1.9 * rng.next() - 0.95));
+            let side = PairSide::new(&c0, v, rho, T::of(8e-3 * (1.0 + rng.next())), true);
+            (point - offset * support, side)
+        };
+        let (mut positions, mut sides): (Vec<_>, Vec<_>) = (0..=n).map(|_| side()).unzip();
+        positions[0] = point;
+        let beyond = (1..=n)
+            .filter(|&j| (point - positions[j]).norm() >= support)
+            .count();
+        assert!(beyond > 10 && beyond < n - 10, "{beyond} of {n} beyond");
+        sides[0].velocity = Vector::zeros();
+
+        let mut cases = Vec::new();
+        for viscosity in [
+            Viscosity::Artificial { alpha: T::of(0.01) },
+            Viscosity::Laminar { nu: T::of(1e-6) },
+        ] {
+            for riemann in [
+                PressureDissipation::None,
+                PressureDissipation::Riemann { eta: T::of(3.0) },
+            ] {
+                for diffusion in [
+                    DensityDiffusion::None,
+                    DensityDiffusion::MolteniColagrossi { delta: T::of(0.1) },
+                    DensityDiffusion::Fourtakas { delta: T::of(0.1) },
+                ] {
+                    // Fourtakas' series or, with a (nominal) support too large for it, `powf`.
+                    for nominal_support in [support, T::of(1.0)] {
+                        let mut params = base.clone();
+                        params.viscosity = viscosity;
+                        params.pressure_dissipation = riemann;
+                        params.density_diffusion = diffusion;
+                        let mut c = PairConstants::with_support(&params, nominal_support);
+                        c.support = support;
+                        cases.push(c);
+                    }
+                }
+            }
+        }
+        let mut kinds_seen = [false; 4];
+        for c in &cases {
+            let law = PairLaw::of(c);
+            kinds_seen[law.diffusion as usize] = true;
+            let case = format!(
+                "{D}D, {:?}, {:?}, kind {}",
+                c.viscosity, c.riemann, law.diffusion
+            );
+            let laminar = law.laminar;
+
+            let mut own_ref = FluidPartial::default();
+            let mut others_ref = vec![FluidPartial::default(); n + 1];
+            for j in 1..=n {
+                let nb = meshfree_core::Neighbour::at(j, &point, &positions[j]);
+                if nb.distance < support {
+                    let (a, b) = (&sides[0], &sides[j]);
+                    let (offset, r) = (&nb.offset, nb.distance);
+                    fluid_pair_once(
+                        c,
+                        &kernel,
+                        a,
+                        b,
+                        offset,
+                        r,
+                        &mut own_ref,
+                        &mut others_ref[j],
+                    );
+                }
+            }
+
+            let mut own = FluidPartial::default();
+            let mut others = vec![FluidPartial::default(); n + 1];
+            let indices: Vec<u32> = (1..=n as u32).collect();
+            let mut lanes = FluidLanes::default();
+            for batch in indices.chunks(FLUID_LANES) {
+                lanes.gather(&point, &positions, &sides, batch);
+                lanes.evaluate(c, &kernel, &sides[0]);
+                let first = batch[0] as usize;
+                let slots = &mut others[first..first + batch.len()];
+                let slots: Vec<&mut FluidPartial<T, D>> = slots.iter_mut().collect();
+                let mut slots = slots.into_iter().map(Some).collect::<Vec<_>>();
+                lanes.add_to(support, laminar, &mut own, |k| slots[k].take().unwrap());
+            }
+
+            assert!(
+                own_ref.acceleration.norm() > T::zero(),
+                "{case}: nothing summed"
+            );
+            assert_eq!(
+                partial_bits(&own),
+                partial_bits(&own_ref),
+                "own sums, {case}"
+            );
+            for j in 1..=n {
+                let (got, expected) = (partial_bits(&others[j]), partial_bits(&others_ref[j]));
+                assert_eq!(got, expected, "neighbour {j}, {case}");
+            }
+        }
+        assert_eq!(kinds_seen, [true; 4], "every diffusion kind tested");
+    }
+
+    fn partial_bits<T: Real, const D: usize>(p: &FluidPartial<T, D>) -> Vec<u64> {
+        let scalars = [p.density_rate, p.diffusion, p.viscous_rate];
+        p.acceleration
+            .iter()
+            .chain(scalars.iter())
+            .map(|x| x.to_f64().to_bits())
+            .collect()
     }
 }

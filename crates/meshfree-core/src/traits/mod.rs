@@ -22,6 +22,6 @@ pub use boundary::{
     WallSurface, WallTension,
 };
 pub use kernel::{MpsWeight, SphKernel};
-pub use neighbour::{Neighbour, NeighbourSearch, PairSchedule, PointQuery};
+pub use neighbour::{Neighbour, NeighbourSearch, PairSchedule, PointQuery, FORWARD_BATCH};
 pub use probe::{Probe, ProbeContext};
 pub use solver::{boxed, Backend, DynSolver, Solver, SolverError, StepReport};

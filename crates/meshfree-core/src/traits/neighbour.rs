@@ -110,6 +110,9 @@ pub trait NeighbourSearch<T: Real, const D: usize>: PointQuery<T, D> {
     );
 }
 
+/// The most neighbour indices one call of [`PairSchedule::for_each_forward_batch`] hands out.
+pub const FORWARD_BATCH: usize = 64;
+
 /// A neighbour search that also schedules each pair once for parallel evaluation: what the SPH
 /// solver's once-per-pair pass (Newton's third law) needs of its fluid search.
 ///
@@ -134,6 +137,32 @@ pub trait PairSchedule<T: Real, const D: usize>: NeighbourSearch<T, D> {
         i: usize,
         visit: F,
     );
+
+    /// The forward neighbours of [`for_each_forward_neighbour`](Self::for_each_forward_neighbour)
+    /// as their indices, in the same order, handed to `visit` in batches of at most
+    /// [`FORWARD_BATCH`] (the shape a pair loop vectorised over neighbours reads). The caller
+    /// recomputes offsets and distances with [`Neighbour::at`]'s arithmetic; a batch may hold
+    /// candidates up to the search radius (`≤`), as the per-neighbour visit does.
+    fn for_each_forward_batch<F: FnMut(&[u32])>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        mut visit: F,
+    ) {
+        let mut batch = [0u32; FORWARD_BATCH];
+        let mut count = 0;
+        self.for_each_forward_neighbour(positions, i, |nb| {
+            batch[count] = nb.index as u32;
+            count += 1;
+            if count == FORWARD_BATCH {
+                visit(&batch);
+                count = 0;
+            }
+        });
+        if count > 0 {
+            visit(&batch[..count]);
+        }
+    }
 
     /// [`PointQuery::visit_near_point`] without dynamic dispatch, for hot loops.
     fn for_each_near_point<F: FnMut(Neighbour<T, D>)>(

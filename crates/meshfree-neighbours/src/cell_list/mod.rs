@@ -1,6 +1,6 @@
 use meshfree_core::{
     Neighbour, NeighbourError, NeighbourSearch, PairSchedule, ParameterError, Permutation,
-    PointQuery, Real, Vector,
+    PointQuery, Real, Vector, FORWARD_BATCH,
 };
 
 mod binning;
@@ -395,7 +395,35 @@ impl<T: Real, const D: usize> CellList<T, D> {
         let Some(cell) = self.sorted_cell_of(positions, i) else {
             return;
         };
-        let rows = self.forward_rows.iter().map(|&(offset, kind)| {
+        let rows = self.forward_ranges(cell, i);
+        self.scan(positions, &positions[i], rows, usize::MAX, &mut visit);
+    }
+
+    /// [`for_each_forward_neighbour`](Self::for_each_forward_neighbour)'s neighbours as index
+    /// batches of at most [`FORWARD_BATCH`], in the same order (see
+    /// [`PairSchedule::for_each_forward_batch`]).
+    #[inline]
+    pub fn for_each_forward_batch<F: FnMut(&[u32])>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        visit: F,
+    ) {
+        let Some(cell) = self.sorted_cell_of(positions, i) else {
+            return;
+        };
+        let rows = self.forward_ranges(cell, i);
+        self.scan_batches(positions, &positions[i], rows, usize::MAX, visit);
+    }
+
+    /// The index ranges of the forward half-stencil of sorted particle `i` in cell `cell`.
+    #[inline(always)]
+    fn forward_ranges(
+        &self,
+        cell: usize,
+        i: usize,
+    ) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        self.forward_rows.iter().map(move |&(offset, kind)| {
             let centre = (cell as isize + offset) as usize;
             let start = match kind {
                 ForwardRow::Whole => self.cell_start[centre - self.reach] as usize,
@@ -404,8 +432,7 @@ impl<T: Real, const D: usize> CellList<T, D> {
                 ForwardRow::AfterParticle => i + 1,
             };
             start..self.cell_start[centre + self.reach + 1] as usize
-        });
-        self.scan(positions, &positions[i], rows, usize::MAX, &mut visit);
+        })
     }
 
     /// Cell of sorted particle `i`; `None` for a particle the last update did not see (or a
@@ -438,9 +465,8 @@ impl<T: Real, const D: usize> CellList<T, D> {
     }
 
     /// Calls `visit` for the particles `j ≠ exclude` of the index ranges `rows` within the search
-    /// radius of `point`, in order. The distance test runs branch-free over a batch of
-    /// candidates, writing every index and advancing only over hits, so the roughly three in
-    /// four candidates that miss cost no mispredicted branch; the hits are then visited.
+    /// radius of `point`, in order (the hits of [`scan_batches`](Self::scan_batches), one by
+    /// one).
     #[inline(always)]
     fn scan<F: FnMut(Neighbour<T, D>)>(
         &self,
@@ -450,28 +476,44 @@ impl<T: Real, const D: usize> CellList<T, D> {
         exclude: usize,
         visit: &mut F,
     ) {
-        const BATCH: usize = 64;
-        let mut hits = [0u32; BATCH];
-        let mut count = 0usize;
-        let flush = |hits: &[u32], visit: &mut F| {
+        self.scan_batches(positions, point, rows, exclude, |hits| {
             for &j in hits {
                 let j = j as usize;
                 visit(Neighbour::at(j, point, &positions[j]));
             }
-        };
+        });
+    }
+
+    /// The indices `j ≠ exclude` of the index ranges `rows` within the search radius of `point`,
+    /// in order, handed to `visit` in batches of at most [`FORWARD_BATCH`]. The distance test
+    /// runs branch-free over the candidates, writing every index and advancing only over hits,
+    /// so the roughly three in four candidates that miss cost no mispredicted branch.
+    #[inline(always)]
+    fn scan_batches(
+        &self,
+        positions: &[Vector<T, D>],
+        point: &Vector<T, D>,
+        rows: impl Iterator<Item = std::ops::Range<usize>>,
+        exclude: usize,
+        mut visit: impl FnMut(&[u32]),
+    ) {
+        let mut hits = [0u32; FORWARD_BATCH];
+        let mut count = 0usize;
         for row in rows {
             for j in row {
                 let offset = point - positions[j];
                 let inside = (offset.norm_squared() <= self.radius2) & (j != exclude);
                 hits[count] = j as u32;
                 count += inside as usize;
-                if count == BATCH {
-                    flush(&hits, visit);
+                if count == FORWARD_BATCH {
+                    visit(&hits);
                     count = 0;
                 }
             }
         }
-        flush(&hits[..count], visit);
+        if count > 0 {
+            visit(&hits[..count]);
+        }
     }
 }
 
@@ -493,6 +535,16 @@ impl<T: Real, const D: usize> PairSchedule<T, D> for CellList<T, D> {
         visit: F,
     ) {
         CellList::for_each_forward_neighbour(self, positions, i, visit)
+    }
+
+    #[inline]
+    fn for_each_forward_batch<F: FnMut(&[u32])>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        visit: F,
+    ) {
+        CellList::for_each_forward_batch(self, positions, i, visit)
     }
 
     #[inline]

@@ -3,6 +3,7 @@
 //! gathered per particle) with the time-step criteria they reduce.
 
 use super::*;
+use crate::params::Viscosity;
 
 impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
     SphSolver<T, D, K, B, S>
@@ -227,6 +228,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .with_min_len(4096)
             .for_each(|p| *p = FluidPartial::default());
         let writes = SlabWrites(partials.as_mut_ptr());
+        let laminar = matches!(c.viscosity, Viscosity::Laminar { .. });
         let slabs = fluid_search.slab_count();
         for colour in 0..2 {
             (colour..slabs)
@@ -234,27 +236,22 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 .step_by(2)
                 .with_max_len(1)
                 .for_each(|slab| {
+                    // On the stack, once per slab: the step loop allocates nothing.
+                    let mut lanes = FluidLanes::default();
                     fluid_search.for_each_slab_range(slab, |range| {
                         for i in range {
                             let a = &sides[i];
                             let mut own = FluidPartial::default();
-                            fluid_search.for_each_forward_neighbour(fluid_pos, i, |nb| {
-                                if nb.distance < c.support {
-                                    // SAFETY: `nb.index` is a forward neighbour of a particle
-                                    // of this slab, which no other task of this colour writes
-                                    // (see `SlabWrites`); no other reference to it is alive.
-                                    let other = unsafe { &mut *writes.at(nb.index) };
-                                    fluid_pair_once(
-                                        &c,
-                                        &kernel,
-                                        a,
-                                        &sides[nb.index],
-                                        &nb.offset,
-                                        nb.distance,
-                                        &mut own,
-                                        other,
-                                    );
-                                }
+                            fluid_search.for_each_forward_batch(fluid_pos, i, |batch| {
+                                lanes.gather(&fluid_pos[i], fluid_pos, sides, batch);
+                                lanes.evaluate(&c, &kernel, a);
+                                lanes.add_to(c.support, laminar, &mut own, |k| {
+                                    // SAFETY: `batch[k]` is a forward neighbour of a
+                                    // particle of this slab, which no other task of
+                                    // this colour writes (see `SlabWrites`); no other
+                                    // reference to it is alive.
+                                    unsafe { &mut *writes.at(batch[k] as usize) }
+                                });
                             });
                             // SAFETY: `i` is in this slab (as above).
                             unsafe { (*writes.at(i)).add(&own) };

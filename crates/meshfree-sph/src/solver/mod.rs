@@ -5,7 +5,7 @@
 
 use crate::error::SphError;
 use crate::operators::{
-    fluid_pair, fluid_pair_once, FluidPartial, FluidSums, PairConstants, PairSide, PassLimits,
+    fluid_pair, FluidLanes, FluidPartial, FluidSums, PairConstants, PairSide, PassLimits,
 };
 use crate::params::{EscapePolicy, Integrator, PairEvaluation, SphParameters};
 use meshfree_boundary::DynamicBoundary;
