@@ -301,6 +301,38 @@ pub struct FluidSums<T: Real, const D: usize> {
     pub viscous_rate: T,
 }
 
+/// What every pair law starts from: `∇W_ab`, `v_ab`, `1/(r² + η²)` and `v_ab·r_ab`.
+#[inline(always)]
+fn pair_kinematics<T: Real, const D: usize, K: SphKernel<T, D>>(
+    c: &PairConstants<T, D>,
+    kernel: &K,
+    a: &PairSide<T, D>,
+    b: &PairSide<T, D>,
+    offset: &Vector<T, D>,
+    r: T,
+) -> (Vector<T, D>, Vector<T, D>, T, T) {
+    let grad = offset * kernel.gradient_factor(r);
+    let vab = a.velocity - b.velocity;
+    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
+    (grad, vab, inv_r2_eta2, vab.dot(offset))
+}
+
+/// `−Π_ab` of Eq. (4) for an approaching pair (`v_ab·r_ab < 0`), the amount taken off the
+/// pair's pressure coefficient: `α c̄ μ / ρ̄` with `μ = h v_ab·r_ab / (r² + η²)`,
+/// `c̄ = (c_a + c_b)/2`, `ρ̄ = (ρ_a + ρ_b)/2` (the halves cancel).
+#[inline(always)]
+fn artificial_viscosity<T: Real, const D: usize>(
+    c: &PairConstants<T, D>,
+    alpha: T,
+    a: &PairSide<T, D>,
+    b: &PairSide<T, D>,
+    v_dot_r: T,
+    inv_r2_eta2: T,
+) -> T {
+    let mu = c.h * v_dot_r * inv_r2_eta2;
+    alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density)
+}
+
 /// Momentum, Eq. (3) with Π_ab of Eq. (4) (or laminar viscosity), and continuity with the
 /// diffusion of Eq. (6) (fluid pairs only), for fluid particle `a` and neighbour `b` at
 /// `r_ab = offset`, `|r_ab| = r < support`.
@@ -316,10 +348,7 @@ pub fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
     b_is_fluid: bool,
     sums: &mut FluidSums<T, D>,
 ) {
-    let grad = offset * kernel.gradient_factor(r);
-    let vab = a.velocity - b.velocity;
-    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
-    let v_dot_r = vab.dot(offset);
+    let (grad, vab, inv_r2_eta2, v_dot_r) = pair_kinematics(c, kernel, a, b, offset, r);
     sums.viscous_rate = sums.viscous_rate.max(v_dot_r * inv_r2_eta2);
 
     let mut pressure_sum = a.pressure + b.pressure;
@@ -334,10 +363,7 @@ pub fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
     match c.viscosity {
         Viscosity::Artificial { alpha } => {
             if v_dot_r < T::zero() {
-                // Π_ab = −α c̄ μ / ρ̄ with c̄ = (c_a + c_b)/2, ρ̄ = (ρ_a + ρ_b)/2: the halves cancel.
-                let mu = c.h * v_dot_r * inv_r2_eta2;
-                coefficient -=
-                    alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
+                coefficient -= artificial_viscosity(c, alpha, a, b, v_dot_r, inv_r2_eta2);
             }
         }
         Viscosity::Laminar { nu } => {
@@ -550,11 +576,7 @@ fn pair_shares_with<
     offset: &Vector<T, D>,
     r: T,
 ) -> PairShares<T, D> {
-    let grad = offset * kernel.gradient_factor(r);
-    let vab = a.velocity - b.velocity;
-    let inv_r2_eta2 = T::one() / (r * r + c.eta2);
-    let v_dot_r = vab.dot(offset);
-
+    let (grad, vab, inv_r2_eta2, v_dot_r) = pair_kinematics(c, kernel, a, b, offset, r);
     let mut pressure_sum = a.pressure + b.pressure;
     if RIEMANN {
         pressure_sum += c.riemann_pressure(law.eta, v_dot_r, r);
@@ -567,9 +589,7 @@ fn pair_shares_with<
         shear_a = vab * (b.mass * shared);
         shear_b = vab * (a.mass * shared);
     } else if v_dot_r < T::zero() {
-        // Π_ab = −α c̄ μ / ρ̄ with c̄ = (c_a + c_b)/2, ρ̄ = (ρ_a + ρ_b)/2: the halves cancel.
-        let mu = c.h * v_dot_r * inv_r2_eta2;
-        coefficient -= law.alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density);
+        coefficient -= artificial_viscosity(c, law.alpha, a, b, v_dot_r, inv_r2_eta2);
     }
     let v_dot_grad = vab.dot(&grad);
     let (mut diffusion_a, mut diffusion_b) = (T::zero(), T::zero());
