@@ -662,10 +662,10 @@ pub fn fluid_pair_once<T: Real, const D: usize, K: SphKernel<T, D>>(
     sums_a: &mut FluidPartial<T, D>,
     sums_b: &mut FluidPartial<T, D>,
 ) {
-    let shares = fluid_pair_shares(c, kernel, a, b, offset, r);
-    let laminar = matches!(c.viscosity, Viscosity::Laminar { .. });
-    sums_a.take_a(&shares, laminar);
-    sums_b.take_b(&shares, laminar);
+    let law = PairLaw::of(c);
+    let shares = with_pair_law!(law, pair_shares_with(c, &law, kernel, a, b, offset, r));
+    sums_a.take_a(&shares, law.laminar);
+    sums_b.take_b(&shares, law.laminar);
 }
 
 /// [`FluidLanes::evaluate`] under one combination of the pair law's options: a loop over the
@@ -731,6 +731,7 @@ pub const FLUID_LANES: usize = meshfree_core::FORWARD_BATCH;
 /// task, not one per particle.
 #[derive(Clone, Debug)]
 pub struct FluidLanes<T: Real, const D: usize> {
+    law: PairLaw<T>,
     len: usize,
     offset: [[T; FLUID_LANES]; D],
     distance: [T; FLUID_LANES],
@@ -751,10 +752,12 @@ pub struct FluidLanes<T: Real, const D: usize> {
     viscous_rate: [T; FLUID_LANES],
 }
 
-impl<T: Real, const D: usize> Default for FluidLanes<T, D> {
-    fn default() -> Self {
+impl<T: Real, const D: usize> FluidLanes<T, D> {
+    /// Empty lanes for the pair law of `c` (its options read once, here, not per batch).
+    pub fn new(c: &PairConstants<T, D>) -> Self {
         let lane = [T::zero(); FLUID_LANES];
         Self {
+            law: PairLaw::of(c),
             len: 0,
             offset: [lane; D],
             distance: lane,
@@ -775,9 +778,7 @@ impl<T: Real, const D: usize> Default for FluidLanes<T, D> {
             viscous_rate: lane,
         }
     }
-}
 
-impl<T: Real, const D: usize> FluidLanes<T, D> {
     /// Gathers the neighbours `batch` (at most [`FLUID_LANES`]) of the particle at `point`:
     /// offsets by [`Neighbour::at`](meshfree_core::Neighbour::at)'s arithmetic (the distances
     /// follow in [`evaluate`](Self::evaluate)), and each neighbour's side.
@@ -808,7 +809,7 @@ impl<T: Real, const D: usize> FluidLanes<T, D> {
     }
 
     /// [`fluid_pair_shares`] of particle `a` with every gathered neighbour (those beyond the
-    /// support too: the sums skip them).
+    /// support too: the sums skip them); `c` is the constants the lanes were made for.
     #[inline(always)]
     pub fn evaluate<K: SphKernel<T, D>>(
         &mut self,
@@ -816,7 +817,7 @@ impl<T: Real, const D: usize> FluidLanes<T, D> {
         kernel: &K,
         a: &PairSide<T, D>,
     ) {
-        let law = PairLaw::of(c);
+        let law = self.law;
         with_pair_law!(law, evaluate_lanes(self, c, &law, kernel, a));
     }
 
@@ -827,7 +828,6 @@ impl<T: Real, const D: usize> FluidLanes<T, D> {
     pub fn add_to<'s>(
         &self,
         support: T,
-        laminar: bool,
         sums_a: &mut FluidPartial<T, D>,
         mut neighbour: impl FnMut(usize) -> &'s mut FluidPartial<T, D>,
     ) where
@@ -848,8 +848,8 @@ impl<T: Real, const D: usize> FluidLanes<T, D> {
                 diffusion_b: self.diffusion_b[k],
                 viscous_rate: self.viscous_rate[k],
             };
-            sums_a.take_a(&shares, laminar);
-            neighbour(k).take_b(&shares, laminar);
+            sums_a.take_a(&shares, self.law.laminar);
+            neighbour(k).take_b(&shares, self.law.laminar);
         }
     }
 }
@@ -1039,7 +1039,6 @@ mod tests {
                 "{D}D, {:?}, {:?}, kind {}",
                 c.viscosity, c.riemann, law.diffusion
             );
-            let laminar = law.laminar;
 
             let mut own_ref = FluidPartial::default();
             let mut others_ref = vec![FluidPartial::default(); n + 1];
@@ -1064,7 +1063,7 @@ mod tests {
             let mut own = FluidPartial::default();
             let mut others = vec![FluidPartial::default(); n + 1];
             let indices: Vec<u32> = (1..=n as u32).collect();
-            let mut lanes = FluidLanes::default();
+            let mut lanes = FluidLanes::new(c);
             for batch in indices.chunks(FLUID_LANES) {
                 lanes.gather(&point, &positions, &sides, batch);
                 lanes.evaluate(c, &kernel, &sides[0]);
@@ -1072,7 +1071,7 @@ mod tests {
                 let slots = &mut others[first..first + batch.len()];
                 let slots: Vec<&mut FluidPartial<T, D>> = slots.iter_mut().collect();
                 let mut slots = slots.into_iter().map(Some).collect::<Vec<_>>();
-                lanes.add_to(support, laminar, &mut own, |k| slots[k].take().unwrap());
+                lanes.add_to(support, &mut own, |k| slots[k].take().unwrap());
             }
 
             assert!(

@@ -3,7 +3,6 @@
 //! gathered per particle) with the time-step criteria they reduce.
 
 use super::*;
-use crate::params::Viscosity;
 
 impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairSchedule<T, D>>
     SphSolver<T, D, K, B, S>
@@ -228,7 +227,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .with_min_len(4096)
             .for_each(|p| *p = FluidPartial::default());
         let writes = SlabWrites(partials.as_mut_ptr());
-        let laminar = matches!(c.viscosity, Viscosity::Laminar { .. });
         let slabs = fluid_search.slab_count();
         for colour in 0..2 {
             (colour..slabs)
@@ -237,7 +235,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 .with_max_len(1)
                 .for_each(|slab| {
                     // On the stack, once per slab: the step loop allocates nothing.
-                    let mut lanes = FluidLanes::default();
+                    let mut lanes = FluidLanes::new(&c);
                     fluid_search.for_each_slab_range(slab, |range| {
                         for i in range {
                             let a = &sides[i];
@@ -245,7 +243,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                             fluid_search.for_each_forward_batch(fluid_pos, i, |batch| {
                                 lanes.gather(&fluid_pos[i], fluid_pos, sides, batch);
                                 lanes.evaluate(&c, &kernel, a);
-                                lanes.add_to(c.support, laminar, &mut own, |k| {
+                                lanes.add_to(c.support, &mut own, |k| {
                                     // SAFETY: `batch[k]` is a forward neighbour of a
                                     // particle of this slab, which no other task of
                                     // this colour writes (see `SlabWrites`); no other
