@@ -183,6 +183,28 @@ impl<T: Real, const D: usize, S: NeighbourSearch<T, D>> NeighbourSearch<T, D> fo
         }
         self.search.for_each_neighbour(positions, i, visit);
     }
+
+    #[inline]
+    fn for_each_neighbour_within<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        radius: T,
+        mut visit: F,
+    ) {
+        if let Some(list) = self.stored(i) {
+            let point = &positions[i];
+            for &j in list {
+                let nb = Neighbour::at(j as usize, point, &positions[j as usize]);
+                if nb.distance <= radius {
+                    visit(nb);
+                }
+            }
+            return;
+        }
+        self.search
+            .for_each_neighbour_within(positions, i, radius, visit);
+    }
 }
 
 #[cfg(test)]
@@ -215,8 +237,9 @@ mod tests {
     }
 
     /// The stored lists give the inner search's neighbours in its order, to the bit, for the
-    /// particles asked for (more than one block of them); the others go to the inner search;
-    /// an update or a clear drops the lists.
+    /// particles asked for (more than one block of them), and its close ones for
+    /// `for_each_neighbour_within`; the others go to the inner search; an update or a clear
+    /// drops the lists.
     #[test]
     fn stored_lists_repeat_the_search_bit_for_bit() {
         let raw = cloud(3000, 7);
@@ -234,6 +257,21 @@ mod tests {
                 visits(search.inner(), &positions, i),
                 "particle {i}"
             );
+            // The close ones, from the list (stored particles) or the cell scan (the others).
+            let close = |s: &dyn Fn(&mut dyn FnMut(Neighbour<f64, 3>))| {
+                let mut out = Vec::new();
+                s(&mut |nb| out.push((nb.index, nb.distance.to_bits())));
+                out
+            };
+            let listed = close(&|v| search.for_each_neighbour_within(&positions, i, 0.03, v));
+            let filtered = close(&|v| {
+                search.inner().for_each_neighbour(&positions, i, |nb| {
+                    if nb.distance <= 0.03 {
+                        v(nb)
+                    }
+                })
+            });
+            assert_eq!(listed, filtered, "particle {i} within 0.03");
         }
         // The same holds over a search that never reorders.
         let mut brute = CachedSearch::new(BruteForce::new(0.08).unwrap());

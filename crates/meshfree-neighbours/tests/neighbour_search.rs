@@ -436,3 +436,95 @@ fn forward_neighbours_visit_each_pair_once_2d_f64() {
 fn forward_neighbours_visit_each_pair_once_3d_f32() {
     forward_pairs_and_slabs::<f32, 3>();
 }
+
+/// `for_each_neighbour_within` of a cell list (which scans only the cells within the radius)
+/// hands out exactly the neighbours of `for_each_neighbour` within that radius, in the same
+/// order and with the same bits, for cells of one, a half and a third of the search radius, a
+/// radius from a tenth of the search radius to above it, and particles on the grid's bounds
+/// and cell faces (the lattice); the trait's default (filtering) agrees for brute force. After
+/// the particles move by up to `s`, a query of `r + s` still finds every pair within `r`.
+fn within_radius_queries<T: Real, const D: usize>() {
+    let radius = 0.1;
+    let lo = Vector::<T, D>::zeros();
+    let hi = Vector::<T, D>::from_element(T::of(1.0));
+    let clouds = [
+        random_cloud::<T, D>(1500, 0.0, 1.0, 17),
+        lattice::<T, D>(if D == 2 { 21 } else { 9 }, 0.05),
+    ];
+    let mut compared = 0usize;
+    for positions in &clouds {
+        for subdivision in [1, 2, 3] {
+            let mut cells =
+                CellList::with_subdivision(lo, hi, T::of(radius), subdivision).expect("grid");
+            let perm = cells.update(positions).expect("update").clone();
+            let sorted: Vec<_> = (0..positions.len())
+                .map(|k| positions[perm.old_index(k)])
+                .collect();
+            let mut brute = BruteForce::new(T::of(radius)).expect("radius");
+            brute.update(&sorted).expect("update");
+            for fraction in [0.1, 0.35, 0.5, 0.85, 1.0, 1.5] {
+                let within = T::of(radius * fraction);
+                for i in 0..sorted.len() {
+                    let mut filtered = Vec::new();
+                    cells.for_each_neighbour(&sorted, i, |nb| {
+                        if nb.distance <= within {
+                            filtered.push(nb);
+                        }
+                    });
+                    let mut scanned = Vec::new();
+                    cells.for_each_neighbour_within(&sorted, i, within, |nb| scanned.push(nb));
+                    assert_eq!(scanned, filtered, "particle {i}, radius {fraction} r");
+                    let mut by_brute = Vec::new();
+                    brute.for_each_neighbour_within(&sorted, i, within, |nb| by_brute.push(nb));
+                    assert_eq!(by_brute, filtered, "brute force, particle {i}");
+                    compared += filtered.len();
+                }
+            }
+        }
+    }
+    assert!(compared > 10_000, "{compared} neighbours compared");
+
+    // Motion after the update, by up to s: the query of r + s keeps every pair within r.
+    let (r, s) = (0.05, 0.01);
+    let positions = random_cloud::<T, D>(1500, 0.02, 0.98, 5);
+    let mut cells = CellList::with_subdivision(lo, hi, T::of(radius), 2).expect("grid");
+    let perm = cells.update(&positions).expect("update").clone();
+    let mut rng = StdRng::seed_from_u64(9);
+    let moved: Vec<Vector<T, D>> = (0..positions.len())
+        .map(|k| {
+            let step = Vector::<f64, D>::from_fn(|_, _| rng.gen_range(-1.0..=1.0));
+            let step = step * (s / step.norm().max(1e-12) * rng.gen_range(0.0..=1.0));
+            positions[perm.old_index(k)] + step.map(T::of)
+        })
+        .collect();
+    let mut brute = BruteForce::new(T::of(radius)).expect("radius");
+    brute.update(&moved).expect("update");
+    let mut close_pairs = 0;
+    for i in 0..moved.len() {
+        let mut expected = Vec::new();
+        brute.for_each_neighbour(&moved, i, |nb| {
+            if nb.distance <= T::of(r) {
+                expected.push(nb.index);
+            }
+        });
+        let mut found = Vec::new();
+        cells.for_each_neighbour_within(&moved, i, T::of(r + s), |nb| {
+            if nb.distance <= T::of(r) {
+                found.push(nb.index);
+            }
+        });
+        assert_eq!(found, expected, "moved particle {i}");
+        close_pairs += found.len();
+    }
+    assert!(close_pairs > 1000, "{close_pairs}");
+}
+
+#[test]
+fn within_radius_queries_match_the_filtered_search_2d_f64() {
+    within_radius_queries::<f64, 2>();
+}
+
+#[test]
+fn within_radius_queries_match_the_filtered_search_3d_f32() {
+    within_radius_queries::<f32, 3>();
+}

@@ -108,6 +108,28 @@ pub trait NeighbourSearch<T: Real, const D: usize>: PointQuery<T, D> {
         i: usize,
         visit: F,
     );
+
+    /// Calls `visit` for the neighbours `j ≠ i` of particle `i` with `|r_ij| ≤ radius`, where
+    /// `radius` is at most [`radius`](Self::radius) (a larger one counts as the search radius):
+    /// those of [`for_each_neighbour`](Self::for_each_neighbour), in its order, for a pass
+    /// that needs only the close ones (a collision model, say). A search may scan only the
+    /// part of its structure that can hold them; motion since the last update is allowed as
+    /// for `for_each_neighbour`, within whatever margin the caller built into `radius`.
+    ///
+    /// The default filters [`for_each_neighbour`](Self::for_each_neighbour).
+    fn for_each_neighbour_within<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        radius: T,
+        mut visit: F,
+    ) {
+        self.for_each_neighbour(positions, i, |nb| {
+            if nb.distance <= radius {
+                visit(nb)
+            }
+        });
+    }
 }
 
 /// The most neighbour indices one call of [`PairSchedule::for_each_forward_batch`] hands out.

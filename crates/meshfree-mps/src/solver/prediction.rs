@@ -83,9 +83,18 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
 
     /// Step 2: for particles closer than the collision distance and approaching, the approaching
     /// part of the relative velocity is exchanged with restitution `e` (equal masses share it;
-    /// a fixed solid takes none).
-    pub(super) fn collisions(&mut self, collision: Collision) {
+    /// a fixed solid takes none). The fluid has moved by `Δt u*` since the neighbour search was
+    /// built (the prediction), so the search looks that much beyond the collision distance.
+    pub(super) fn collisions(&mut self, collision: Collision, dt: f64) {
         let distance = collision.distance * self.params.l0;
+        let p = &self.particles;
+        let fastest = (0..p.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&i| p.kinds()[i].is_fluid())
+            .map(|i| p.velocities()[i].norm())
+            .reduce(|| 0.0, f64::max);
+        let reach = distance + fastest * dt;
         let e = collision.restitution;
         let p = &self.particles;
         let (positions, velocities, kinds, masses) =
@@ -111,7 +120,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                         }
                     });
                 }
-                search.for_each_neighbour(positions, i, |nb| {
+                search.for_each_neighbour_within(positions, i, reach, |nb| {
                     if nb.distance >= distance || nb.distance == 0.0 {
                         return;
                     }

@@ -26,7 +26,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         self.viscous_and_gravity(dt);
         self.apply_velocity_change(dt, true);
         if let Some(collision) = self.params.collision {
-            self.collisions(collision);
+            self.collisions(collision, dt);
             self.apply_velocity_change(dt, false);
         }
         self.refresh_neighbours()?;

@@ -413,7 +413,14 @@ impl<T: Real, const D: usize> CellList<T, D> {
             return;
         };
         let rows = self.forward_ranges(cell, i);
-        self.scan_batches(positions, &positions[i], rows, usize::MAX, visit);
+        self.scan_batches(
+            positions,
+            &positions[i],
+            rows,
+            usize::MAX,
+            self.radius2,
+            visit,
+        );
     }
 
     /// The index ranges of the forward half-stencil of sorted particle `i` in cell `cell`.
@@ -476,7 +483,7 @@ impl<T: Real, const D: usize> CellList<T, D> {
         exclude: usize,
         visit: &mut F,
     ) {
-        self.scan_batches(positions, point, rows, exclude, |hits| {
+        self.scan_batches(positions, point, rows, exclude, self.radius2, |hits| {
             for &j in hits {
                 let j = j as usize;
                 visit(Neighbour::at(j, point, &positions[j]));
@@ -484,8 +491,9 @@ impl<T: Real, const D: usize> CellList<T, D> {
         });
     }
 
-    /// The indices `j ≠ exclude` of the index ranges `rows` within the search radius of `point`,
-    /// in order, handed to `visit` in batches of at most [`FORWARD_BATCH`]. The distance test
+    /// The indices `j ≠ exclude` of the index ranges `rows` within `√radius2` (the search radius
+    /// but for [`for_each_neighbour_within`](NeighbourSearch::for_each_neighbour_within)) of
+    /// `point`, in order, handed to `visit` in batches of at most [`FORWARD_BATCH`]. The distance test
     /// runs branch-free over the candidates, writing every index and advancing only over hits,
     /// so the roughly three in four candidates that miss cost no mispredicted branch.
     #[inline(always)]
@@ -495,6 +503,7 @@ impl<T: Real, const D: usize> CellList<T, D> {
         point: &Vector<T, D>,
         rows: impl Iterator<Item = std::ops::Range<usize>>,
         exclude: usize,
+        radius2: T,
         mut visit: impl FnMut(&[u32]),
     ) {
         let mut hits = [0u32; FORWARD_BATCH];
@@ -502,7 +511,7 @@ impl<T: Real, const D: usize> CellList<T, D> {
         for row in rows {
             for j in row {
                 let offset = point - positions[j];
-                let inside = (offset.norm_squared() <= self.radius2) & (j != exclude);
+                let inside = (offset.norm_squared() <= radius2) & (j != exclude);
                 hits[count] = j as u32;
                 count += inside as usize;
                 if count == FORWARD_BATCH {
@@ -607,5 +616,71 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellList<T, D> {
                 ..self.cell_start[centre + self.reach + 1] as usize
         });
         self.scan(positions, &positions[i], rows, i, &mut visit);
+    }
+
+    /// Scans only the cells within `radius` of the particle (widened by a thousandth of a cell
+    /// against rounding), not the whole stencil: with a radius of half the search radius, an
+    /// eighth of the candidates in 3D. Sorted indices follow the cells' memory order, so the
+    /// neighbours come in increasing index, as [`for_each_neighbour`]'s do.
+    ///
+    /// [`for_each_neighbour`]: NeighbourSearch::for_each_neighbour
+    #[inline]
+    fn for_each_neighbour_within<F: FnMut(Neighbour<T, D>)>(
+        &self,
+        positions: &[Vector<T, D>],
+        i: usize,
+        radius: T,
+        mut visit: F,
+    ) {
+        if self.sorted_cell_of(positions, i).is_none() {
+            return;
+        }
+        let point = &positions[i];
+        if !point.iter().all(|c| c.finite()) {
+            return;
+        }
+        let radius = radius.min(self.radius);
+        let reach = radius + self.cell_size * T::of(1e-3);
+        // Cell coordinates (ghost layers included) of the box [point − reach, point + reach].
+        let (mut low, mut high) = ([0usize; D], [0usize; D]);
+        for k in 0..D {
+            let interior = self.dims[k] - 2 * self.reach;
+            let cell = |x: T| {
+                let u = ((x - self.min[k]) * self.inv_cell_size).to_f64();
+                (u.floor().max(0.0) as usize).min(interior - 1) + self.reach
+            };
+            low[k] = cell(point[k] - reach);
+            high[k] = cell(point[k] + reach);
+        }
+        // Rows along axis 0, the other axes counted with axis 1 fastest (memory order).
+        let mut coords = low;
+        let rows = std::iter::from_fn(move || {
+            if coords[D - 1] > high[D - 1] {
+                return None;
+            }
+            let base: usize = (1..D).map(|k| coords[k] * self.strides[k]).sum();
+            let range = self.cell_start[base + low[0]] as usize
+                ..self.cell_start[base + high[0] + 1] as usize;
+            let mut k = 1;
+            loop {
+                if k >= D {
+                    coords[D - 1] = high[D - 1] + 1;
+                    break;
+                }
+                coords[k] += 1;
+                if coords[k] <= high[k] || k == D - 1 {
+                    break;
+                }
+                coords[k] = low[k];
+                k += 1;
+            }
+            Some(range)
+        });
+        self.scan_batches(positions, point, rows, i, radius * radius, |hits| {
+            for &j in hits {
+                let j = j as usize;
+                visit(Neighbour::at(j, point, &positions[j]));
+            }
+        });
     }
 }
