@@ -258,18 +258,14 @@ mod tests {
                 "particle {i}"
             );
             // The close ones, from the list (stored particles) or the cell scan (the others).
-            let close = |s: &dyn Fn(&mut dyn FnMut(Neighbour<f64, 3>))| {
-                let mut out = Vec::new();
-                s(&mut |nb| out.push((nb.index, nb.distance.to_bits())));
-                out
-            };
-            let listed = close(&|v| search.for_each_neighbour_within(&positions, i, 0.03, v));
-            let filtered = close(&|v| {
-                search.inner().for_each_neighbour(&positions, i, |nb| {
-                    if nb.distance <= 0.03 {
-                        v(nb)
-                    }
-                })
+            let (mut listed, mut filtered) = (Vec::new(), Vec::new());
+            search.for_each_neighbour_within(&positions, i, 0.03, |nb| {
+                listed.push((nb.index, nb.distance.to_bits()))
+            });
+            search.inner().for_each_neighbour(&positions, i, |nb| {
+                if nb.distance <= 0.03 {
+                    filtered.push((nb.index, nb.distance.to_bits()))
+                }
             });
             assert_eq!(listed, filtered, "particle {i} within 0.03");
         }
