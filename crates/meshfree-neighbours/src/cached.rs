@@ -192,14 +192,13 @@ impl<T: Real, const D: usize, S: NeighbourSearch<T, D>> NeighbourSearch<T, D> fo
         radius: T,
         mut visit: F,
     ) {
-        if let Some(list) = self.stored(i) {
-            let point = &positions[i];
-            for &j in list {
-                let nb = Neighbour::at(j as usize, point, &positions[j as usize]);
+        if self.stored(i).is_some() {
+            // The list holds every neighbour: filter it.
+            self.for_each_neighbour(positions, i, |nb| {
                 if nb.distance <= radius {
-                    visit(nb);
+                    visit(nb)
                 }
-            }
+            });
             return;
         }
         self.search

@@ -27,8 +27,9 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
 
     /// Adds `velocity_change` to the fluid velocities and moves the particles: by the whole new
     /// velocity with `advect` (the prediction `r* = r + Δt u*`), by the change alone otherwise
-    /// (the collision model and Eq. (16), `r^{n+1} = r* + Δt (u^{n+1} − u*)`).
-    pub(super) fn apply_velocity_change(&mut self, dt: f64, advect: bool) {
+    /// (the collision model and Eq. (16), `r^{n+1} = r* + Δt (u^{n+1} − u*)`). Returns the
+    /// farthest a particle moved.
+    pub(super) fn apply_velocity_change(&mut self, dt: f64, advect: bool) -> f64 {
         let p = self.particles.split_mut();
         p.position
             .par_iter_mut()
@@ -36,12 +37,16 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             .zip(self.fields.velocity_change.par_iter())
             .zip(p.kind.par_iter())
             .with_min_len(1024)
-            .for_each(|(((x, v), dv), kind)| {
-                if kind.is_fluid() {
-                    *v += dv;
-                    *x += if advect { *v * dt } else { dv * dt };
+            .map(|(((x, v), dv), kind)| {
+                if !kind.is_fluid() {
+                    return 0.0;
                 }
-            });
+                *v += dv;
+                let displacement = if advect { *v * dt } else { dv * dt };
+                *x += displacement;
+                displacement.norm()
+            })
+            .reduce(|| 0.0, f64::max)
     }
 
     /// Step 1: `Δu = Δt (ν ∇²u + g)` with the Laplacian of Eq. (11) over every neighbour.
@@ -83,18 +88,12 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
 
     /// Step 2: for particles closer than the collision distance and approaching, the approaching
     /// part of the relative velocity is exchanged with restitution `e` (equal masses share it;
-    /// a fixed solid takes none). The fluid has moved by `Δt u*` since the neighbour search was
-    /// built (the prediction), so the search looks that much beyond the collision distance.
-    pub(super) fn collisions(&mut self, collision: Collision, dt: f64) {
+    /// a fixed solid takes none). The fluid has moved by up to `moved` since the neighbour
+    /// search was built (the prediction), so the search looks that much beyond the collision
+    /// distance.
+    pub(super) fn collisions(&mut self, collision: Collision, moved: f64) {
         let distance = collision.distance * self.params.l0;
-        let p = &self.particles;
-        let fastest = (0..p.len())
-            .into_par_iter()
-            .with_min_len(4096)
-            .filter(|&i| p.kinds()[i].is_fluid())
-            .map(|i| p.velocities()[i].norm())
-            .reduce(|| 0.0, f64::max);
-        let reach = distance + fastest * dt;
+        let reach = distance + moved;
         let e = collision.restitution;
         let p = &self.particles;
         let (positions, velocities, kinds, masses) =

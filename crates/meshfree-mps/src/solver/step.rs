@@ -24,9 +24,9 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         self.apply_motion(self.time + dt);
         self.refresh_neighbours()?;
         self.viscous_and_gravity(dt);
-        self.apply_velocity_change(dt, true);
+        let predicted_move = self.apply_velocity_change(dt, true);
         if let Some(collision) = self.params.collision {
-            self.collisions(collision, dt);
+            self.collisions(collision, predicted_move);
             self.apply_velocity_change(dt, false);
         }
         self.refresh_neighbours()?;

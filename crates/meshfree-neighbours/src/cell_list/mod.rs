@@ -462,13 +462,19 @@ impl<T: Real, const D: usize> CellList<T, D> {
         let mut inside = true;
         for k in 0..D {
             inside &= x[k] >= self.min[k] && x[k] <= self.max[k];
-            let u = ((x[k] - self.min[k]) * self.inv_cell_size).to_f64();
-            let interior = self.dims[k] - 2 * self.reach;
-            // `as` saturates: negative and NaN go to 0, so the clamp below is all that is needed.
-            let c = (u.floor().max(0.0) as usize).min(interior - 1);
-            cell += (c + self.reach) * self.strides[k];
+            cell += self.axis_cell(k, x[k]) * self.strides[k];
         }
         (cell, inside)
+    }
+
+    /// Cell coordinate along axis `k` (ghost layers included) of coordinate `x`, clamped into
+    /// the interior.
+    #[inline(always)]
+    fn axis_cell(&self, k: usize, x: T) -> usize {
+        let u = ((x - self.min[k]) * self.inv_cell_size).to_f64();
+        let interior = self.dims[k] - 2 * self.reach;
+        // `as` saturates: negative and NaN go to 0, so the clamp below is all that is needed.
+        (u.floor().max(0.0) as usize).min(interior - 1) + self.reach
     }
 
     /// Calls `visit` for the particles `j ≠ exclude` of the index ranges `rows` within the search
@@ -642,39 +648,20 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellList<T, D> {
         let radius = radius.min(self.radius);
         let reach = radius + self.cell_size * T::of(1e-3);
         // Cell coordinates (ghost layers included) of the box [point − reach, point + reach].
-        let (mut low, mut high) = ([0usize; D], [0usize; D]);
-        for k in 0..D {
-            let interior = self.dims[k] - 2 * self.reach;
-            let cell = |x: T| {
-                let u = ((x - self.min[k]) * self.inv_cell_size).to_f64();
-                (u.floor().max(0.0) as usize).min(interior - 1) + self.reach
-            };
-            low[k] = cell(point[k] - reach);
-            high[k] = cell(point[k] + reach);
-        }
-        // Rows along axis 0, the other axes counted with axis 1 fastest (memory order).
-        let mut coords = low;
-        let rows = std::iter::from_fn(move || {
-            if coords[D - 1] > high[D - 1] {
-                return None;
+        let low: [usize; D] = std::array::from_fn(|k| self.axis_cell(k, point[k] - reach));
+        let high: [usize; D] = std::array::from_fn(|k| self.axis_cell(k, point[k] + reach));
+        // One index range along axis 0 per row, the other axes counted with axis 1 fastest
+        // (memory order), as `row_offsets` are.
+        let row_count: usize = (1..D).map(|k| high[k] - low[k] + 1).product();
+        let rows = (0..row_count).map(move |row| {
+            let mut rest = row;
+            let mut base = 0;
+            for k in 1..D {
+                let width = high[k] - low[k] + 1;
+                base += (low[k] + rest % width) * self.strides[k];
+                rest /= width;
             }
-            let base: usize = (1..D).map(|k| coords[k] * self.strides[k]).sum();
-            let range = self.cell_start[base + low[0]] as usize
-                ..self.cell_start[base + high[0] + 1] as usize;
-            let mut k = 1;
-            loop {
-                if k >= D {
-                    coords[D - 1] = high[D - 1] + 1;
-                    break;
-                }
-                coords[k] += 1;
-                if coords[k] <= high[k] || k == D - 1 {
-                    break;
-                }
-                coords[k] = low[k];
-                k += 1;
-            }
-            Some(range)
+            self.cell_start[base + low[0]] as usize..self.cell_start[base + high[0] + 1] as usize
         });
         self.scan_batches(positions, point, rows, i, radius * radius, |hits| {
             for &j in hits {
