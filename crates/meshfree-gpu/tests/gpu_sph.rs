@@ -366,9 +366,12 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
     assert_eq!(cpu.steps(), gpu.steps());
 }
 
-/// The 3D hydrostatic tank of the CPU tests (`tests/sph_hydrostatic.rs`) on the GPU: after 1 s
-/// the mean pressure of the lowest fluid layer is hydrostatic within 3 % of ρ0 g H, the column
-/// has stayed at rest and no fluid particle has crossed a wall.
+/// The 3D hydrostatic tank of the CPU tests (`tests/sph_hydrostatic.rs`) on the GPU: after
+/// 0.5 s the mean pressure of the lowest fluid layer is hydrostatic within 3 % of ρ0 g H, the
+/// column has stayed at rest and no fluid particle has crossed a wall. Half the CPU test's
+/// second: on lavapipe a step of these 3,076 particles costs about 60 ms, and the test read
+/// the same at 0.5 s as at 1 s (bottom pressure −1.6 and −1.8 % of ρ0 g H, fastest fluid
+/// particle 0.026 m/s both times), 2 minutes of CI less.
 #[test]
 fn hydrostatic_tank_on_the_gpu() {
     let Some(ctx) = context() else { return };
@@ -382,7 +385,7 @@ fn hydrostatic_tank_on_the_gpu() {
     let speed_bound = 0.05 * (9.81 * depth).sqrt();
     let mut state = ParticleSet::new();
     let mut fastest = 0.0f32;
-    for k in 1..=10 {
+    for k in 1..=5 {
         gpu.advance_to(0.1 * k as f64).unwrap();
         gpu.read_state(&mut state).unwrap();
         let v = (0..state.len())
@@ -414,7 +417,7 @@ fn hydrostatic_tank_on_the_gpu() {
         100.0 * error
     );
     assert!(
-        (gpu.time_f64() - 1.0).abs() < 1e-3,
+        (gpu.time_f64() - 0.5).abs() < 1e-3,
         "stopped at {}",
         gpu.time_f64()
     );
