@@ -81,7 +81,15 @@ fn sph(c: &mut Criterion) {
         c,
         "sph_cpu_kleefsman",
         "paper_h1.5dp_f64_riemann",
-        kleefsman_with::<f64>(0.025, 1.5, paper, PressureDissipation::Riemann { eta: 3.0 }),
+        kleefsman_with::<f64>(
+            0.025,
+            1.5,
+            paper,
+            PressureDissipation::Riemann {
+                eta: 3.0,
+                walls: false,
+            },
+        ),
     );
     bench_solver(
         c,

@@ -157,6 +157,16 @@ fn bad_scenes_name_the_field_and_the_problem() {
             "t_end = 0.01\n[sph]\npair_evaluation = \"twice\"",
             "`sph.pair_evaluation`: `twice` (expected once",
         ),
+        (
+            "t_end = 0.01",
+            "t_end = 0.01\n[sph]\nriemann_walls = true",
+            "`sph.riemann_walls`: true without `riemann = true`",
+        ),
+        (
+            "t_end = 0.01",
+            "t_end = 0.01\n[sph]\nriemann = true\nriemann_walls = true\nboundary = \"dbc\"",
+            "`sph.riemann_walls`: true with `boundary = \"dbc\"`",
+        ),
     ];
     for (from, to, expected) in cases {
         let message = error_of(from, to);

@@ -11,7 +11,8 @@ use meshfree::core::{
 use meshfree::kernels::WendlandC2;
 use meshfree::probes::surface_pressure;
 use meshfree::sph::{
-    DynamicBoundary, ModifiedDynamicBoundary, Slip, SphParameters, SphSolver, SphWall, Tension,
+    DynamicBoundary, ModifiedDynamicBoundary, PressureDissipation, Slip, SphParameters, SphSolver,
+    SphWall, Tension,
 };
 
 const DP: f64 = 0.02;
@@ -638,4 +639,64 @@ fn a_resolved_wall_does_not_hold_water_that_runs_into_it() {
     // Arriving, the wall's pull (towards −x; 0.035 m/s at rest in the test above) is gone:
     // the change is more positive by at least a quarter of it.
     assert!(arriving.1 > arriving.0 + 0.009, "arriving: {arriving:?}");
+}
+
+/// One step of the still tank (water at ρ0 g-hydrostatic, mDBC) with every fluid particle at
+/// `velocity`, with or without the Riemann dissipation at walls: the velocity of particle `id`
+/// after it.
+fn one_riemann_step(velocity: Vector<f64, 2>, walls: bool, id: u32) -> Vector<f64, 2> {
+    let (mut particles, mut params, tank_hi) = still_tank();
+    for i in 0..particles.len() {
+        if particles.kinds()[i].is_fluid() {
+            particles.velocities_mut()[i] = velocity;
+        }
+    }
+    params.pressure_dissipation = PressureDissipation::Riemann { eta: 3.0, walls };
+    one_mdbc_step(particles, &params, tank_hi, Tension::default(), id).0
+}
+
+#[test]
+fn riemann_dissipation_at_walls_stops_water_running_in_and_spares_water_sliding_along() {
+    // Water moving as a whole at 0.5 m/s. Running into the left wall, the particle beside it
+    // is pushed back harder with the wall's share of the Riemann term (its normal is the
+    // wall's, the jump u = 2 × 0.5 m/s). Sliding along the floor (normal ⊥ velocity, jump
+    // ~ 0), the particle on the floor moves as without it: the drag along the wall that the
+    // line-of-centres variant caused (docs/validation.md) is not there.
+    let (particles, _, _) = still_tank();
+    let beside_wall = fluid_id_near(&particles, 0.5 * DP, 0.11);
+    let on_floor = fluid_id_near(&particles, 0.21, 0.5 * DP);
+    let running_in = Vector::from([-0.5, 0.0]);
+    let pushed = one_riemann_step(running_in, true, beside_wall).x
+        - one_riemann_step(running_in, false, beside_wall).x;
+    let sliding = Vector::from([0.5, 0.0]);
+    let (with, without) = (
+        one_riemann_step(sliding, true, on_floor),
+        one_riemann_step(sliding, false, on_floor),
+    );
+    let drag = (with - without).norm();
+    println!(
+        "one step: the wall's Riemann term pushes water running in by {pushed:.3e} m/s; water sliding along the floor changes by {drag:.3e} m/s"
+    );
+    // Pushed back (+x) by the term's ρ0 min(η u, c0) u = 3 kPa over a spacing for one step:
+    // well above the rounding of the comparison (bound 1e-4 m/s).
+    assert!(pushed > 1e-4, "{pushed}");
+    // Sliding, the only normal jump is the fluid's settling within the step, and the term
+    // grows like its square (measured: nothing at all): a thousand times smaller at most.
+    assert!(drag < 1e-3 * pushed, "{drag} vs {pushed}");
+}
+
+#[test]
+fn riemann_dissipation_at_walls_needs_a_model_with_wall_normals() {
+    // DBC's particles carry no surface: the solver refuses the option instead of dropping
+    // the wall's share silently, and names it.
+    let (particles, mut params, _) = still_tank();
+    params.pressure_dissipation = PressureDissipation::Riemann {
+        eta: 3.0,
+        walls: true,
+    };
+    let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
+    let refused =
+        SphSolver::with_kernel_and_boundary(particles, params, kernel, DynamicBoundary).err();
+    let message = refused.map(|e| e.to_string()).unwrap_or_default();
+    assert!(message.contains("Riemann walls"), "{message}");
 }

@@ -527,7 +527,10 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
         (
             DensityDiffusion::MolteniColagrossi { delta: 0.1 },
             Viscosity::Artificial { alpha: 0.01 },
-            PressureDissipation::Riemann { eta: 3.0 },
+            PressureDissipation::Riemann {
+                eta: 3.0,
+                walls: false,
+            },
         ),
     ];
     for (diffusion, viscosity, dissipation) in models {

@@ -86,6 +86,8 @@ pub struct ModifiedDynamicBoundary<T: Real, const D: usize> {
     by_id: Vec<Option<Vector<T, D>>>,
     /// Ghost offsets in the solver's solid order (zero: no ghost node).
     offsets: Vec<Vector<T, D>>,
+    /// The offsets' directions, the wall's normals into the fluid (zero: no ghost node).
+    normals: Vec<Vector<T, D>>,
     /// Each solid's corrected density, interaction velocity and resolution, written in
     /// parallel by the pass and then copied to the pass's slices (kept between passes).
     corrected: Vec<Corrected<T, D>>,
@@ -113,6 +115,7 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
             every_stage: true,
             by_id: ghost_offsets_by_id,
             offsets: Vec::new(),
+            normals: Vec::new(),
             corrected: Vec::new(),
         }
     }
@@ -327,6 +330,12 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
         }
     }
 
+    /// The directions of the ghost offsets: normal to the wall at a face, along the mirror's
+    /// diagonal at a concave edge or corner (zero without a ghost node).
+    fn solid_normals(&self) -> &[Vector<T, D>] {
+        &self.normals
+    }
+
     fn solids_reordered(&mut self, solid_ids: &[u32]) -> Result<(), BoundaryError> {
         self.offsets.clear();
         for &id in solid_ids {
@@ -342,6 +351,15 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
                 }
             }
         }
+        self.normals.clear();
+        self.normals.extend(self.offsets.iter().map(|o| {
+            let length = o.norm();
+            if length > T::zero() {
+                o / length
+            } else {
+                *o
+            }
+        }));
         Ok(())
     }
 

@@ -1,7 +1,7 @@
 use crate::{DynamicBoundary, ModifiedDynamicBoundary};
 use meshfree_core::{
     BoundaryError, BoundaryModel, ParticleKind, Real, SolidDensity, SphBoundary, SphKernel,
-    SphSolidPass,
+    SphSolidPass, Vector,
 };
 
 /// One of the SPH boundary models of this crate, chosen at run time (a scene's `boundary`
@@ -56,6 +56,13 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for SphWall<T, D> {
         match self {
             Self::Dynamic(b) => SphBoundary::<T, D>::solids_reordered(b, solid_ids),
             Self::Modified(b) => b.solids_reordered(solid_ids),
+        }
+    }
+
+    fn solid_normals(&self) -> &[Vector<T, D>] {
+        match self {
+            Self::Dynamic(b) => SphBoundary::<T, D>::solid_normals(b),
+            Self::Modified(b) => b.solid_normals(),
         }
     }
 

@@ -77,6 +77,9 @@ const MDBC: u32 = 64u;
 // may pull the fluid, or none. Neither flag: every pair keeps its pressure sum.
 const MDBC_TENSION_RESOLVED: u32 = 128u;
 const MDBC_TENSION_NOWHERE: u32 = 256u;
+// The Riemann dissipation at mDBC walls too, along the wall's normal (the ghost offset's
+// direction): meshfree_sph's PressureDissipation with `walls`.
+const RIEMANN_WALLS: u32 = 512u;
 // Added to a boundary particle's kind in `pair_side.w` when it may not pull (u32() truncates
 // it away wherever the kind is read).
 const NO_PULL: f32 = 0.5;
@@ -693,6 +696,19 @@ fn interact(@builtin(global_invocation_id) gid: vec3<u32>) {
                 let approach = -v_dot_r / r;
                 pressure_sum = pressure_sum
                     + params.rho0 * min(params.riemann_eta * approach, params.c0) * approach;
+            } else if (params.riemann_eta > 0.0 && kind_b != FLUID
+                && (params.flags & (RIEMANN_WALLS | MDBC)) == (RIEMANN_WALLS | MDBC)) {
+                // The wall's share along its normal n (into the fluid): the jump against the
+                // fluid particle's mirror state, u = 2 (v_wall − v_a)·n (meshfree_sph's
+                // PairConstants::wall_jump and wall_riemann_pressure).
+                let g = ghost[info[b].x];
+                if (g.w > 0.0) {
+                    let jump = -2.0 * dot(vab, normalize(g.xyz));
+                    if (jump > 0.0) {
+                        pressure_sum = pressure_sum
+                            + params.rho0 * min(params.riemann_eta * jump, params.c0) * jump;
+                    }
+                }
             }
             let pulls = fract(side_b.w) == 0.0;
             if (!pulls) {

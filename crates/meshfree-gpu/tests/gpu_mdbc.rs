@@ -222,3 +222,65 @@ fn mdbc_dam_break_agrees_with_the_cpu_over_200_steps() {
     );
     assert_eq!(cpu.steps(), gpu.steps());
 }
+
+#[test]
+fn riemann_dissipation_at_mdbc_walls_matches_the_cpu_in_f32() {
+    let Some(ctx) = context() else { return };
+    // The collapsing column 300 steps in (about 0.05 s), with the Riemann term between fluid
+    // pairs and at the walls along mDBC's normals.
+    let (particles, mut params, mdbc) = dam_break(0.02);
+    params.pressure_dissipation = meshfree_sph::PressureDissipation::Riemann {
+        eta: 3.0,
+        walls: true,
+    };
+    let mut warm = cpu_solver(particles, params.clone(), mdbc.clone());
+    for _ in 0..300 {
+        warm.step().unwrap();
+    }
+    // Everything thrown at the floor and the left wall at 1 m/s on top of the flow: a jump of
+    // 2 m/s against both, the term 12 kPa (the column's hydrostatic pressure is 3 kPa).
+    let mut state = warm.particles().clone();
+    for i in 0..state.len() {
+        if state.kinds()[i].is_fluid() {
+            state.velocities_mut()[i] += V3::new(-1.0, 0.0, -1.0);
+        }
+    }
+    let step_cpu = |params: &SphParameters<f32, 3>| {
+        let mut cpu = cpu_solver(state.clone(), params.clone(), mdbc.clone());
+        cpu.step().unwrap();
+        cpu.particles().clone()
+    };
+    let cpu = step_cpu(&params);
+    let mut fluid_pairs_only = params.clone();
+    fluid_pairs_only.pressure_dissipation = meshfree_sph::PressureDissipation::Riemann {
+        eta: 3.0,
+        walls: false,
+    };
+    let without = step_cpu(&fluid_pairs_only);
+    let mut gpu = gpu_solver(ctx, state, params.clone(), &mdbc);
+    gpu.step().unwrap();
+    let mut after = ParticleSet::new();
+    gpu.read_state(&mut after).unwrap();
+    let v_max = cpu
+        .velocities()
+        .iter()
+        .map(|v| v.norm())
+        .fold(0.0, f32::max);
+    let speed = |p: &ParticleSet<f32, 3>, i: usize| p.velocities()[i].norm();
+    let agreement = worst(&cpu, &after, v_max, speed, |k| k.is_fluid());
+    let effect = worst(&cpu, &without, v_max, speed, |k| k.is_fluid());
+    let rho = worst(
+        &cpu,
+        &after,
+        params.rho0,
+        |p, i| p.densities()[i],
+        |k| k.is_fluid(),
+    );
+    println!(
+        "Riemann at mDBC walls, one step: CPU-GPU worst speed {agreement:.1e} of v_max, density {rho:.1e} rho0; the wall term itself moves speeds by {effect:.1e} of v_max"
+    );
+    // 1e-5 as for mDBC alone (f32 rounding of the correction and of the sums); the term must
+    // matter at least a hundred times more, or the agreement would prove nothing about it.
+    assert!(agreement < 1e-5 && rho < 1e-5, "{agreement} {rho}");
+    assert!(effect > 100.0 * 1e-5, "{effect}");
+}

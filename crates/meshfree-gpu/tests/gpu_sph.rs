@@ -270,7 +270,12 @@ fn one_step_matches_the_cpu_with_other_diffusion_viscosity_and_dissipation() {
     // far more than that agreement (so a GPU that left it out would fail).
     let riemann = one_step_case_with_kernel(
         "the Riemann dissipation, η = 3",
-        |p| p.pressure_dissipation = meshfree_sph::PressureDissipation::Riemann { eta: 3.0 },
+        |p| {
+            p.pressure_dissipation = meshfree_sph::PressureDissipation::Riemann {
+                eta: 3.0,
+                walls: false,
+            }
+        },
         WendlandC2::new,
     );
     let plain = one_step_case_with_kernel("no Riemann dissipation", |_| {}, WendlandC2::new);

@@ -25,6 +25,10 @@ pub struct GpuEngine {
     pub(crate) solid_count: usize,
     /// Whether each solid of `state` may pull the fluid (empty: every solid may).
     pub(crate) solid_tension: Vec<bool>,
+    /// The wall's normal at each solid of `state`, under the Riemann dissipation at walls
+    /// (empty otherwise), and the same by particle id.
+    wall_normals: Vec<Vector<f64, 3>>,
+    normals_by_id: Vec<Vector<f64, 3>>,
     pub(crate) fluid_search: CellList<f64, 3>,
     solid_search: CellList<f64, 3>,
     download: ParticleSet<f32, 3>,
@@ -77,6 +81,15 @@ impl GpuEngine {
                 .solver
                 .use_mdbc(&offsets, mdbc.tension())
                 .map_err(gpu_error)?;
+            if scene.sph.riemann_walls == Some(true) {
+                engine.normals_by_id = mdbc
+                    .ghost_offsets_by_id()
+                    .iter()
+                    .map(|o| o.map_or(Vector::zeros(), |v| v.normalize()))
+                    .collect();
+                engine.synced_steps = None;
+                engine.sync()?;
+            }
         }
         Ok(engine)
     }
@@ -102,6 +115,8 @@ impl GpuEngine {
             state: ParticleSet::new(),
             solid_count: 0,
             solid_tension: Vec::new(),
+            wall_normals: Vec::new(),
+            normals_by_id: Vec::new(),
             fluid_search,
             solid_search,
             download: ParticleSet::new(),
@@ -164,10 +179,29 @@ impl GpuEngine {
                     .map(|&id| pulls[id as usize]),
             );
         }
+        self.wall_normals.clear();
+        if !self.normals_by_id.is_empty() {
+            let by_id = &self.normals_by_id;
+            self.wall_normals.extend(
+                state.ids()[..solid_count]
+                    .iter()
+                    .map(|&id| by_id[id as usize]),
+            );
+        }
         self.state = state;
         self.solid_count = solid_count;
         self.synced_steps = Some(self.solver.steps());
         Ok(())
+    }
+}
+
+impl GpuEngine {
+    /// The walls' normals of the downloaded state in its solid order, for the force probes'
+    /// pair law (empty without the Riemann dissipation at walls, or when `D` is not 3).
+    pub(crate) fn wall_normals<const D: usize>(&self) -> &[Vector<f64, D>] {
+        (&self.wall_normals as &dyn std::any::Any)
+            .downcast_ref::<Vec<Vector<f64, D>>>()
+            .map_or(&[], |v| v.as_slice())
     }
 }
 

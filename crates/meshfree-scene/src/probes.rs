@@ -330,26 +330,32 @@ fn sample_sph<const D: usize>(
             let solid = p.kinds().partition_point(|k| !k.is_fluid());
             // Which walls may pull: the solver's, when the context carries a scene solver
             // (a solver that wraps one passes on its context); otherwise every wall may.
-            let tension: &[bool] = match ctx.solver::<SceneSphSolver<D>>() {
-                Some(s) => s.solid_tension(),
-                None => gpu_tension(ctx),
-            };
-            meshfree_sph::force_on_solids(params, kernel, tension, p, solid, ctx, &|id| {
+            let (tension, normals): (&[bool], &[Vector<f64, D>]) =
+                match ctx.solver::<SceneSphSolver<D>>() {
+                    Some(s) => (s.solid_tension(), s.wall_normals()),
+                    None => gpu_walls(ctx),
+                };
+            meshfree_sph::force_on_solids(params, kernel, tension, normals, p, solid, ctx, &|id| {
                 members[id as usize]
             })[*component]
         }
     }
 }
 
+/// Which walls may pull and the walls' normals of the GPU engine's state (in its solid order).
 #[cfg(feature = "gpu")]
-fn gpu_tension<'a, const D: usize>(ctx: &ProbeContext<'a, f64, D>) -> &'a [bool] {
+fn gpu_walls<'a, const D: usize>(
+    ctx: &ProbeContext<'a, f64, D>,
+) -> (&'a [bool], &'a [Vector<f64, D>]) {
     ctx.solver::<crate::gpu_engine::GpuEngine>()
-        .map_or(&[], |g| &g.solid_tension)
+        .map_or((&[], &[]), |g| (&g.solid_tension, g.wall_normals::<D>()))
 }
 
 #[cfg(not(feature = "gpu"))]
-fn gpu_tension<'a, const D: usize>(_: &ProbeContext<'a, f64, D>) -> &'a [bool] {
-    &[]
+fn gpu_walls<'a, const D: usize>(
+    _: &ProbeContext<'a, f64, D>,
+) -> (&'a [bool], &'a [Vector<f64, D>]) {
+    (&[], &[])
 }
 
 fn sample_mps<const D: usize>(

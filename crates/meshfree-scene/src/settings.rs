@@ -71,6 +71,7 @@ impl Scene {
         if s.riemann == Some(true) {
             p.pressure_dissipation = PressureDissipation::Riemann {
                 eta: s.riemann_eta.unwrap_or(3.0),
+                walls: s.riemann_walls.unwrap_or(false),
             };
         }
         p.escape = if s.remove_escaped.unwrap_or(true) {

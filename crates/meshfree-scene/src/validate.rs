@@ -157,6 +157,20 @@ impl Scene {
             &["molteni", "fourtakas", "fourtakas_full", "none"],
         )?;
         one_of("sph.boundary", &self.sph.boundary, &["dbc", "mdbc"])?;
+        if self.sph.riemann_walls == Some(true) {
+            if self.sph.riemann != Some(true) {
+                return Err(SceneError::field(
+                    "sph.riemann_walls",
+                    "true without `riemann = true` (the wall's share of the Riemann term)",
+                ));
+            }
+            if self.sph.boundary.as_deref() == Some("dbc") {
+                return Err(SceneError::field(
+                    "sph.riemann_walls",
+                    "true with `boundary = \"dbc\"` (it acts along the wall normals of mDBC)",
+                ));
+            }
+        }
         one_of(
             "sph.slip",
             &self.sph.slip,

@@ -7,7 +7,7 @@
 //! | (5) | Wendland C2 kernel (any [`SphKernel`](meshfree_core::SphKernel) plugs in) | `meshfree-kernels` |
 //! | (6) | continuity with δ-SPH density diffusion | [`DensityDiffusion`] |
 //! | (7) | Tait equation of state | [`SphParameters::pressure`] |
-//! | — | low-dissipation Riemann term between fluid pairs (Zhang, Hu & Adams 2017), optional | [`PressureDissipation`] |
+//! | — | low-dissipation Riemann term between fluid pairs (Zhang, Hu & Adams 2017), and at walls along their normals, optional | [`PressureDissipation`] |
 //! | — | dynamic boundary conditions (Crespo et al. 2007) | [`DynamicBoundary`] (`meshfree-boundary`) |
 //! | — | modified DBC with ghost nodes (English et al. 2022) | [`ModifiedDynamicBoundary`] (`meshfree-boundary`) |
 //! | — | symplectic and Verlet integration, variable time step | [`Integrator`] |

@@ -83,6 +83,9 @@ pub struct PairConstants<T: Real, const D: usize> {
     pub diffusion: Option<Diffusion<T>>,
     /// The Riemann dissipation's slope `η`, if any (see [`PairConstants::riemann_pressure`]).
     pub riemann: Option<T>,
+    /// The Riemann dissipation acts on fluid–wall pairs too, along the wall's normal
+    /// ([`PairConstants::wall_riemann_pressure`]).
+    pub riemann_walls: bool,
     /// `ρ0 |g| / B`, for Fourtakas' hydrostatic density difference.
     pub hydrostatic_gz: T,
     /// Taylor coefficients of `(1 + x)^(1/γ) − 1` up to `x⁴`, used instead of `powf` in the
@@ -153,8 +156,12 @@ impl<T: Real, const D: usize> PairConstants<T, D> {
             diffusion,
             riemann: match params.pressure_dissipation {
                 PressureDissipation::None => None,
-                PressureDissipation::Riemann { eta } => Some(eta),
+                PressureDissipation::Riemann { eta, .. } => Some(eta),
             },
+            riemann_walls: matches!(
+                params.pressure_dissipation,
+                PressureDissipation::Riemann { walls: true, .. }
+            ),
             hydrostatic_gz: params.rho0 * g / params.tait_stiffness(),
             hydrostatic_series: None,
         };
@@ -200,8 +207,33 @@ impl<T: Real, const D: usize> PairConstants<T, D> {
         if r <= T::zero() || v_dot_r >= T::zero() {
             return T::zero();
         }
-        let approach = -v_dot_r / r;
-        self.rho0 * (eta * approach).min(self.c0) * approach
+        self.riemann_jump_pressure(eta, -v_dot_r / r)
+    }
+
+    /// `ρ0 min(η u, c0) u` for a velocity jump `u > 0` (a compression), 0 otherwise.
+    #[inline(always)]
+    fn riemann_jump_pressure(&self, eta: T, jump: T) -> T {
+        if jump <= T::zero() {
+            return T::zero();
+        }
+        self.rho0 * (eta * jump).min(self.c0) * jump
+    }
+
+    /// The jump of the wall's Riemann problem for fluid particle `a` at velocity `v_a` and a
+    /// wall moving at `v_wall` with unit normal `n` into the fluid: against its mirror state,
+    /// twice the fluid's approach, `u = 2 (v_wall − v_a)·n` (positive when approaching). The
+    /// [`Neighbour::Solid`] of a fluid–wall pair when [`PairConstants::riemann_walls`] is set.
+    #[inline(always)]
+    pub fn wall_jump(&self, v_a: &Vector<T, D>, v_wall: &Vector<T, D>, n: &Vector<T, D>) -> T {
+        T::of(2.0) * (v_wall - v_a).dot(n)
+    }
+
+    /// What the Riemann dissipation of slope `eta` adds to a fluid–wall pair's `p_a + p_b`
+    /// for the wall's jump `u` ([`PairConstants::wall_jump`]): `ρ0 min(η u, c0) u` when
+    /// `u > 0`, 0 otherwise ([`PressureDissipation`] with `walls`).
+    #[inline(always)]
+    pub fn wall_riemann_pressure(&self, eta: T, jump: T) -> T {
+        self.riemann_jump_pressure(eta, jump)
     }
 }
 
@@ -333,6 +365,29 @@ fn artificial_viscosity<T: Real, const D: usize>(
     alpha * (a.sound_speed + b.sound_speed) * mu / (a.density + b.density)
 }
 
+/// What the neighbour `b` of a fluid particle is, for [`fluid_pair`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Neighbour<T> {
+    /// A fluid particle.
+    Fluid,
+    /// A solid particle, with the jump of its wall's Riemann problem
+    /// ([`PairConstants::wall_jump`]; read only when [`PairConstants::riemann_walls`] is set,
+    /// 0 where the wall has no normal).
+    Solid {
+        /// `u = 2 (v_wall − v_a)·n`.
+        wall_jump: T,
+    },
+}
+
+impl<T: Real> Neighbour<T> {
+    /// A solid neighbour without a wall term.
+    pub fn solid() -> Self {
+        Self::Solid {
+            wall_jump: T::zero(),
+        }
+    }
+}
+
 /// Momentum, Eq. (3) with Π_ab of Eq. (4) (or laminar viscosity), and continuity with the
 /// diffusion of Eq. (6) (fluid pairs only), for fluid particle `a` and neighbour `b` at
 /// `r_ab = offset`, `|r_ab| = r < support`.
@@ -345,15 +400,22 @@ pub fn fluid_pair<T: Real, const D: usize, K: SphKernel<T, D>>(
     b: &PairSide<T, D>,
     offset: &Vector<T, D>,
     r: T,
-    b_is_fluid: bool,
+    neighbour: Neighbour<T>,
     sums: &mut FluidSums<T, D>,
 ) {
     let (grad, vab, inv_r2_eta2, v_dot_r) = pair_kinematics(c, kernel, a, b, offset, r);
     sums.viscous_rate = sums.viscous_rate.max(v_dot_r * inv_r2_eta2);
 
+    let b_is_fluid = neighbour == Neighbour::Fluid;
     let mut pressure_sum = a.pressure + b.pressure;
-    if let Some(eta) = c.riemann.filter(|_| b_is_fluid) {
-        pressure_sum += c.riemann_pressure(eta, v_dot_r, r);
+    if let Some(eta) = c.riemann {
+        match neighbour {
+            Neighbour::Fluid => pressure_sum += c.riemann_pressure(eta, v_dot_r, r),
+            Neighbour::Solid { wall_jump } if c.riemann_walls => {
+                pressure_sum += c.wall_riemann_pressure(eta, wall_jump)
+            }
+            Neighbour::Solid { .. } => {}
+        }
     }
     if !b.pulls {
         // A wall that cannot pull: the pair only ever pushes the fluid particle away.
@@ -866,7 +928,10 @@ mod tests {
             Vector::from([0.0, 0.0]),
             Vector::from([1.0, 1.0]),
         );
-        params.pressure_dissipation = PressureDissipation::Riemann { eta: 3.0 };
+        params.pressure_dissipation = PressureDissipation::Riemann {
+            eta: 3.0,
+            walls: false,
+        };
         PairConstants::with_support(&params, 0.03)
     }
 
@@ -930,7 +995,7 @@ mod tests {
             sum.norm() <= 1e-12 * with.acceleration.norm(),
             "Newton's third law: {sum:?}"
         );
-        let gather = |c: &PairConstants<f64, 2>, b_is_fluid: bool| {
+        let gather = |c: &PairConstants<f64, 2>, neighbour: Neighbour<f64>| {
             let mut sums = FluidSums {
                 acceleration: Vector::zeros(),
                 density_rate: 0.0,
@@ -939,15 +1004,74 @@ mod tests {
                 near_solid: false,
                 viscous_rate: 0.0,
             };
-            fluid_pair(c, &kernel, &a, &b, &offset, r, b_is_fluid, &mut sums);
+            fluid_pair(c, &kernel, &a, &b, &offset, r, neighbour, &mut sums);
             sums.acceleration
         };
-        assert!((gather(&c, true) - with.acceleration).norm() <= 1e-12 * expected);
+        let fluid = Neighbour::Fluid;
+        assert!((gather(&c, fluid) - with.acceleration).norm() <= 1e-12 * expected);
+        let wall = Neighbour::Solid { wall_jump: 2.0 };
         assert_eq!(
-            gather(&c, false),
-            gather(&plain, false),
-            "walls: no dissipation"
+            gather(&c, wall),
+            gather(&plain, wall),
+            "walls without `walls`: no dissipation"
         );
+    }
+
+    /// The wall's share along its normal: the jump is twice the fluid's approach
+    /// (`2 (v_wall − v_a)·n`, exact), a pair approaching at `u` gains exactly
+    /// `m_b ρ0 β u |∇W| r / (ρ_a ρ_b)` (1e-12 relative), and water sliding along the wall or
+    /// leaving it gains nothing (bit for bit).
+    #[test]
+    fn riemann_dissipation_at_walls_acts_along_the_wall_normal_only() {
+        let kernel = meshfree_kernels::WendlandC2::<f64, 2>::new(0.015).unwrap();
+        let mut c = constants();
+        c.riemann_walls = true;
+        let mut plain = c;
+        plain.riemann = None;
+        let n = Vector::from([0.0, 1.0]);
+        let wall_velocity = Vector::from([0.5, 0.0]);
+        // Fluid above a floor moving at 0.5 m/s along x; the wall particle below and behind.
+        let falling = Vector::from([2.0, -1.5]);
+        assert_eq!(c.wall_jump(&falling, &wall_velocity, &n), 3.0);
+        let sliding = Vector::from([-2.0, 0.0]);
+        assert_eq!(c.wall_jump(&sliding, &wall_velocity, &n), 0.0);
+        let rising = Vector::from([0.0, 1.0]);
+        assert_eq!(c.wall_jump(&rising, &wall_velocity, &n), -2.0);
+
+        let wall = PairSide::new(&c, wall_velocity, 1001.0, 0.1, true);
+        let offset = Vector::from([-0.006, 0.01]);
+        let r = offset.norm();
+        let push = |c: &PairConstants<f64, 2>, v: Vector<f64, 2>| {
+            let a = PairSide::new(c, v, 1002.0, 0.1, true);
+            let mut sums = FluidSums {
+                acceleration: Vector::zeros(),
+                density_rate: 0.0,
+                push_only_rate: 0.0,
+                diffusion: 0.0,
+                near_solid: false,
+                viscous_rate: 0.0,
+            };
+            let wall_jump = c.wall_jump(&v, &wall_velocity, &n);
+            let neighbour = Neighbour::Solid { wall_jump };
+            fluid_pair(c, &kernel, &a, &wall, &offset, r, neighbour, &mut sums);
+            sums.acceleration
+        };
+        let extra = push(&c, falling) - push(&plain, falling);
+        let u: f64 = 3.0;
+        let expected = 0.1 * 1000.0 * (3.0 * u).min(c.c0) * u / (1002.0 * 1001.0)
+            * kernel.gradient_factor(r).abs()
+            * r;
+        assert!(
+            (extra.norm() - expected).abs() <= 1e-12 * expected,
+            "{extra:?} vs {expected}"
+        );
+        assert!(
+            extra.dot(&offset) > 0.0,
+            "pushed away from the wall particle"
+        );
+        for v in [sliding, rising] {
+            assert_eq!(push(&c, v), push(&plain, v), "{v:?}: nothing");
+        }
     }
 
     /// A reproducible stream of numbers in [0, 1) (no dependency for one test).
@@ -1011,7 +1135,10 @@ mod tests {
         ] {
             for riemann in [
                 PressureDissipation::None,
-                PressureDissipation::Riemann { eta: T::of(3.0) },
+                PressureDissipation::Riemann {
+                    eta: T::of(3.0),
+                    walls: false,
+                },
             ] {
                 for diffusion in [
                     DensityDiffusion::None,

@@ -78,10 +78,18 @@ pub enum DensityDiffusion<T> {
 /// right one: a compression),
 /// with their low-dissipation limiter `β = min(η u, c0)`; separating pairs are left alone.
 /// Unlike the artificial viscosity (linear in `u`) it grows like `u²` until `u = c0/η`, so it
-/// leaves the slow bulk flow alone and damps the fast approaches of an impact. It acts between
-/// fluid particles only: against a wall particle the line of centres is not the wall's normal,
-/// and the term would drag water sliding along the wall (measured on the Kleefsman case: the
-/// front reached the box late; docs/validation.md, "The impact noise").
+/// leaves the slow bulk flow alone and damps the fast approaches of an impact.
+///
+/// Between fluid and wall particles the line of centres is not the wall's normal: the term
+/// along it would drag water sliding along the wall (measured on the Kleefsman case: the front
+/// reached the box late; docs/validation.md, "The impact noise"). With `walls` the term acts on
+/// fluid–wall pairs along the wall's normal `n` (into the fluid) instead, as SPHinXsys solves
+/// the wall's Riemann problem against the fluid particle's mirror state: the jump is twice the
+/// fluid's approach to the wall, `u = 2 (v_wall − v_a)·n` when positive, and the pair's
+/// `p_a + p_b` gains `ρ0 min(η u, c0) u`. Water sliding along the wall (`u = 0`) feels
+/// nothing. The normals come from the boundary model
+/// ([`SphBoundary::solid_normals`](meshfree_core::SphBoundary::solid_normals): mDBC's ghost
+/// directions); the solver refuses `walls` with a model that has none.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PressureDissipation<T> {
     /// Eq. (3) as printed.
@@ -90,6 +98,8 @@ pub enum PressureDissipation<T> {
     Riemann {
         /// The limiter's slope `η` (3 in Zhang et al.).
         eta: T,
+        /// Also between fluid and wall particles, along the wall's normal.
+        walls: bool,
     },
 }
 
@@ -98,8 +108,9 @@ impl<T: Real> PressureDissipation<T> {
     pub fn convert<U: Real>(self) -> PressureDissipation<U> {
         match self {
             Self::None => PressureDissipation::None,
-            Self::Riemann { eta } => PressureDissipation::Riemann {
+            Self::Riemann { eta, walls } => PressureDissipation::Riemann {
                 eta: U::of(eta.to_f64()),
+                walls,
             },
         }
     }
@@ -384,7 +395,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             | DensityDiffusion::Fourtakas { delta }
             | DensityDiffusion::FourtakasFull { delta } => non_negative("delta", delta)?,
         }
-        if let PressureDissipation::Riemann { eta } = self.pressure_dissipation {
+        if let PressureDissipation::Riemann { eta, .. } = self.pressure_dissipation {
             non_negative("eta", eta)?;
         }
         if let Integrator::Verlet { euler_interval } = self.integrator {

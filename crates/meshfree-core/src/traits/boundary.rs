@@ -174,6 +174,15 @@ pub trait SphBoundary<T: Real, const D: usize>: BoundaryModel<T, D> {
         Ok(())
     }
 
+    /// The wall's unit normal at each solid particle, pointing into the fluid, in the solver's
+    /// solid order (as [`solids_reordered`](Self::solids_reordered) last reported); zero where
+    /// the model knows none. Read by pair laws that act along the wall's normal (the Riemann
+    /// dissipation at walls of `meshfree_sph::PressureDissipation`). The default knows none
+    /// (an empty slice): DBC's particles carry no surface.
+    fn solid_normals(&self) -> &[Vector<T, D>] {
+        &[]
+    }
+
     /// Runs before every interaction pass (the default does nothing).
     fn before_interaction<K: SphKernel<T, D>>(&mut self, kernel: &K, pass: SphSolidPass<'_, T, D>) {
         let _ = (kernel, pass);

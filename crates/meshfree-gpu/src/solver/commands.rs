@@ -39,6 +39,13 @@ impl GpuSphSolver {
 
     /// Runs at most `budget` steps, stopping on the GPU once the time reaches `target`.
     pub(super) fn run_batch(&mut self, target: f64, budget: u32) -> Result<u32, GpuError> {
+        if self.uniform.flags & RIEMANN_WALLS != 0 && self.mdbc_flags == 0 {
+            return Err(GpuError::Unsupported {
+                feature: "the Riemann dissipation at walls without mDBC (it acts along the \
+                          normals of mDBC's ghost nodes)",
+                instead: "call use_mdbc before the first step, or set walls: false",
+            });
+        }
         let target = target.min(f32::MAX as f64);
         let target_hi = target as f32;
         let target_lo = (target - target_hi as f64) as f32;

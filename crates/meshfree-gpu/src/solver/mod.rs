@@ -75,6 +75,8 @@ const HYDROSTATIC_SERIES: u32 = 32;
 const MDBC: u32 = 64;
 const MDBC_TENSION_RESOLVED: u32 = 128;
 const MDBC_TENSION_NOWHERE: u32 = 256;
+/// The Riemann dissipation at mDBC walls, along their normals (`sph.wgsl`).
+const RIEMANN_WALLS: u32 = 512;
 
 const FLUID: u32 = 0;
 const BOUNDARY: u32 = 1;

@@ -102,6 +102,9 @@ pub(super) fn uniform_block(
     if params.escape == EscapePolicy::Remove {
         flags |= REMOVE_ESCAPED;
     }
+    if c.riemann_walls {
+        flags |= RIEMANN_WALLS;
+    }
     let density_limit = match params.density_error_limit {
         Some(limit) => {
             flags |= DENSITY_GUARD;
@@ -189,7 +192,7 @@ pub(super) fn uniform_block(
             reach,
             inv_cell: 1.0 / cell,
             riemann_eta: match params.pressure_dissipation {
-                meshfree_sph::PressureDissipation::Riemann { eta } => eta,
+                meshfree_sph::PressureDissipation::Riemann { eta, .. } => eta,
                 meshfree_sph::PressureDissipation::None => 0.0,
             },
             pad: 0,

@@ -248,6 +248,10 @@ pub struct SphSettings {
     /// The Riemann limiter's slope η (default 3).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub riemann_eta: Option<f64>,
+    /// The Riemann dissipation also between fluid and wall particles, along the wall's normal
+    /// (needs `riemann = true` and the mDBC boundary; default false).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub riemann_walls: Option<bool>,
 }
 
 /// The SPH boundary of a scene that does not name one: mDBC, which measures better than DBC on

@@ -8,11 +8,15 @@ use super::*;
 /// then the fluid; `query` finds neighbours among all of `particles` (a
 /// [`ProbeContext`](meshfree_core::ProbeContext) is such a query);
 /// `solid_tension[b]` says whether solid `b` may pull (see [`SphBoundary::wall_tension`];
-/// empty: every solid may, [`SphSolver::solid_tension`] gives the solver's).
+/// empty: every solid may, [`SphSolver::solid_tension`] gives the solver's);
+/// `wall_normals[b]` is its wall's normal for the Riemann dissipation at walls (empty: none,
+/// [`SphSolver::wall_normals`] gives the solver's).
+#[allow(clippy::too_many_arguments)]
 pub fn force_on_solids<T: Real, const D: usize, K: SphKernel<T, D>, Q>(
     params: &SphParameters<T, D>,
     kernel: &K,
     solid_tension: &[bool],
+    wall_normals: &[Vector<T, D>],
     particles: &ParticleSet<T, D>,
     solid_count: usize,
     query: &Q,
@@ -55,6 +59,9 @@ where
                     };
                     // The pair law seen from the fluid particle; Newton's third law
                     // gives the solid the opposite force.
+                    let wall_jump = wall_normals.get(b).map_or(T::zero(), |n| {
+                        c.wall_jump(&fluid_side.velocity, &p.velocities()[b], n)
+                    });
                     fluid_pair(
                         &c,
                         &kernel,
@@ -62,7 +69,7 @@ where
                         &solid_side,
                         &(-nb.offset),
                         nb.distance,
-                        false,
+                        Neighbour::Solid { wall_jump },
                         &mut sums,
                     );
                     force -= sums.acceleration * fluid_side.mass;
@@ -87,6 +94,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             &self.params,
             &self.kernel,
             &self.fields.solid_tension,
+            self.wall_normals(),
             &self.particles,
             self.solid_count,
             &self.query(),

@@ -111,6 +111,14 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let pos = p.positions();
         let (solid_pos, fluid_pos) = pos.split_at(solid);
         let sides = &self.fields.sides;
+        // The wall's share of the Riemann dissipation, along its normals (checked at build:
+        // one per solid).
+        let wall_normals = if c.riemann_walls && c.riemann.is_some() {
+            self.boundary.solid_normals()
+        } else {
+            &[]
+        };
+        let wall_velocities = &p.velocities()[..solid];
 
         self.fields
             .acceleration
@@ -142,7 +150,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                                     &b,
                                     &nb.offset,
                                     nb.distance,
-                                    true,
+                                    Neighbour::Fluid,
                                     &mut sums,
                                 );
                             }
@@ -151,6 +159,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     solid_search.for_each_near_point(solid_pos, &xa, |nb| {
                         if nb.distance < c.support {
                             let b = sides[nb.index];
+                            let wall_jump = wall_normals.get(nb.index).map_or(T::zero(), |n| {
+                                c.wall_jump(&this.velocity, &wall_velocities[nb.index], n)
+                            });
                             fluid_pair(
                                 &c,
                                 &kernel,
@@ -158,7 +169,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                                 &b,
                                 &nb.offset,
                                 nb.distance,
-                                false,
+                                Neighbour::Solid { wall_jump },
                                 &mut sums,
                             );
                         }

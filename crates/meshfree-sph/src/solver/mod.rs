@@ -5,7 +5,7 @@
 
 use crate::error::SphError;
 use crate::operators::{
-    fluid_pair, FluidLanes, FluidPartial, FluidSums, PairConstants, PairSide, PassLimits,
+    fluid_pair, FluidLanes, FluidPartial, FluidSums, Neighbour, PairConstants, PairSide, PassLimits,
 };
 use crate::params::{EscapePolicy, Integrator, PairEvaluation, SphParameters};
 use meshfree_boundary::DynamicBoundary;
@@ -216,6 +216,16 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         boundary
             .solids_reordered(&particles.ids()[..solid_count])
             .map_err(boundary_failure)?;
+        if constants.riemann_walls && boundary.solid_normals().len() != solid_count {
+            return Err(SphError::Parameter(
+                meshfree_core::ParameterError::Invalid {
+                    name: "pressure_dissipation (Riemann walls)",
+                    value: boundary.solid_normals().len() as f64,
+                    expected: "a boundary model with a wall normal for every solid (mDBC; \
+                               DBC has none)",
+                },
+            ));
+        }
         let mut fields = Fields::new(n, params.integrator);
         if boundary.imposes_velocity() {
             fields.interaction_velocity = vec![Vector::zeros(); solid_count];
@@ -300,6 +310,16 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// every solid may; see [`SphBoundary::wall_tension`]).
     pub fn solid_tension(&self) -> &[bool] {
         &self.fields.solid_tension
+    }
+
+    /// The walls' normals that the pair law reads, in solid order: the boundary model's
+    /// ([`SphBoundary::solid_normals`]) under the Riemann dissipation at walls, else empty.
+    pub fn wall_normals(&self) -> &[Vector<T, D>] {
+        if self.constants.riemann_walls && self.constants.riemann.is_some() {
+            self.boundary.solid_normals()
+        } else {
+            &[]
+        }
     }
 
     /// Number of solid (boundary) particles; they come first in [`particles`](Self::particles).
