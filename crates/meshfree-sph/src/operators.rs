@@ -333,6 +333,20 @@ pub struct FluidSums<T: Real, const D: usize> {
     pub viscous_rate: T,
 }
 
+impl<T: Real, const D: usize> Default for FluidSums<T, D> {
+    /// Nothing added yet.
+    fn default() -> Self {
+        Self {
+            acceleration: Vector::zeros(),
+            density_rate: T::zero(),
+            push_only_rate: T::zero(),
+            diffusion: T::zero(),
+            near_solid: false,
+            viscous_rate: T::zero(),
+        }
+    }
+}
+
 /// What every pair law starts from: `∇W_ab`, `v_ab`, `1/(r² + η²)` and `v_ab·r_ab`.
 #[inline(always)]
 fn pair_kinematics<T: Real, const D: usize, K: SphKernel<T, D>>(
@@ -996,14 +1010,7 @@ mod tests {
             "Newton's third law: {sum:?}"
         );
         let gather = |c: &PairConstants<f64, 2>, neighbour: Neighbour<f64>| {
-            let mut sums = FluidSums {
-                acceleration: Vector::zeros(),
-                density_rate: 0.0,
-                push_only_rate: 0.0,
-                diffusion: 0.0,
-                near_solid: false,
-                viscous_rate: 0.0,
-            };
+            let mut sums = FluidSums::default();
             fluid_pair(c, &kernel, &a, &b, &offset, r, neighbour, &mut sums);
             sums.acceleration
         };
@@ -1043,14 +1050,7 @@ mod tests {
         let r = offset.norm();
         let push = |c: &PairConstants<f64, 2>, v: Vector<f64, 2>| {
             let a = PairSide::new(c, v, 1002.0, 0.1, true);
-            let mut sums = FluidSums {
-                acceleration: Vector::zeros(),
-                density_rate: 0.0,
-                push_only_rate: 0.0,
-                diffusion: 0.0,
-                near_solid: false,
-                viscous_rate: 0.0,
-            };
+            let mut sums = FluidSums::default();
             let wall_jump = c.wall_jump(&v, &wall_velocity, &n);
             let neighbour = Neighbour::Solid { wall_jump };
             fluid_pair(c, &kernel, &a, &wall, &offset, r, neighbour, &mut sums);

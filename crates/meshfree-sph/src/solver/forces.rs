@@ -49,14 +49,7 @@ where
                 if nb.index >= solid && nb.distance < c.support && nb.distance > T::zero() {
                     let a = nb.index;
                     let fluid_side = side(a);
-                    let mut sums = FluidSums {
-                        acceleration: Vector::zeros(),
-                        density_rate: T::zero(),
-                        push_only_rate: T::zero(),
-                        diffusion: T::zero(),
-                        near_solid: false,
-                        viscous_rate: T::zero(),
-                    };
+                    let mut sums = FluidSums::default();
                     // The pair law seen from the fluid particle; Newton's third law
                     // gives the solid the opposite force.
                     let wall_jump = wall_normals.get(b).map_or(T::zero(), |n| {

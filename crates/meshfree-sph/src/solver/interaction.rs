@@ -113,11 +113,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let sides = &self.fields.sides;
         // The wall's share of the Riemann dissipation, along its normals (checked at build:
         // one per solid).
-        let wall_normals = if c.riemann_walls && c.riemann.is_some() {
-            self.boundary.solid_normals()
-        } else {
-            &[]
-        };
+        let wall_normals = wall_normals_read(&c, &self.boundary);
         let wall_velocities = &p.velocities()[..solid];
 
         self.fields

@@ -315,11 +315,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// The walls' normals that the pair law reads, in solid order: the boundary model's
     /// ([`SphBoundary::solid_normals`]) under the Riemann dissipation at walls, else empty.
     pub fn wall_normals(&self) -> &[Vector<T, D>] {
-        if self.constants.riemann_walls && self.constants.riemann.is_some() {
-            self.boundary.solid_normals()
-        } else {
-            &[]
-        }
+        wall_normals_read(&self.constants, &self.boundary)
     }
 
     /// Number of solid (boundary) particles; they come first in [`particles`](Self::particles).
@@ -389,5 +385,19 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// (at most 100 are kept).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
+    }
+}
+
+/// The boundary model's wall normals when the pair law reads them (the Riemann dissipation at
+/// walls), else none: a function of the two fields, so a pass can hold it beside mutable
+/// borrows of the others.
+fn wall_normals_read<'a, T: Real, const D: usize, B: SphBoundary<T, D>>(
+    c: &PairConstants<T, D>,
+    boundary: &'a B,
+) -> &'a [Vector<T, D>] {
+    if c.riemann_walls && c.riemann.is_some() {
+        boundary.solid_normals()
+    } else {
+        &[]
     }
 }
