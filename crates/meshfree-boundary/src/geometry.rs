@@ -127,10 +127,14 @@ impl<const D: usize> SolidShape<D> {
 }
 
 impl<const D: usize> WallGeometry<D> {
-    /// Whether `q` is in the fluid region: inside the tank (if any) and outside every solid.
+    /// Whether `q` is in the fluid region: inside the tank (if any; its inner faces included,
+    /// so a point on a tank wall's surface is wetted) and outside every solid. Inclusive
+    /// because a wall lattice can put a column of floor particles exactly in the plane of a
+    /// tank wall (the Kleefsman tank's 3.22 m at dp 0.04): the probe point above such a
+    /// particle lies on that plane, and with a strict test the column got no ghost node.
     pub fn in_fluid_region(&self, q: &Vector<f64, D>) -> bool {
         let in_tank = self.tank.as_ref().is_none_or(|t| {
-            (0..D).all(|k| q[k] > t.min[k] && (q[k] < t.max[k] || (t.open_top && k == D - 1)))
+            (0..D).all(|k| q[k] >= t.min[k] && (q[k] <= t.max[k] || (t.open_top && k == D - 1)))
         });
         in_tank && !self.solids.iter().any(|s| s.contains(q, 0.0))
     }
@@ -362,6 +366,13 @@ mod tests {
         assert!((off - v([-0.02, 0.0, 0.02])).norm() < 1e-12, "{off:?}");
         let off = g.ghost_offset(&v([0.55, 0.5, -0.01]), dp).unwrap();
         assert!(off.norm() > 0.09, "{off:?}");
+        // A floor particle exactly in the plane of a side wall (a lattice whose spacing does
+        // not divide the tank: the Kleefsman tank at dp 0.04) mirrors across the floor; it
+        // had no ghost node while the tank's faces were not part of the fluid region.
+        for x in [v([1.0, 0.5, -0.01]), v([0.0, 0.5, -0.03])] {
+            let off = g.ghost_offset(&x, dp).unwrap();
+            assert!((off - v([0.0, 0.0, -2.0 * x.z])).norm() < 1e-12, "{x:?}: {off:?}");
+        }
     }
 
     #[test]
