@@ -371,7 +371,10 @@ mod tests {
         // had no ghost node while the tank's faces were not part of the fluid region.
         for x in [v([1.0, 0.5, -0.01]), v([0.0, 0.5, -0.03])] {
             let off = g.ghost_offset(&x, dp).unwrap();
-            assert!((off - v([0.0, 0.0, -2.0 * x.z])).norm() < 1e-12, "{x:?}: {off:?}");
+            assert!(
+                (off - v([0.0, 0.0, -2.0 * x.z])).norm() < 1e-12,
+                "{x:?}: {off:?}"
+            );
         }
     }
 

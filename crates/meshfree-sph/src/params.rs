@@ -89,7 +89,11 @@ pub enum DensityDiffusion<T> {
 /// `p_a + p_b` gains `ρ0 min(η u, c0) u`. Water sliding along the wall (`u = 0`) feels
 /// nothing. The normals come from the boundary model
 /// ([`SphBoundary::solid_normals`](meshfree_core::SphBoundary::solid_normals): mDBC's ghost
-/// directions); the solver refuses `walls` with a model that has none.
+/// directions); the solver refuses `walls` with a model that has none. Measured on the
+/// Kleefsman case at dp 0.04 (docs/validation.md, "The wall's share along its normal"): the
+/// first P1 peak and the impact noise fall by half against fluid pairs only, but the water
+/// stopped at the box's face piles up in front of it (H2 RMSE 0.050 against 0.033 m): off by
+/// default.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PressureDissipation<T> {
     /// Eq. (3) as printed.
