@@ -1,5 +1,6 @@
 //! SPH on the GPU, SPH on the CPU and MPS on the CPU on the same 3D dam breaks (the Kleefsman
-//! case of `cases.md`, built by the scene layer exactly as `dambreak_kleefsman` runs it) at
+//! case of `cases.md`, built by the scene layer as `dambreak_kleefsman` builds it, SPH with the
+//! paper's pair law instead of the case's Riemann term and diffusion next to walls) at
 //! several resolutions. Reports particle-steps per second (all particles, fluid and solid, ×
 //! steps / wall second) and wall seconds per simulated second, which is what a user compares:
 //! MPS takes ~10× larger steps.
@@ -56,6 +57,9 @@ fn bench(c: &mut Criterion) {
             };
             let mut scene = cases::kleefsman(method, dp, 10.0).unwrap();
             scene.sph.boundary = Some(sph_boundary.clone());
+            // The paper's parameters (docs/performance.md's tables), not the case's options.
+            scene.sph.riemann = None;
+            scene.sph.diffusion = None;
             // A speed measurement: a tripped guard is recorded, not fatal.
             scene.guards = meshfree::scene::Guards::Warn;
             let mut engine = match Engine::build_on(&scene, backend) {

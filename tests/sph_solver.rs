@@ -566,6 +566,7 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
     scene.sph.boundary = Some("dbc".into());
     scene.sph.h_over_dp = Some(2.0);
     scene.sph.diffusion = Some("fourtakas".into());
+    scene.sph.riemann = None;
     let particles = scene.initial_particles().unwrap().particles;
     let run = |evaluation: PairEvaluation| {
         let mut params = scene.sph_parameters();

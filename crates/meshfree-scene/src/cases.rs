@@ -18,7 +18,10 @@ pub fn data_file(name: &str) -> String {
 /// Case 1: the MARIN dam break with a box (Kleefsman et al. 2005, SPHERIC Test 2), with the
 /// gauges H1–H4 and the pressure sensors P1–P8 of `cases.md`, compared with the measured H2,
 /// H4, P1 and P3 of the repository's `data/kleefsman_experiment.csv` ([`data_file`]; a plot
-/// whose data file is missing is skipped with a warning).
+/// whose data file is missing is skipped with a warning). SPH runs with mDBC walls, the
+/// low-dissipation Riemann term between fluid particles (`sph.riemann`) and Fourtakas'
+/// diffusion also next to walls (`sph.diffusion = "fourtakas_full"`); set
+/// `scene.sph.riemann = None` and `scene.sph.diffusion = None` for the paper's formulation.
 pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneError> {
     let gauge = |name: &str, x: f64| ProbeSpec::Gauge {
         name: name.into(),
@@ -82,7 +85,12 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
                 compare("H4", "H4_m"),
                 compare("P1", "P1_Pa"),
                 compare("P3", "P3_Pa"),
-            ]
+            ];
+            // Chosen by measurement on this case at dp 0.05, 0.04 and 0.03 against the
+            // paper's formulation (docs/validation.md, "The impact noise"): the impact
+            // rings a fourth as loud and the P1 impulse is within 15 % on both readings.
+            s.sph.riemann = Some(true);
+            s.sph.diffusion = Some("fourtakas_full".into());
         })
         .build()
 }
