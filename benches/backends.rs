@@ -58,8 +58,7 @@ fn bench(c: &mut Criterion) {
             let mut scene = cases::kleefsman(method, dp, 10.0).unwrap();
             scene.sph.boundary = Some(sph_boundary.clone());
             // The paper's parameters (docs/performance.md's tables), not the case's options.
-            scene.sph.riemann = None;
-            scene.sph.diffusion = None;
+            scene.sph.use_paper_pair_law();
             // A speed measurement: a tripped guard is recorded, not fatal.
             scene.guards = meshfree::scene::Guards::Warn;
             let mut engine = match Engine::build_on(&scene, backend) {

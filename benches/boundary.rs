@@ -23,8 +23,7 @@ fn engine(dp: f64, model: &str) -> Engine {
     scene.sph.mdbc_every_stage = Some(every_stage);
     // The paper's pair law, as docs/performance.md measured this bench before the case took
     // the Riemann term and Fourtakas' diffusion next to walls.
-    scene.sph.riemann = None;
-    scene.sph.diffusion = None;
+    scene.sph.use_paper_pair_law();
     let (mut engine, _) = Engine::build(&scene).unwrap();
     for _ in 0..5 {
         engine.step().unwrap();

@@ -563,10 +563,10 @@ fn once_per_pair_pass_matches_the_both_sides_pass() {
     // The scene's Kleefsman case with DBC and h = 2 dp.
     let mut scene =
         meshfree::scene::cases::kleefsman(meshfree::scene::Method::Sph, 0.05, 1.0).unwrap();
+    scene.sph.use_paper_pair_law();
     scene.sph.boundary = Some("dbc".into());
     scene.sph.h_over_dp = Some(2.0);
     scene.sph.diffusion = Some("fourtakas".into());
-    scene.sph.riemann = None;
     let particles = scene.initial_particles().unwrap().particles;
     let run = |evaluation: PairEvaluation| {
         let mut params = scene.sph_parameters();

@@ -20,8 +20,9 @@ pub fn data_file(name: &str) -> String {
 /// H4, P1 and P3 of the repository's `data/kleefsman_experiment.csv` ([`data_file`]; a plot
 /// whose data file is missing is skipped with a warning). SPH runs with mDBC walls, the
 /// low-dissipation Riemann term between fluid particles (`sph.riemann`) and Fourtakas'
-/// diffusion also next to walls (`sph.diffusion = "fourtakas_full"`); set
-/// `scene.sph.riemann = None` and `scene.sph.diffusion = None` for the paper's formulation.
+/// diffusion also next to walls (`sph.diffusion = "fourtakas_full"`);
+/// [`SphSettings::use_paper_pair_law`](crate::SphSettings::use_paper_pair_law) gives
+/// the paper's formulation back.
 pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneError> {
     let gauge = |name: &str, x: f64| ProbeSpec::Gauge {
         name: name.into(),
@@ -87,8 +88,8 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
                 compare("P3", "P3_Pa"),
             ];
             // Chosen by measurement on this case at dp 0.05, 0.04 and 0.03 against the
-            // paper's formulation (docs/validation.md, "The impact noise"): the impact
-            // rings a fourth as loud and the P1 impulse is within 15 % on both readings.
+            // paper's formulation (docs/validation.md, "The dp 0.03 run, and the choice"):
+            // the impact rings less and the P1 impulse converges on both readings.
             s.sph.riemann = Some(true);
             s.sph.diffusion = Some("fourtakas_full".into());
         })

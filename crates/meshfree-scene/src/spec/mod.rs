@@ -254,6 +254,18 @@ pub struct SphSettings {
     pub riemann_walls: Option<bool>,
 }
 
+impl SphSettings {
+    /// Back to the reference paper's pair law: Eq. (3) without the Riemann term and the
+    /// library's density diffusion (Eq. (6)), whatever a case chose (e.g.
+    /// [`cases::kleefsman`](crate::cases::kleefsman)); the other settings stay.
+    pub fn use_paper_pair_law(&mut self) {
+        self.riemann = None;
+        self.riemann_eta = None;
+        self.riemann_walls = None;
+        self.diffusion = None;
+    }
+}
+
 /// The SPH boundary of a scene that does not name one: mDBC, which measures better than DBC on
 /// the Kleefsman case at dp 0.05 and 0.04 (docs/validation.md, "Case 1 with mDBC").
 pub const DEFAULT_SPH_BOUNDARY: &str = "mdbc";
