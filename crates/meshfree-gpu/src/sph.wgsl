@@ -55,7 +55,9 @@ struct Params {
     inv_cell: f32,
     // Slope η of the Riemann dissipation between fluid particles; 0: none.
     riemann_eta: f32,
-    pad1: u32,
+    // ∇·r below which a fluid particle is at the free surface and carries no tension
+    // (meshfree_sph's FreeSurfacePressure::NonNegative); 0: the equation of state everywhere.
+    free_surface_threshold: f32,
     // Imposed linear motions of solids: [2k] velocity and start, [2k + 1].x stop.
     bodies: array<vec4<f32>, 16>,
 }
@@ -161,7 +163,8 @@ override PREDICTOR: bool = true;
 // xyz: velocity, w: mass.
 @group(0) @binding(3) var<storage, read_write> velocity_mass: array<vec4<f32>>;
 // x: index in the host's particle set, y: kind, z: body of an imposed motion (or NO_BODY),
-// w: 1 for an mDBC boundary particle that may not pull the fluid (set by `mdbc`), else 0.
+// w: 1 for an mDBC boundary particle that may not pull the fluid (set by `mdbc`) or a fluid
+// particle at the free surface (set by `free_surface`), else 0.
 @group(0) @binding(4) var<storage, read_write> info: array<vec4<u32>>;
 // Symplectic start of step: [0, n) position and density, [n, 2n) velocity and mass; for a
 // solid particle that moves, [n, 2n) holds its position at t = 0 instead.
@@ -617,6 +620,44 @@ fn hydrostatic_difference(dz: f32) -> f32 {
     return params.rho0 * (pow(1.0 + x, params.inv_gamma) - 1.0);
 }
 
+// The free-surface pressure floor (meshfree_sph's FreeSurfacePressure::NonNegative, dispatched
+// only when it is on): a fluid particle whose divergence of position ∇·r = −Σ_b V_b r_ab·∇W_ab
+// (fluid and boundary neighbours, V_b = m_b/ρ_b) is below the threshold is at the free
+// surface (Lee et al. 2008): info.w = 1, and its pressure is max(p, 0). Runs after the equation
+// of state (scatter, mdbc), before each interaction; reads only the neighbours' 1/ρ and kind,
+// writes only its own pressure.
+@compute @workgroup_size(WG)
+fn free_surface(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let a = gid.x;
+    if (a >= params.n || !is_active() || info[a].y != FLUID) {
+        return;
+    }
+    let xa = position_density[a].xyz;
+    let cell = cell_coords(xa);
+    var divergence = 0.0;
+    let rows = stencil_rows();
+    for (var row = 0u; row < rows; row = row + 1u) {
+        let span = stencil_row(cell, row);
+        for (var b = span.x; b < span.y; b = b + 1u) {
+            if (b == a) {
+                continue;
+            }
+            let offset = xa - position_density[b].xyz;
+            let r = sqrt(dot(offset, offset));
+            if (r >= params.support || u32(pair_side[b].w) == DEAD) {
+                continue;
+            }
+            divergence = divergence
+                - velocity_mass[b].w * pair_side[b].z * r * r * gradient_factor(r);
+        }
+    }
+    let at_surface = divergence < params.free_surface_threshold;
+    info[a].w = select(0u, 1u, at_surface);
+    if (at_surface && pair_side[a].x < 0.0) {
+        pair_side[a].x = 0.0;
+    }
+}
+
 // Accelerations (Eq. (3) with Eq. (4) or laminar viscosity, plus gravity) of fluid particles and
 // density rates (with Eq. (6) for fluid pairs) of fluid and boundary particles. A boundary
 // particle sees only fluid neighbours.
@@ -873,6 +914,10 @@ fn predictor(@builtin(global_invocation_id) gid: vec3<u32>) {
     var rho = xr.w;
     if (kind == FLUID) {
         rho = rho + half * r.w;
+        if (info[i].w != 0u) {
+            // At the free surface: never stretched below ρ0 (FreeSurfacePressure).
+            rho = max(rho, params.rho0);
+        }
         x = x + v * half;
         v = v + r.xyz * half;
     } else {
@@ -924,6 +969,9 @@ fn corrector(@builtin(global_invocation_id) gid: vec3<u32>) {
         rho = xr.w;
     }
     if (kind == FLUID) {
+        if (info[i].w != 0u) {
+            rho = max(rho, params.rho0);
+        }
         let v0 = step_start[n + i].xyz;
         v = v0 + r.xyz * dt;
         x = step_start[i].xyz + (v0 + v) * half;

@@ -284,3 +284,63 @@ fn riemann_dissipation_at_mdbc_walls_matches_the_cpu_in_f32() {
     assert!(agreement < 1e-5 && rho < 1e-5, "{agreement} {rho}");
     assert!(effect > 100.0 * 1e-5, "{effect}");
 }
+
+/// The free-surface pressure floor (`FreeSurfacePressure::NonNegative`, the `free_surface`
+/// kernel) against the CPU model in f32: water stretched 0.5 % below its hydrostatic density
+/// (tension everywhere), 20 steps. At the free surface the floor holds the density at ρ0, so
+/// the number of fluid particles at or above ρ0 counts what it did; the GPU must agree on the
+/// densities to 1e-4 of ρ0 (f32 rounding over 20 steps; the two floors differ only where a
+/// particle's ∇·r lies within rounding of the threshold), and a GPU run without the floor must
+/// not (the control: a kernel that is never dispatched fails).
+#[test]
+fn the_free_surface_floor_matches_the_cpu_in_f32() {
+    let Some(ctx) = context() else { return };
+    let (mut particles, mut params, mdbc) = dam_break(0.02);
+    for i in 0..particles.len() {
+        if particles.kinds()[i].is_fluid() {
+            particles.densities_mut()[i] *= 0.995;
+        }
+    }
+    params.free_surface_pressure = meshfree_sph::FreeSurfacePressure::non_negative(3);
+    let mut cpu = cpu_solver(particles.clone(), params.clone(), mdbc.clone());
+    let mut gpu = gpu_solver(ctx.clone(), particles.clone(), params.clone(), &mdbc);
+    let mut unfloored = params.clone();
+    unfloored.free_surface_pressure = meshfree_sph::FreeSurfacePressure::Unbounded;
+    let mut control = gpu_solver(ctx, particles, unfloored, &mdbc);
+    for _ in 0..20 {
+        cpu.step().unwrap();
+        gpu.step().unwrap();
+        control.step().unwrap();
+    }
+    let (mut state, mut control_state) = (ParticleSet::new(), ParticleSet::new());
+    gpu.read_state(&mut state).unwrap();
+    control.read_state(&mut control_state).unwrap();
+    let at_rho0 = |p: &ParticleSet<f32, 3>| {
+        (0..p.len())
+            .filter(|&i| p.kinds()[i].is_fluid() && p.densities()[i] >= 1000.0)
+            .count()
+    };
+    let fluid = |k: ParticleKind| k == ParticleKind::Fluid;
+    let density = |p: &ParticleSet<f32, 3>, i: usize| p.densities()[i];
+    let floored = worst(cpu.particles(), &state, 1000.0, density, fluid);
+    let not_floored = worst(cpu.particles(), &control_state, 1000.0, density, fluid);
+    let flagged = cpu.free_surface().iter().filter(|&&f| f).count();
+    println!(
+        "free-surface floor, 20 steps: {flagged} particles at the surface; at or above ρ0: CPU {}, GPU {}, GPU without the floor {}; worst density difference {floored:.1e} of ρ0 (without the floor {not_floored:.1e})",
+        at_rho0(cpu.particles()),
+        at_rho0(&state),
+        at_rho0(&control_state)
+    );
+    assert!(
+        flagged > 100,
+        "the column's top and front are at the surface"
+    );
+    assert!(
+        floored < 1e-4,
+        "GPU and CPU floors differ by {floored:e} of ρ0"
+    );
+    assert!(
+        not_floored > 1e-3,
+        "the control must differ: {not_floored:e}"
+    );
+}

@@ -11,8 +11,8 @@ use meshfree_mps::{
     MpsParameters, Preconditioner, PressureGradient, SourceTerm, SurfacePressure, TimeStep,
 };
 use meshfree_sph::{
-    DensityDiffusion, DynamicBoundary, EscapePolicy, PairEvaluation, PressureDissipation,
-    SphParameters, Viscosity,
+    DensityDiffusion, DynamicBoundary, EscapePolicy, FreeSurfacePressure, PairEvaluation,
+    PressureDissipation, SphParameters, Viscosity,
 };
 
 impl Scene {
@@ -73,6 +73,9 @@ impl Scene {
                 eta: s.riemann_eta.unwrap_or(3.0),
                 walls: s.riemann_walls.unwrap_or(false),
             };
+        }
+        if s.free_surface_pressure.as_deref() == Some("non_negative") {
+            p.free_surface_pressure = FreeSurfacePressure::non_negative(D);
         }
         p.escape = if s.remove_escaped.unwrap_or(true) {
             EscapePolicy::Remove

@@ -182,6 +182,11 @@ impl Scene {
             &["resolved", "everywhere", "nowhere"],
         )?;
         one_of(
+            "sph.free_surface_pressure",
+            &self.sph.free_surface_pressure,
+            &["unbounded", "non_negative"],
+        )?;
+        one_of(
             "sph.pair_evaluation",
             &self.sph.pair_evaluation,
             &["once", "both_sides"],

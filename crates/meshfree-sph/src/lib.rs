@@ -49,7 +49,7 @@ pub use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, Slip, SphW
 pub use meshfree_core::guard::GuardAction;
 pub use meshfree_core::{SolidDensity, SphBoundary, SphSolidPass, WallTension};
 pub use params::{
-    DensityDiffusion, EscapePolicy, Integrator, PairEvaluation, Power, PressureDissipation,
-    SphParameters, SphSetup, Viscosity,
+    DensityDiffusion, EscapePolicy, FreeSurfacePressure, Integrator, PairEvaluation, Power,
+    PressureDissipation, SphParameters, SphSetup, Viscosity,
 };
 pub use solver::{force_on_solids, SphCpuBackend, SphSolver};

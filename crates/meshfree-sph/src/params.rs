@@ -120,6 +120,55 @@ impl<T: Real> PressureDissipation<T> {
     }
 }
 
+/// The pressure of fluid particles at a free surface.
+///
+/// A weakly-compressible fluid answers any stretching with a negative pressure, and at a free
+/// surface that tension holds a thin sheet of water onto the corner it runs round (the jet
+/// thrown up the Kleefsman box's face attaches to its top instead of leaving the edge) and rings
+/// acoustically after an impact, where real water is bounded by the atmosphere and lets go.
+/// [`NonNegative`](Self::NonNegative) takes the free-surface particles' pressure as
+/// `max(p, 0)` in the momentum equation and in what probes read (the free-surface condition
+/// `p ≥ 0` applied where the surface is, not in the bulk, whose tension the weakly-compressible
+/// fluid needs to keep its density: a floor everywhere lets the water expand without limit).
+/// A particle is at the free surface when the divergence of position,
+/// `∇·r_a = −Σ_b V_b r_ab·∇_aW_ab` over fluid and solid neighbours, falls below the threshold:
+/// `D` in a full neighbourhood, about `D/2` on a flat surface (Lee et al. 2008, J. Comput. Phys.
+/// 227; the detection of Lind et al. 2012's and DualSPHysics' shifting). Computed afresh before
+/// every interaction pass from the current positions, so it carries no state.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum FreeSurfacePressure<T> {
+    /// The equation of state's pressure everywhere (the reference paper).
+    #[default]
+    Unbounded,
+    /// `max(p, 0)` for fluid particles whose `∇·r` is below `divergence_threshold`.
+    NonNegative {
+        /// `∇·r` below which a particle is at the free surface: `D − 1/2` (1.5 in 2D as in Lee
+        /// et al. 2008; 2.5 in 3D) by [`FreeSurfacePressure::non_negative`].
+        divergence_threshold: T,
+    },
+}
+
+impl<T: Real> FreeSurfacePressure<T> {
+    /// [`NonNegative`](Self::NonNegative) with the threshold `D − 1/2`.
+    pub fn non_negative(dimension: usize) -> Self {
+        Self::NonNegative {
+            divergence_threshold: T::of(dimension as f64 - 0.5),
+        }
+    }
+
+    /// The same rule in another precision.
+    pub fn convert<U: Real>(self) -> FreeSurfacePressure<U> {
+        match self {
+            Self::Unbounded => FreeSurfacePressure::Unbounded,
+            Self::NonNegative {
+                divergence_threshold,
+            } => FreeSurfacePressure::NonNegative {
+                divergence_threshold: U::of(divergence_threshold.to_f64()),
+            },
+        }
+    }
+}
+
 /// Time integration scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
@@ -192,6 +241,8 @@ pub struct SphParameters<T: Real, const D: usize> {
     pub pair_evaluation: PairEvaluation,
     /// Dissipation of the pressure term across pairs (none by default).
     pub pressure_dissipation: PressureDissipation<T>,
+    /// The pressure of free-surface particles (the equation of state's by default).
+    pub free_surface_pressure: FreeSurfacePressure<T>,
     /// Relative density error `|ρ/ρ0 − 1|` of a fluid particle at which the density guard
     /// trips (default 0.3, the [700, 1300] kg/m³ window outside which DualSPHysics excludes
     /// particles: weakly-compressible SPH aims at ~1 %, and 30 % means the run is blowing up
@@ -296,6 +347,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             neighbour_skin: real(self.neighbour_skin),
             pair_evaluation: self.pair_evaluation,
             pressure_dissipation: self.pressure_dissipation.convert(),
+            free_surface_pressure: self.free_surface_pressure.convert(),
             density_error_limit: self.density_error_limit.map(real),
             wall_guard: self.wall_guard,
             guard_action: self.guard_action,
@@ -335,6 +387,7 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
             neighbour_skin: T::zero(),
             pair_evaluation: PairEvaluation::Once,
             pressure_dissipation: PressureDissipation::None,
+            free_surface_pressure: FreeSurfacePressure::Unbounded,
             density_error_limit: Some(T::of(0.3)),
             wall_guard: true,
             guard_action: GuardAction::Stop,
@@ -422,6 +475,20 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
         }
         if let PressureDissipation::Riemann { eta, .. } = self.pressure_dissipation {
             non_negative("eta", eta)?;
+        }
+        if let FreeSurfacePressure::NonNegative {
+            divergence_threshold,
+        } = self.free_surface_pressure
+        {
+            let t = divergence_threshold.to_f64();
+            if !(t > 0.0 && t <= D as f64) {
+                return Err(invalid(
+                    "divergence_threshold",
+                    t,
+                    "a divergence of position in (0, D]: D in a full neighbourhood, about D/2 \
+                     on a flat free surface",
+                ));
+            }
         }
         if let Integrator::Verlet { euler_interval } = self.integrator {
             if euler_interval == 0 {

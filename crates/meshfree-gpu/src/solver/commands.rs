@@ -164,9 +164,13 @@ impl GpuSphSolver {
         pass(encoder, &[(&p.begin_step, 1)]);
         self.encode_sort(encoder);
         let mdbc = self.runs_mdbc();
-        let mut first: Vec<(&wgpu::ComputePipeline, u32)> = Vec::with_capacity(4);
+        let mut first: Vec<(&wgpu::ComputePipeline, u32)> = Vec::with_capacity(5);
         if mdbc {
             first.push((&p.mdbc, groups));
+        }
+        let free_surface = self.uniform.free_surface_threshold > 0.0;
+        if free_surface {
+            first.push((&p.free_surface, groups));
         }
         first.extend([
             (&p.interact_predictor, groups),
@@ -175,9 +179,12 @@ impl GpuSphSolver {
         ]);
         pass(encoder, &first);
         self.encode_sort(encoder);
-        let mut last: Vec<(&wgpu::ComputePipeline, u32)> = Vec::with_capacity(5);
+        let mut last: Vec<(&wgpu::ComputePipeline, u32)> = Vec::with_capacity(6);
         if mdbc {
             last.push((&p.mdbc, groups));
+        }
+        if free_surface {
+            last.push((&p.free_surface, groups));
         }
         last.extend([(&p.interact_corrector, groups), (&p.corrector, groups)]);
         if self.uniform.flags & DENSITY_GUARD != 0 {

@@ -234,6 +234,7 @@ impl GpuSphSolver {
             locate_density: pipeline("locate_density", &[]),
             end_step: pipeline("end_step", &[]),
             mdbc: pipeline("mdbc", &[]),
+            free_surface: pipeline("free_surface", &[]),
         };
 
         let fluid = particles.count_of(ParticleKind::Fluid) as u32;

@@ -17,6 +17,7 @@ pub(super) struct Pipelines {
     pub(super) locate_density: wgpu::ComputePipeline,
     pub(super) end_step: wgpu::ComputePipeline,
     pub(super) mdbc: wgpu::ComputePipeline,
+    pub(super) free_surface: wgpu::ComputePipeline,
 }
 
 pub(super) struct Buffers {

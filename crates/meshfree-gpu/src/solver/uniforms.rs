@@ -45,7 +45,7 @@ pub(super) struct Params {
     pub(super) reach: u32,
     pub(super) inv_cell: f32,
     pub(super) riemann_eta: f32,
-    pub(super) pad: u32,
+    pub(super) free_surface_threshold: f32,
     /// Imposed linear motions: `[2k]` velocity and start, `[2k + 1][0]` stop.
     pub(super) bodies: [[f32; 4]; 2 * MAX_BODIES],
 }
@@ -195,7 +195,12 @@ pub(super) fn uniform_block(
                 meshfree_sph::PressureDissipation::Riemann { eta, .. } => eta,
                 meshfree_sph::PressureDissipation::None => 0.0,
             },
-            pad: 0,
+            free_surface_threshold: match params.free_surface_pressure {
+                meshfree_sph::FreeSurfacePressure::NonNegative {
+                    divergence_threshold,
+                } => divergence_threshold,
+                meshfree_sph::FreeSurfacePressure::Unbounded => 0.0,
+            },
             bodies: [[0.0; 4]; 2 * MAX_BODIES],
         },
         wall_words,

@@ -233,6 +233,11 @@ pub struct SphSettings {
     /// et al.'s pair law) or `"nowhere"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_tension: Option<String>,
+    /// The pressure of fluid particles at a free surface: `"unbounded"` (the equation of
+    /// state's, default) or `"non_negative"` (`max(p, 0)` where `∇·r < D − 1/2`;
+    /// `meshfree_sph::FreeSurfacePressure`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub free_surface_pressure: Option<String>,
     /// Fluid–fluid pairs: `"once"` (each pair once, default) or `"both_sides"` (every pair from
     /// both particles; the same answers to rounding, slower).
     #[serde(skip_serializing_if = "Option::is_none")]

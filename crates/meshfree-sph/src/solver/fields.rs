@@ -32,6 +32,10 @@ pub(super) struct Fields<T: Real, const D: usize> {
     /// The fluid–fluid sums of each fluid particle under [`PairEvaluation::Once`] (empty
     /// otherwise); scratch of the interaction pass, never reordered.
     pub(super) partials: Vec<FluidPartial<T, D>>,
+    /// Whether each fluid particle is at the free surface, under
+    /// [`FreeSurfacePressure::NonNegative`] (empty otherwise); found afresh before every pass,
+    /// never reordered.
+    pub(super) free_surface: Vec<bool>,
 }
 
 /// The fluid partial sums as the slab schedule of the once-per-pair pass writes them.

@@ -25,6 +25,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let dt = self.clip_to_end(dt);
         let half = T::of(0.5) * dt;
         let (boundary_integrates, rho_min) = self.solid_density_rule();
+        let (solid, rho_ref) = (self.solid_count, self.constants.rho0);
+        let at_surface =
+            |flags: &[bool], i: usize| i >= solid && flags.get(i - solid) == Some(&true);
 
         // Predictor.
         let f = &mut self.fields;
@@ -45,6 +48,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 *rho0 = *rho;
                 if p.kind[i].is_fluid() {
                     *rho += half * f.density_rate[i];
+                    if at_surface(&f.free_surface, i) {
+                        *rho = rho.max(rho_ref);
+                    }
                     *x += *v * half;
                     *v += f.acceleration[i] * half;
                 } else if boundary_integrates {
@@ -74,10 +80,12 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 if is_fluid || boundary_integrates {
                     let epsilon = -f.density_rate[i] / *rho * dt;
                     let updated = f.density_start[i] * (two - epsilon) / (two + epsilon);
-                    *rho = if is_fluid {
-                        updated
-                    } else {
+                    *rho = if !is_fluid {
                         updated.max(rho_min)
+                    } else if at_surface(&f.free_surface, i) {
+                        updated.max(rho_ref)
+                    } else {
+                        updated
                     };
                 }
                 if is_fluid {
@@ -102,6 +110,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let dt = self.clip_to_end(dt);
         let euler = self.steps.is_multiple_of(euler_interval as u64);
         let (boundary_integrates, rho_min) = self.solid_density_rule();
+        let (solid, rho_ref) = (self.solid_count, self.constants.rho0);
+        let at_surface =
+            |flags: &[bool], i: usize| i >= solid && flags.get(i - solid) == Some(&true);
         let (half_dt2, two_dt) = (T::of(0.5) * dt * dt, T::of(2.0) * dt);
         let f = &mut self.fields;
         let p = self.particles.split_mut();
@@ -121,10 +132,12 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     let factor = if euler { dt } else { two_dt };
                     let updated = base + factor * f.density_rate[i];
                     *rho_prev = *rho;
-                    *rho = if is_fluid {
-                        updated
-                    } else {
+                    *rho = if !is_fluid {
                         updated.max(rho_min)
+                    } else if at_surface(&f.free_surface, i) {
+                        updated.max(rho_ref)
+                    } else {
+                        updated
                     };
                 }
                 if is_fluid {

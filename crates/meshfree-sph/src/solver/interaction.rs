@@ -40,6 +40,60 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 .with_min_len(1024)
                 .for_each(|(side, &pulls)| side.pulls = pulls);
         }
+        if let FreeSurfacePressure::NonNegative {
+            divergence_threshold,
+        } = self.params.free_surface_pressure
+        {
+            self.floor_free_surface_pressure(divergence_threshold);
+        }
+    }
+
+    /// [`FreeSurfacePressure::NonNegative`]: fluid particles whose divergence of position
+    /// `∇·r_a = −Σ_b V_b r_ab·∇_aW_ab` (fluid and solid neighbours, `V_b = m_b/ρ_b`) is below
+    /// `threshold` take `max(p, 0)`, in what their neighbours read and in the stored pressure.
+    fn floor_free_surface_pressure(&mut self, threshold: T) {
+        let c = self.constants;
+        let kernel = self.kernel;
+        let solid = self.solid_count;
+        let (fluid_search, solid_search) = (&self.fluid_search, &self.solid_search);
+        let pos = self.particles.positions();
+        let (solid_pos, fluid_pos) = pos.split_at(solid);
+        let sides = &self.fields.sides;
+        let flags = &mut self.fields.free_surface;
+        flags.resize(fluid_pos.len(), false);
+        flags
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(256)
+            .for_each(|(i, flag)| {
+                let mut divergence = T::zero();
+                let mut add = |b: &PairSide<T, D>, r: T| {
+                    if r < c.support {
+                        divergence -=
+                            b.mass * b.inverse_density * r * r * kernel.gradient_factor(r);
+                    }
+                };
+                fluid_search.for_each_neighbour(fluid_pos, i, |nb| {
+                    add(&sides[solid + nb.index], nb.distance)
+                });
+                solid_search.for_each_near_point(solid_pos, &fluid_pos[i], |nb| {
+                    add(&sides[nb.index], nb.distance)
+                });
+                *flag = divergence < threshold;
+            });
+        let flags = &self.fields.free_surface;
+        let pressure = &mut self.particles.split_mut().pressure[solid..];
+        self.fields.sides[solid..]
+            .par_iter_mut()
+            .zip(pressure.par_iter_mut())
+            .zip(flags.par_iter())
+            .with_min_len(1024)
+            .for_each(|((side, p), &at_surface)| {
+                if at_surface && side.pressure < T::zero() {
+                    side.pressure = T::zero();
+                    *p = T::zero();
+                }
+            });
     }
 
     /// The boundary model's pass (before the equation of state, so the solids' pressures come

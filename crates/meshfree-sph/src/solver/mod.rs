@@ -7,7 +7,7 @@ use crate::error::SphError;
 use crate::operators::{
     fluid_pair, FluidLanes, FluidPartial, FluidSums, Neighbour, PairConstants, PairSide, PassLimits,
 };
-use crate::params::{EscapePolicy, Integrator, PairEvaluation, SphParameters};
+use crate::params::{EscapePolicy, FreeSurfacePressure, Integrator, PairEvaluation, SphParameters};
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
@@ -310,6 +310,12 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// every solid may; see [`SphBoundary::wall_tension`]).
     pub fn solid_tension(&self) -> &[bool] {
         &self.fields.solid_tension
+    }
+
+    /// Whether each fluid particle (in fluid order, after the solids) was at the free surface
+    /// in the last pass, under [`FreeSurfacePressure::NonNegative`] (empty otherwise).
+    pub fn free_surface(&self) -> &[bool] {
+        &self.fields.free_surface
     }
 
     /// The walls' normals that the pair law reads, in solid order: the boundary model's
