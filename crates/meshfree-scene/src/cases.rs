@@ -93,10 +93,6 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
             // the impact rings less and the P1 impulse converges on both readings.
             s.sph.riemann = Some(true);
             s.sph.diffusion = Some("fourtakas_full".into());
-            // The free surface carries no tension (docs/validation.md, "SPH's suction on the
-            // top of the box"): the jet thrown up the box's face leaves its edge instead of
-            // being held onto its top.
-            s.sph.free_surface_pressure = Some("non_negative".into());
             // Chosen by measurement at dp 0.05 against Eq. (13) (docs/validation.md, "MPS's
             // impact: the mixed source"): the velocity-divergence term restores the impact
             // that Eq. (13)'s relaxation of 0.01 smears (first P1 peak by Eq. 16 9.4 kPa at

@@ -8,6 +8,7 @@
 //! | (6) | continuity with δ-SPH density diffusion | [`DensityDiffusion`] |
 //! | (7) | Tait equation of state | [`SphParameters::pressure`] |
 //! | — | low-dissipation Riemann term between fluid pairs (Zhang, Hu & Adams 2017), and at walls along their normals, optional | [`PressureDissipation`] |
+//! | — | no tension at the free surface (found by the divergence of position, Lee et al. 2008), optional | [`FreeSurfacePressure`] |
 //! | — | dynamic boundary conditions (Crespo et al. 2007) | [`DynamicBoundary`] (`meshfree-boundary`) |
 //! | — | modified DBC with ghost nodes (English et al. 2022) | [`ModifiedDynamicBoundary`] (`meshfree-boundary`) |
 //! | — | symplectic and Verlet integration, variable time step | [`Integrator`] |

@@ -126,10 +126,14 @@ impl<T: Real> PressureDissipation<T> {
 /// surface that tension holds a thin sheet of water onto the corner it runs round (the jet
 /// thrown up the Kleefsman box's face attaches to its top instead of leaving the edge) and rings
 /// acoustically after an impact, where real water is bounded by the atmosphere and lets go.
-/// [`NonNegative`](Self::NonNegative) takes the free-surface particles' pressure as
-/// `max(p, 0)` in the momentum equation and in what probes read (the free-surface condition
-/// `p ≥ 0` applied where the surface is, not in the bulk, whose tension the weakly-compressible
-/// fluid needs to keep its density: a floor everywhere lets the water expand without limit).
+/// [`NonNegative`](Self::NonNegative) applies the free-surface condition `p ≥ 0` where the
+/// surface is: a free-surface particle takes `max(p, 0)` in the momentum equation and in what
+/// probes read, and its density, integrated by continuity, is never let below `ρ0`. Both are
+/// needed: with the pressure floor alone the surface particles, no longer pulled back, go on
+/// stretching, and read a large tension as soon as they have neighbours again (measured on the
+/// Kleefsman case at dp 0.05: −150 kPa on the box top against −35 kPa without a floor). The bulk
+/// keeps its tension, which the weakly-compressible fluid needs to hold its density (a floor
+/// everywhere lets the water expand without limit and trips the density guard).
 /// A particle is at the free surface when the divergence of position,
 /// `∇·r_a = −Σ_b V_b r_ab·∇_aW_ab` over fluid and solid neighbours, falls below the threshold:
 /// `D` in a full neighbourhood, about `D/2` on a flat surface (Lee et al. 2008, J. Comput. Phys.

@@ -50,7 +50,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
 
     /// [`FreeSurfacePressure::NonNegative`]: fluid particles whose divergence of position
     /// `∇·r_a = −Σ_b V_b r_ab·∇_aW_ab` (fluid and solid neighbours, `V_b = m_b/ρ_b`) is below
-    /// `threshold` take `max(p, 0)`, in what their neighbours read and in the stored pressure.
+    /// `threshold` take `max(p, 0)`, in what their neighbours read and in the stored pressure
+    /// (the integrators then keep their density at or above ρ0). Sums in `T`.
     fn floor_free_surface_pressure(&mut self, threshold: T) {
         let c = self.constants;
         let kernel = self.kernel;
