@@ -58,6 +58,13 @@ impl<T: Real, const D: usize> SlabWrites<T, D> {
 }
 
 impl<T: Real, const D: usize> Fields<T, D> {
+    /// Whether particle `i` (solids first, `solid` of them) is fluid flagged at the free surface
+    /// in `flags` ([`Fields::free_surface`]; empty: none is).
+    #[inline(always)]
+    pub(super) fn at_free_surface(flags: &[bool], solid: usize, i: usize) -> bool {
+        i >= solid && flags.get(i - solid) == Some(&true)
+    }
+
     pub(super) fn new(n: usize, integrator: Integrator) -> Self {
         let mut f = Self {
             acceleration: vec![Vector::zeros(); n],

@@ -27,7 +27,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let (boundary_integrates, rho_min) = self.solid_density_rule();
         let (solid, rho_ref) = (self.solid_count, self.constants.rho0);
         let at_surface =
-            |flags: &[bool], i: usize| i >= solid && flags.get(i - solid) == Some(&true);
+            |flags: &[bool], i: usize| Fields::<T, D>::at_free_surface(flags, solid, i);
 
         // Predictor.
         let f = &mut self.fields;
@@ -112,7 +112,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let (boundary_integrates, rho_min) = self.solid_density_rule();
         let (solid, rho_ref) = (self.solid_count, self.constants.rho0);
         let at_surface =
-            |flags: &[bool], i: usize| i >= solid && flags.get(i - solid) == Some(&true);
+            |flags: &[bool], i: usize| Fields::<T, D>::at_free_surface(flags, solid, i);
         let (half_dt2, two_dt) = (T::of(0.5) * dt * dt, T::of(2.0) * dt);
         let f = &mut self.fields;
         let p = self.particles.split_mut();
