@@ -149,7 +149,7 @@ fn mdbc_holds_still_water_against_the_wall_with_hydrostatic_wall_pressure() {
     }
     // Wall-surface pressure within 1.5 % of ρ g d, next to the corner too. Measured: +1.0 to
     // +1.3 % (mDBC) where DBC reads +0.0 to +1.1 %: the goal of 1 % is NOT reached
-    // (docs/validation.md); the bound keeps what was measured from getting worse.
+    // (docs/validation-history.md); the bound keeps what was measured from getting worse.
     for (k, e) in expected.iter().enumerate() {
         let error = (m.pressures[k] - e) / e;
         assert!(
@@ -661,7 +661,7 @@ fn riemann_dissipation_at_walls_stops_water_running_in_and_spares_water_sliding_
     // is pushed back harder with the wall's share of the Riemann term (its normal is the
     // wall's, the jump u = 2 × 0.5 m/s). Sliding along the floor (normal ⊥ velocity, jump
     // ~ 0), the particle on the floor moves as without it: the drag along the wall that the
-    // line-of-centres variant caused (docs/validation.md) is not there.
+    // line-of-centres variant caused (docs/validation-history.md) is not there.
     let (particles, _, _) = still_tank();
     let beside_wall = fluid_id_near(&particles, 0.5 * DP, 0.11);
     let on_floor = fluid_id_near(&particles, 0.21, 0.5 * DP);

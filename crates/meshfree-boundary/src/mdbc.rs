@@ -194,7 +194,7 @@ impl<T: Real, const D: usize> ModifiedDynamicBoundary<T, D> {
 
     /// Where fluid–boundary pairs may pull the fluid towards the wall (default
     /// [`Tension::WhereResolved`]). Measured on the Kleefsman case at dp = 0.05
-    /// (docs/validation.md): with [`Tension::Nowhere`] the surge lifts off the floor and P1's
+    /// (docs/validation-history.md): with [`Tension::Nowhere`] the surge lifts off the floor and P1's
     /// impulse falls from −30 % to −66 %; with [`Tension::Everywhere`] one splash particle
     /// crosses the side wall at a corner at t = 1.16 s, pulled in by its own negative pressure.
     pub fn with_wall_tension(mut self, tension: Tension) -> Self {

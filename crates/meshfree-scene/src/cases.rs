@@ -89,7 +89,7 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
                 compare("P3", "P3_Pa"),
             ];
             // Chosen by measurement on this case at dp 0.05, 0.04 and 0.03 against the
-            // paper's formulation (docs/validation.md, "The dp 0.03 run, and the choice"):
+            // paper's formulation (docs/validation-history.md, "The dp 0.03 run, and the choice"):
             // the impact rings less and the P1 impulse converges on both readings.
             s.sph.riemann = Some(true);
             s.sph.diffusion = Some("fourtakas_full".into());

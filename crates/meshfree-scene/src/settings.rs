@@ -225,7 +225,7 @@ impl Scene {
             p.pressure_gradient = PressureGradient::Symmetric;
         }
         // Scenes default to the surface condition that measured better on the Kleefsman case
-        // (docs/validation.md, "MPS walls and sensors"); the solver's own default is the
+        // (docs/validation-history.md, "MPS walls and sensors"); the solver's own default is the
         // paper's P = 0.
         if s.surface_pressure.as_deref() != Some("zero") {
             p.surface_pressure = SurfacePressure::HalfSpacingHydrostatic;

@@ -82,7 +82,7 @@ pub enum DensityDiffusion<T> {
 ///
 /// Between fluid and wall particles the line of centres is not the wall's normal: the term
 /// along it would drag water sliding along the wall (measured on the Kleefsman case: the front
-/// reached the box late; docs/validation.md, "The impact noise"). With `walls` the term acts on
+/// reached the box late; docs/validation-history.md, "The impact noise"). With `walls` the term acts on
 /// fluid–wall pairs along the wall's normal `n` (into the fluid) instead, as SPHinXsys solves
 /// the wall's Riemann problem against the fluid particle's mirror state: the jump is twice the
 /// fluid's approach to the wall, `u = 2 (v_wall − v_a)·n` when positive, and the pair's
@@ -90,7 +90,7 @@ pub enum DensityDiffusion<T> {
 /// nothing. The normals come from the boundary model
 /// ([`SphBoundary::solid_normals`](meshfree_core::SphBoundary::solid_normals): mDBC's ghost
 /// directions); the solver refuses `walls` with a model that has none. Measured on the
-/// Kleefsman case at dp 0.04 (docs/validation.md, "The wall's share along its normal"): the
+/// Kleefsman case at dp 0.04 (docs/validation-history.md, "The wall's share along its normal"): the
 /// first P1 peak and the impact noise fall by half against fluid pairs only, but the water
 /// stopped at the box's face piles up in front of it (H2 RMSE 0.050 against 0.033 m): off by
 /// default.

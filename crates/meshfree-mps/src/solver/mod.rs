@@ -247,8 +247,9 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
     /// particle centres, has no component along the hole's axis once a particle sits in it. At
     /// l0 = 0.05 m the Kleefsman box is three particles tall and wall on every side: a fluid
     /// particle pushed into such a hole at the impact crept through the box along it (t =
-    /// 0.56–1.06 s) until it reached the dummy layers (docs/validation.md). The surface knows
-    /// where the wall is whatever the lattice, so no hole lets a particle through.
+    /// 0.56–1.06 s) until it reached the dummy layers (docs/validation-history.md, "MPS walls
+    /// and sensors"). The surface knows where the wall is whatever the lattice, so no hole lets
+    /// a particle through.
     pub fn with_wall_surface(mut self, surface: impl WallSurface<D> + 'static) -> Self {
         self.wall_surface = Some(Box::new(surface));
         self

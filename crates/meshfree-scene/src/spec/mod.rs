@@ -272,7 +272,7 @@ impl SphSettings {
 }
 
 /// The SPH boundary of a scene that does not name one: mDBC, which measures better than DBC on
-/// the Kleefsman case at dp 0.05 and 0.04 (docs/validation.md, "Case 1 with mDBC").
+/// the Kleefsman case at dp 0.05 and 0.04 (docs/validation-history.md, "Case 1 with mDBC").
 pub const DEFAULT_SPH_BOUNDARY: &str = "mdbc";
 
 /// MPS settings; `None` keeps the default of [`meshfree_mps::MpsParameters::new`].
