@@ -14,6 +14,10 @@
 //! | `probes` (yes) | [`probes`] | `meshfree-probes`: gauges, pressure sensors, forces |
 //! | `scene` (no) | [`scene`] | `meshfree-scene`: scenes (3D and 2D), TOML, outputs, the `meshfree` command |
 //!
+//! Every crate's error converts into the facade's one [`Error`] with `?` (and it into
+//! `Box<dyn std::error::Error>` or `anyhow::Error`), so a program that uses several crates
+//! needs no error type of its own.
+//!
 //! The physics reference is "A comparison between SPH and MPS methods for dam-breaking event"
 //! (Amaro Jr, Cheng, Buruchenko); doc comments cite its equations by number.
 //!
@@ -26,6 +30,8 @@
 #![warn(missing_docs)]
 
 pub mod cases;
+mod error;
+pub use error::Error;
 #[cfg(feature = "neighbours")]
 pub mod measure;
 #[cfg(feature = "boundary")]
@@ -48,10 +54,12 @@ pub use meshfree_sph as sph;
 
 /// The traits and types most programs need.
 pub mod prelude {
+    pub use crate::Error;
     pub use meshfree_core::{
-        Backend, BoundaryModel, Motion, MpsWeight, Neighbour, NeighbourSearch, ParticleKind,
-        ParticleSet, Permutation, PointQuery, Probe, ProbeContext, Real, Reorder, Solver,
-        SphKernel, StepReport, Vector,
+        boxed, Backend, BoundaryModel, DynSolver, Motion, MpsBoundary, MpsWeight, Neighbour,
+        NeighbourSearch, ParticleKind, ParticleSet, Permutation, PointQuery, Probe, ProbeContext,
+        Real, Reorder, SolidDensity, Solver, SolverError, SphBoundary, SphKernel, SphSolidPass,
+        StepReport, Vector,
     };
 }
 

@@ -402,16 +402,16 @@ fn gpu_solver<const D: usize>(
 /// [`SceneError::Solver`].
 fn solver_error(e: meshfree_core::SolverError) -> SceneError {
     let e = match e.downcast::<meshfree_sph::SphError>() {
-        Ok(e) => return SceneError::Sph(*e),
+        Ok(e) => return SceneError::Sph(e),
         Err(e) => e,
     };
     let e = match e.downcast::<meshfree_mps::MpsError>() {
-        Ok(e) => return SceneError::Mps(*e),
+        Ok(e) => return SceneError::Mps(e),
         Err(e) => e,
     };
     #[cfg(feature = "gpu")]
     let e = match e.downcast::<meshfree_gpu::GpuError>() {
-        Ok(e) => return crate::gpu_engine::gpu_error(*e),
+        Ok(e) => return crate::gpu_engine::gpu_error(e),
         Err(e) => e,
     };
     SceneError::Solver(e)

@@ -160,7 +160,7 @@ impl std::error::Error for SceneError {
             Self::Parameter(e) => Some(e),
             Self::Sph(e) => Some(e),
             Self::Mps(e) => Some(e),
-            Self::Solver(e) => Some(e.as_ref()),
+            Self::Solver(e) => Some(e),
             Self::State(e) => Some(e),
             Self::Run { error, .. } => Some(error.as_ref()),
             _ => None,

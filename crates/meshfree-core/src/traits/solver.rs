@@ -99,8 +99,68 @@ pub trait Solver<T: Real, const D: usize> {
     }
 }
 
-/// Why a boxed solver failed: the solver's own error, boxed.
-pub type SolverError = Box<dyn std::error::Error + Send + Sync + 'static>;
+/// Why a boxed solver ([`DynSolver`]) failed: the solver's own error, boxed.
+///
+/// It is an error type of its own (not a bare `Box<dyn Error + Send + Sync>`, which does not
+/// implement [`Error`](std::error::Error)), so `?` turns it into `Box<dyn Error>`,
+/// `anyhow::Error` or the facade's `meshfree::Error`; [`downcast`](Self::downcast) and
+/// [`downcast_ref`](Self::downcast_ref) get the solver's own error back.
+///
+/// # Example
+/// ```
+/// use meshfree_core::SolverError;
+///
+/// fn caller() -> Result<(), Box<dyn std::error::Error>> {
+///     let failed: Result<(), SolverError> = Err(SolverError::new(std::fmt::Error));
+///     failed?; // E0277 when SolverError was `Box<dyn Error + Send + Sync>`
+///     Ok(())
+/// }
+/// let e = caller().unwrap_err();
+/// assert!(e.downcast_ref::<SolverError>().unwrap().downcast_ref::<std::fmt::Error>().is_some());
+/// ```
+#[derive(Debug)]
+pub struct SolverError(Box<dyn std::error::Error + Send + Sync + 'static>);
+
+impl SolverError {
+    /// Boxes a solver's error.
+    pub fn new(error: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self(Box::new(error))
+    }
+
+    /// The solver's own error, if it is an `E`.
+    pub fn downcast_ref<E: std::error::Error + 'static>(&self) -> Option<&E> {
+        self.0.downcast_ref()
+    }
+
+    /// The solver's own error as an `E`, or this error back.
+    pub fn downcast<E: std::error::Error + 'static>(self) -> Result<E, Self> {
+        self.0.downcast().map(|e| *e).map_err(Self)
+    }
+
+    /// The boxed error.
+    pub fn into_inner(self) -> Box<dyn std::error::Error + Send + Sync + 'static> {
+        self.0
+    }
+}
+
+impl std::fmt::Display for SolverError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The solver's message as it is: this type only carries it.
+        std::fmt::Display::fmt(&self.0, f)
+    }
+}
+
+impl std::error::Error for SolverError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+impl From<Box<dyn std::error::Error + Send + Sync + 'static>> for SolverError {
+    fn from(error: Box<dyn std::error::Error + Send + Sync + 'static>) -> Self {
+        Self(error)
+    }
+}
 
 /// [`Solver`] made object-safe: the same methods with a boxed error, so that one
 /// `Vec<Box<dyn DynSolver<T, D>>>` holds SPH, MPS and a user's solver. Made by [`boxed`].
@@ -172,16 +232,16 @@ impl<T: Real, const D: usize, S: Solver<T, D> + Send> DynSolver<T, D> for Erased
         self.0.steps()
     }
     fn step(&mut self) -> Result<StepReport<T>, SolverError> {
-        Ok(self.0.step()?)
+        self.0.step().map_err(SolverError::new)
     }
     fn advance_to(&mut self, target: T) -> Result<u64, SolverError> {
-        Ok(self.0.advance_to(target)?)
+        self.0.advance_to(target).map_err(SolverError::new)
     }
     fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), SolverError> {
-        Ok(self.0.read_state(out)?)
+        self.0.read_state(out).map_err(SolverError::new)
     }
     fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, SolverError> {
-        Ok(self.0.probe_context()?)
+        self.0.probe_context().map_err(SolverError::new)
     }
     fn set_end_time(&mut self, end: Option<T>) {
         self.0.set_end_time(end)
