@@ -21,7 +21,7 @@ use std::fmt;
 /// }
 /// let error = build().unwrap_err();
 /// assert!(matches!(error, meshfree::Error::Parameter(ParameterError::Invalid { .. })));
-/// assert!(error.to_string().contains("smoothing length"));
+/// assert!(error.to_string().contains("-1"), "{error}"); // the value is named
 /// let _boxed: Box<dyn std::error::Error> = error.into();
 /// # let _ = ParticleSet::<f64, 2>::new();
 /// ```
