@@ -76,8 +76,8 @@ fn bench(c: &mut Criterion) {
             // Steps per timed batch: about a second of work at the rate of a first batch.
             let probe = Instant::now();
             let (t0, s0) = (engine.time(), engine.steps());
-            engine.advance_to(t0 + 1e-12).unwrap();
-            engine.advance_to(engine.time() + 1e-12).unwrap();
+            engine.advance_past(t0 + 1e-12).unwrap();
+            engine.advance_past(engine.time() + 1e-12).unwrap();
             let per_step = probe.elapsed().as_secs_f64() / (engine.steps() - s0) as f64;
             let dt = (engine.time() - t0) / (engine.steps() - s0) as f64;
             let batch = ((1.0 / per_step) as u64).clamp(1, 2000);
@@ -96,7 +96,7 @@ fn bench(c: &mut Criterion) {
                         // About `batch` steps at the mean step so far (the variable Δt makes
                         // it approximate; the line printed below counts the steps taken).
                         engine
-                            .advance_to(engine.time() + batch as f64 * dt)
+                            .advance_past(engine.time() + batch as f64 * dt)
                             .unwrap();
                     }
                     let elapsed = start.elapsed();

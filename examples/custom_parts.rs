@@ -183,6 +183,9 @@ impl<S: Solver<f64, 3>> Solver<f64, 3> for Timed<S> {
     fn set_end_time(&mut self, end: Option<f64>) {
         self.inner.set_end_time(end)
     }
+    fn end_time(&self) -> Option<f64> {
+        self.inner.end_time()
+    }
     fn escaped(&self) -> usize {
         self.inner.escaped()
     }

@@ -392,6 +392,12 @@ fn hydrostatic_tank_on_the_gpu() {
     let mut fastest = 0.0f32;
     for k in 1..=5 {
         gpu.advance_to(0.1 * k as f64).unwrap();
+        // advance_to lands on its target (to the two-float clock's rounding, ~1e-15 s).
+        assert!(
+            (gpu.time_f64() - 0.1 * k as f64).abs() < 1e-12,
+            "{}",
+            gpu.time_f64()
+        );
         gpu.read_state(&mut state).unwrap();
         let v = (0..state.len())
             .filter(|&i| state.kinds()[i].is_fluid())

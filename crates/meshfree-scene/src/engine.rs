@@ -80,10 +80,36 @@ impl Scene {
     pub fn initial_particles_in<const D: usize>(&self) -> Result<SceneParticles<D>, SceneError> {
         match self.method {
             Method::Sph => {
+                let support = 2.0 * self.sph_parameters_in::<D>().smoothing_length();
+                self.initial_particles_with::<D, _>(&DynamicBoundary, support)
+            }
+            Method::Mps => {
+                let support = self.mps_parameters_in::<D>().effective_radius();
+                self.initial_particles_with::<D, _>(&WallAndDummy, support)
+            }
+        }
+    }
+
+    /// The scene's particles as [`initial_particles_in`](Self::initial_particles_in) lays
+    /// them, but with the solid layers that `model` asks for an interaction radius `support`
+    /// ([`BoundaryModel::layer_kinds`]): for a solver built by hand with another kernel or
+    /// boundary model (a kernel of support 4.5 dp needs five DBC layers, where the scene's
+    /// Wendland C2 needs three).
+    pub fn initial_particles_with<const D: usize, M: BoundaryModel<f64, D> + ?Sized>(
+        &self,
+        model: &M,
+        support: f64,
+    ) -> Result<SceneParticles<D>, SceneError> {
+        if !(support.is_finite() && support > 0.0) {
+            return Err(SceneError::field(
+                "support",
+                format!("{support} m: expected a finite interaction radius > 0"),
+            ));
+        }
+        let layers = model.layer_kinds(support, self.dp);
+        match self.method {
+            Method::Sph => {
                 let params = self.sph_parameters_in::<D>();
-                let support = 2.0 * params.smoothing_length();
-                let layers =
-                    BoundaryModel::<f64, D>::layer_kinds(&DynamicBoundary, support, self.dp);
                 let mut generated = self.generate_in::<D>(&layers)?;
                 let depths: Vec<f64> = (0..generated.particles.len())
                     .map(|i| {
@@ -99,11 +125,6 @@ impl Scene {
             }
             Method::Mps => {
                 let params = self.mps_parameters_in::<D>();
-                let layers = BoundaryModel::<f64, D>::layer_kinds(
-                    &WallAndDummy,
-                    params.effective_radius(),
-                    self.dp,
-                );
                 let mut generated = self.generate_in::<D>(&layers)?;
                 // The pressure of still water, ρ0 |g| depth, where MPS solves one (fluid and
                 // wall particles): what the probes read at t = 0, before the first Poisson
@@ -281,9 +302,16 @@ impl<const D: usize> Engine<D> {
         self.solver.step().map_err(solver_error)
     }
 
-    /// Steps until the time reaches `target` (s); batched on the GPU. Returns the steps taken.
+    /// Steps until the time reaches `target` (s), never past it ([`Solver::advance_to`](
+    /// meshfree_core::Solver::advance_to)); batched on the GPU. Returns the steps taken.
     pub fn advance_to(&mut self, target: f64) -> Result<u64, SceneError> {
         self.solver.advance_to(target).map_err(solver_error)
+    }
+
+    /// Steps until the time reaches `target` (s), the last step possibly past it (never past
+    /// the end time); batched on the GPU. Returns the steps taken.
+    pub fn advance_past(&mut self, target: f64) -> Result<u64, SceneError> {
+        self.solver.advance_past(target).map_err(solver_error)
     }
 
     /// Makes no step pass `end` (s): the last step is shortened to land on it (on the GPU, to

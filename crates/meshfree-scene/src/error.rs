@@ -78,6 +78,19 @@ pub enum SceneError {
         /// Whether a checkpoint is there to resume from.
         resumable: bool,
     },
+    /// A kernel whose support reaches past the solid layers the particles were laid with, so
+    /// a fluid particle at a wall would miss part of its kernel (a solver built by hand from
+    /// [`Scene::initial_particles`](crate::Scene::initial_particles) with a wider kernel than
+    /// the scene's; [`Scene::initial_particles_with`](crate::Scene::initial_particles_with)
+    /// lays the layers a kernel needs).
+    KernelBeyondWalls {
+        /// The kernel's support radius, m.
+        support: f64,
+        /// The solid layers the scene laid.
+        layers: usize,
+        /// `layers × dp`, m.
+        thickness: f64,
+    },
     /// A failure after the run had started writing: the outputs so far and `summary.json` are
     /// in `dir`.
     Run {
@@ -146,6 +159,17 @@ impl std::fmt::Display for SceneError {
                 }
                 Ok(())
             }
+            Self::KernelBeyondWalls {
+                support,
+                layers,
+                thickness,
+            } => write!(
+                f,
+                "the kernel's support radius, {support} m, reaches past the {layers} wall layers \
+                 the scene laid ({layers} × dp = {thickness} m): build the particles for this \
+                 kernel (`Scene::initial_particles_with`) or use a kernel of support \
+                 ≤ {thickness} m"
+            ),
             Self::Run { error, dir } => write!(
                 f,
                 "{error} (files written before the failure are in {dir}; summary.json says how far it got)"

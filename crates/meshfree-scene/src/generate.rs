@@ -494,6 +494,28 @@ impl Scene {
 }
 
 impl<const D: usize> SceneParticles<D> {
+    /// The solid layers the walls and solids were laid with.
+    pub fn wall_layers(&self) -> usize {
+        self.layers
+    }
+
+    /// Refuses a kernel whose support radius reaches past the solid layers (`layers × dp`,
+    /// the rule of [`BoundaryModel::layer_kinds`](meshfree_core::BoundaryModel::layer_kinds)
+    /// for DBC and mDBC): a fluid particle at a wall would miss part of its kernel, and its
+    /// density and pressure with it. [`SceneError::KernelBeyondWalls`] names both lengths.
+    pub fn check_kernel_support(&self, support: f64) -> Result<(), SceneError> {
+        let thickness = self.layers as f64 * self.dp;
+        // The layer rule rounds `support / dp` up with a tolerance of 1e-6 (3 dp is 3 layers).
+        if support > thickness * (1.0 + 1e-6) {
+            return Err(SceneError::KernelBeyondWalls {
+                support,
+                layers: self.layers,
+                thickness,
+            });
+        }
+        Ok(())
+    }
+
     /// Warnings for water the lattice realised more than a quarter spacing away from where the
     /// scene put it (e.g. the Kleefsman column, 0.55 m, at dp 0.1: six layers, 0.60 m).
     pub fn warnings(&self) -> Vec<String> {

@@ -245,6 +245,10 @@ impl Solver<f64, 3> for GpuEngine {
         self.solver.advance_to(target)
     }
 
+    fn advance_past(&mut self, target: f64) -> Result<u64, GpuError> {
+        self.solver.advance_past(target)
+    }
+
     fn read_state(&mut self, out: &mut ParticleSet<f64, 3>) -> Result<(), GpuError> {
         self.sync().map_err(gpu_side)?;
         out.clone_from(&self.state);
@@ -267,6 +271,10 @@ impl Solver<f64, 3> for GpuEngine {
 
     fn set_end_time(&mut self, end: Option<f64>) {
         self.solver.set_end_time(end)
+    }
+
+    fn end_time(&self) -> Option<f64> {
+        self.solver.end_time()
     }
 
     fn escaped(&self) -> usize {

@@ -8,7 +8,7 @@ use crate::engine::SceneSphSolver;
 use crate::error::SceneError;
 use crate::generate::{Owner, SceneParticles};
 use crate::spec::{Face, ProbeSpec, Scene, Shape};
-use meshfree_core::{ParticleKind, Probe, ProbeContext, Vector};
+use meshfree_core::{ParticleKind, Probe, ProbeContext, SphKernel, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_probes::{
     kernel_fraction, nearest_pressure, pressure_force, shepard_pressure, surface_pressure,
@@ -63,7 +63,12 @@ impl<const D: usize> Probe<f64, D> for SceneProbe<D> {
     /// Dry sensors read 0.
     fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
         out[0] = match &self.reading {
-            Reading::Sph { params, kernel } => sample_sph(&self.kind, ctx, params, kernel),
+            // With the solver's own kernel where it lends one (a user's may differ from the
+            // scene's Wendland C2), so a probe weights particles as the solver does.
+            Reading::Sph { params, kernel } => match ctx.kernel() {
+                Some(lent) => sample_sph(&self.kind, ctx, params, &lent),
+                None => sample_sph(&self.kind, ctx, params, kernel),
+            },
             Reading::Mps { l0, kernel } => sample_mps(&self.kind, ctx, *l0, kernel),
         };
     }
@@ -273,11 +278,11 @@ impl<const D: usize> ProbeSet<D> {
     }
 }
 
-fn sample_sph<const D: usize>(
+fn sample_sph<const D: usize, K: SphKernel<f64, D>>(
     probe: &Kind<D>,
     ctx: &ProbeContext<'_, f64, D>,
     params: &meshfree_sph::SphParameters<f64, D>,
-    kernel: &WendlandC2<f64, D>,
+    kernel: &K,
 ) -> f64 {
     let p = ctx.particles;
     let positions = p.positions();

@@ -172,6 +172,8 @@ pub fn run_engine<const D: usize>(
 ) -> Result<RunSummary, SceneError> {
     scene.validate()?;
     scene.check_dimensions::<D>()?;
+    let mut engine = engine;
+    check_solver_matches(scene, &mut engine, &generated)?;
     let (estimate, lock) = claim_output(scene)?;
     drive(
         scene,
@@ -185,6 +187,59 @@ pub fn run_engine<const D: usize>(
             _lock: lock,
         },
     )
+}
+
+/// Refuses a solver that was not built from `generated` (the scene's particles): another dp,
+/// another scene or a set it changed gives another particle count, fluid count or mass. A run
+/// of such a solver would score and report the wrong case under this scene's name.
+fn check_solver_matches<const D: usize>(
+    scene: &Scene,
+    engine: &mut Engine<D>,
+    generated: &SceneParticles<D>,
+) -> Result<(), SceneError> {
+    let ctx = engine
+        .solver()
+        .probe_context()
+        .map_err(SceneError::Solver)?;
+    let fluid_mass = |p: &meshfree_core::ParticleSet<f64, D>| -> (usize, f64) {
+        let fluid = (0..p.len()).filter(|&i| p.kinds()[i].is_fluid());
+        (fluid.clone().count(), fluid.map(|i| p.masses()[i]).sum())
+    };
+    let (solver_n, (solver_fluid, solver_mass)) = (ctx.particles.len(), fluid_mass(ctx.particles));
+    let scene_n = generated.particles.len();
+    let (scene_fluid, scene_mass) = fluid_mass(&generated.particles);
+    let mismatch = |what: &str, solver: String, expected: String| {
+        Err(SceneError::field(
+            "solver",
+            format!(
+                "the solver's {what} is {solver}, but the scene (dp {} m) generates {expected}: \
+                 build the solver from this scene's `initial_particles` (same dp and geometry)",
+                scene.dp
+            ),
+        ))
+    };
+    if solver_n != scene_n {
+        return mismatch("particle count", solver_n.to_string(), scene_n.to_string());
+    }
+    if solver_fluid != scene_fluid {
+        return mismatch(
+            "fluid particle count",
+            solver_fluid.to_string(),
+            scene_fluid.to_string(),
+        );
+    }
+    // Sums of the same masses in another order agree to rounding.
+    if (solver_mass - scene_mass).abs() > 1e-9 * scene_mass {
+        return mismatch(
+            "fluid mass",
+            format!("{solver_mass} kg"),
+            format!("{scene_mass} kg"),
+        );
+    }
+    if let Some(kernel) = ctx.kernel() {
+        generated.check_kernel_support(meshfree_core::SphKernel::support_radius(&kernel))?;
+    }
+    Ok(())
 }
 
 /// Before anything is built: the resources checked, the output folder made and locked.
@@ -205,7 +260,7 @@ struct Drive<const D: usize> {
     _lock: OutputLock,
 }
 
-/// Wall seconds an [`Engine::advance_to`] call aims at, so that a stop request, a summary or
+/// Wall seconds an [`Engine::advance_past`] call aims at, so that a stop request, a summary or
 /// the progress bar waits no longer than about this (or one step).
 const CHUNK_WALL_S: f64 = 0.2;
 
@@ -316,7 +371,7 @@ fn drive<const D: usize>(
     let mut last_summary = Instant::now();
     let mut interrupted = false;
     let mut last_progress = 0;
-    // Simulated seconds an advance_to call aims at: one step at first.
+    // Simulated seconds an advance_past call aims at: one step at first.
     let mut chunk = 1e-12_f64;
     let summary_of = |engine: &Engine<D>, state: &RunState, status: String| {
         let wall = state.wall_before + started.elapsed().as_secs_f64();
@@ -509,7 +564,7 @@ fn drive<const D: usize>(
             // once the first step has measured the time step.
             let batched = engine.backend() == Some(ComputeBackend::Gpu) && state.recent_dt > 0.0;
             let advanced = if batched {
-                engine.advance_to(target)
+                engine.advance_past(target)
             } else {
                 step_towards(&mut engine, target, call, &mut state.recent_dt)
             };

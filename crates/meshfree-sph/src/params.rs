@@ -290,7 +290,10 @@ impl<T: Real> DensityDiffusion<T> {
 
 impl<T: Real, const D: usize> SphParameters<T, D> {
     /// Checks that `kernel`'s smoothing length is these parameters' `h_over_dp · dp` (to
-    /// 1e-6 relative), from which every constant of the pair law is derived.
+    /// 1e-6 relative), from which every constant of the pair law is derived, and that a
+    /// sound speed exists for Fourtakas' diffusion over the kernel's support. Whether the
+    /// support fits the wall layers is a property of the particles, not of the parameters:
+    /// the scene layer checks it (`SceneParticles::check_kernel_support`, and `run_engine`).
     pub fn check_kernel<K: SphKernel<T, D>>(&self, kernel: &K) -> Result<(), ParameterError> {
         let h = self.smoothing_length();
         let kh = kernel.smoothing_length();

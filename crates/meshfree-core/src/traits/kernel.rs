@@ -55,6 +55,96 @@ pub trait SphKernel<T: Real, const D: usize>: Copy + Send + Sync + std::fmt::Deb
     }
 }
 
+/// An [`SphKernel`] behind a reference, as a solver lends its kernel to probes
+/// ([`ProbeContext::kernel`](crate::ProbeContext::kernel)): `SphKernel` is `Copy`, so it cannot
+/// be a trait object itself; every kernel is a `KernelFunction` (a blanket implementation), and
+/// [`KernelRef`] turns `&dyn KernelFunction` back into an `SphKernel`.
+pub trait KernelFunction<T: Real, const D: usize>: Send + Sync + std::fmt::Debug {
+    /// [`SphKernel::smoothing_length`].
+    fn smoothing_length(&self) -> T;
+    /// [`SphKernel::support_radius`].
+    fn support_radius(&self) -> T;
+    /// [`SphKernel::normalisation`].
+    fn normalisation(&self) -> T;
+    /// [`SphKernel::value`].
+    fn value(&self, r: T) -> T;
+    /// [`SphKernel::derivative`].
+    fn derivative(&self, r: T) -> T;
+    /// [`SphKernel::gradient_factor`].
+    fn gradient_factor(&self, r: T) -> T;
+}
+
+impl<T: Real, const D: usize, K: SphKernel<T, D>> KernelFunction<T, D> for K {
+    fn smoothing_length(&self) -> T {
+        SphKernel::smoothing_length(self)
+    }
+    fn support_radius(&self) -> T {
+        SphKernel::support_radius(self)
+    }
+    fn normalisation(&self) -> T {
+        SphKernel::normalisation(self)
+    }
+    fn value(&self, r: T) -> T {
+        SphKernel::value(self, r)
+    }
+    fn derivative(&self, r: T) -> T {
+        SphKernel::derivative(self, r)
+    }
+    fn gradient_factor(&self, r: T) -> T {
+        SphKernel::gradient_factor(self, r)
+    }
+}
+
+/// A borrowed kernel of any type, as an [`SphKernel`] (see [`KernelFunction`]).
+///
+/// # Example
+/// ```
+/// use meshfree_core::{KernelFunction, KernelRef, SphKernel};
+///
+/// #[derive(Clone, Copy, Debug)]
+/// struct Flat; // W = 1/π on r < 1 (2D)
+/// impl SphKernel<f64, 2> for Flat {
+///     fn smoothing_length(&self) -> f64 { 0.5 }
+///     fn support_radius(&self) -> f64 { 1.0 }
+///     fn normalisation(&self) -> f64 { 1.0 / std::f64::consts::PI }
+///     fn value(&self, r: f64) -> f64 { if r < 1.0 { self.normalisation() } else { 0.0 } }
+///     fn derivative(&self, _r: f64) -> f64 { 0.0 }
+///     fn gradient_factor(&self, _r: f64) -> f64 { 0.0 }
+/// }
+/// let lent: &dyn KernelFunction<f64, 2> = &Flat;
+/// let kernel = KernelRef(lent);
+/// assert_eq!(kernel.value(0.5), Flat.value(0.5));
+/// ```
+#[derive(Clone, Copy)]
+pub struct KernelRef<'a, T: Real, const D: usize>(pub &'a dyn KernelFunction<T, D>);
+
+impl<T: Real, const D: usize> std::fmt::Debug for KernelRef<'_, T, D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl<T: Real, const D: usize> SphKernel<T, D> for KernelRef<'_, T, D> {
+    fn smoothing_length(&self) -> T {
+        self.0.smoothing_length()
+    }
+    fn support_radius(&self) -> T {
+        self.0.support_radius()
+    }
+    fn normalisation(&self) -> T {
+        self.0.normalisation()
+    }
+    fn value(&self, r: T) -> T {
+        self.0.value(r)
+    }
+    fn derivative(&self, r: T) -> T {
+        self.0.derivative(r)
+    }
+    fn gradient_factor(&self, r: T) -> T {
+        self.0.gradient_factor(r)
+    }
+}
+
 /// An MPS weight function `w(r)` with effective radius `r_e` (Eq. (8) of the reference paper
 /// is the standard instance). Weights are zero for `r ≥ r_e`.
 ///

@@ -21,7 +21,7 @@ pub use boundary::{
     BoundaryError, BoundaryModel, Motion, MpsBoundary, SolidDensity, SphBoundary, SphSolidPass,
     WallSurface, WallTension,
 };
-pub use kernel::{MpsWeight, SphKernel};
+pub use kernel::{KernelFunction, KernelRef, MpsWeight, SphKernel};
 pub use neighbour::{Neighbour, NeighbourSearch, PairSchedule, PointQuery, FORWARD_BATCH};
 pub use probe::{Probe, ProbeContext};
 pub use solver::{boxed, Backend, DynSolver, Solver, SolverError, StepReport};

@@ -3,6 +3,7 @@ use std::ops::Range;
 
 use crate::particles::ParticleSet;
 use crate::real::{Real, Vector};
+use crate::traits::kernel::{KernelFunction, KernelRef};
 use crate::traits::neighbour::{Neighbour, PointQuery};
 
 /// A search over the particles `start..end`, with indices local to that block.
@@ -39,6 +40,7 @@ pub struct ProbeContext<'a, T: Real, const D: usize> {
     pub particles: &'a ParticleSet<T, D>,
     search: Search<'a, T, D>,
     solver: Option<&'a (dyn Any + Send + Sync)>,
+    kernel: Option<&'a dyn KernelFunction<T, D>>,
 }
 
 impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
@@ -62,6 +64,7 @@ impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
                 None,
             ]),
             solver: None,
+            kernel: None,
         }
     }
 
@@ -93,6 +96,7 @@ impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
                 })
             })),
             solver: None,
+            kernel: None,
         }
     }
 
@@ -104,6 +108,7 @@ impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
             particles,
             search: Search::Exhaustive { radius },
             solver: None,
+            kernel: None,
         }
     }
 
@@ -113,6 +118,19 @@ impl<'a, T: Real, const D: usize> ProbeContext<'a, T, D> {
     pub fn with_solver(mut self, solver: &'a (dyn Any + Send + Sync)) -> Self {
         self.solver = Some(solver);
         self
+    }
+
+    /// Lends the solver's SPH kernel to the probes, so that a probe weighting particles with
+    /// a kernel weights them as the solver does ([`kernel`](Self::kernel)).
+    pub fn with_kernel(mut self, kernel: &'a dyn KernelFunction<T, D>) -> Self {
+        self.kernel = Some(kernel);
+        self
+    }
+
+    /// The solver's SPH kernel, if it lent one ([`with_kernel`](Self::with_kernel)); the SPH
+    /// solvers of this workspace do.
+    pub fn kernel(&self) -> Option<KernelRef<'a, T, D>> {
+        self.kernel.map(KernelRef)
     }
 
     /// The solver that made the context, if it attached itself and is an `S`.

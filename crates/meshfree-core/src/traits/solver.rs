@@ -50,6 +50,7 @@ pub struct StepReport<T: Real> {
 ///     }
 /// }
 /// let mut solver = FreeFall { state: ParticleSet::new(), time: 0.0, steps: 0 };
+/// // FreeFall does not honour `set_end_time`, so its eleventh step ends past 0.0105 s.
 /// assert_eq!(solver.advance_to(0.0105).unwrap(), 11);
 /// assert_eq!(solver.steps(), 11);
 /// ```
@@ -64,10 +65,25 @@ pub trait Solver<T: Real, const D: usize> {
     fn steps(&self) -> u64;
     /// Advances one time step.
     fn step(&mut self) -> Result<StepReport<T>, Self::Error>;
-    /// Steps until [`time`](Self::time) reaches `target` and returns the steps taken (none when
-    /// it already has). The default steps one at a time; a backend that can record many steps
-    /// without reading back (the GPU) overrides it.
+    /// Steps until [`time`](Self::time) reaches `target`, never past it, and returns the steps
+    /// taken (none when it already has): the step that would pass `target` is shortened to land
+    /// on it. The default makes `target` the [`end_time`](Self::end_time) for the call
+    /// ([`set_end_time`](Self::set_end_time)) and then puts back the one there was; a solver
+    /// that does not honour `set_end_time` (the default ignores it) may end past `target`, by
+    /// less than a step. To step without shortening any step, use
+    /// [`advance_past`](Self::advance_past).
     fn advance_to(&mut self, target: T) -> Result<u64, Self::Error> {
+        let end = self.end_time();
+        self.set_end_time(Some(target));
+        let advanced = self.advance_past(target);
+        self.set_end_time(end);
+        advanced
+    }
+    /// Steps until [`time`](Self::time) reaches `target` (none when it already has) and returns
+    /// the steps taken; the last one may pass `target` (it lands on the
+    /// [`end_time`](Self::end_time), if one is set). The default steps one at a time; a backend
+    /// that can record many steps without reading back (the GPU) overrides it.
+    fn advance_past(&mut self, target: T) -> Result<u64, Self::Error> {
         let start = self.steps();
         while self.time() < target {
             self.step()?;
@@ -81,9 +97,14 @@ pub trait Solver<T: Real, const D: usize> {
     /// (a GPU backend downloads its state here).
     fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, Self::Error>;
     /// Makes no step pass `end` (s): the step that would is shortened to land on it. The
-    /// default ignores it (the last step may then pass `end`).
+    /// default ignores it (the last step may then pass `end`). A solver that honours it also
+    /// reports it in [`end_time`](Self::end_time) (a wrapper forwards both).
     fn set_end_time(&mut self, end: Option<T>) {
         let _ = end;
+    }
+    /// The time no step passes ([`set_end_time`](Self::set_end_time)); `None` by default.
+    fn end_time(&self) -> Option<T> {
+        None
     }
     /// Fluid particles removed after leaving the domain.
     fn escaped(&self) -> usize {
@@ -204,12 +225,16 @@ pub trait DynSolver<T: Real, const D: usize>: Send {
     fn step(&mut self) -> Result<StepReport<T>, SolverError>;
     /// [`Solver::advance_to`].
     fn advance_to(&mut self, target: T) -> Result<u64, SolverError>;
+    /// [`Solver::advance_past`].
+    fn advance_past(&mut self, target: T) -> Result<u64, SolverError>;
     /// [`Solver::read_state`].
     fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), SolverError>;
     /// [`Solver::probe_context`].
     fn probe_context(&mut self) -> Result<ProbeContext<'_, T, D>, SolverError>;
     /// [`Solver::set_end_time`].
     fn set_end_time(&mut self, end: Option<T>);
+    /// [`Solver::end_time`].
+    fn end_time(&self) -> Option<T>;
     /// [`Solver::escaped`].
     fn escaped(&self) -> usize;
     /// [`Solver::warnings`].
@@ -237,6 +262,9 @@ impl<T: Real, const D: usize, S: Solver<T, D> + Send> DynSolver<T, D> for Erased
     fn advance_to(&mut self, target: T) -> Result<u64, SolverError> {
         self.0.advance_to(target).map_err(SolverError::new)
     }
+    fn advance_past(&mut self, target: T) -> Result<u64, SolverError> {
+        self.0.advance_past(target).map_err(SolverError::new)
+    }
     fn read_state(&mut self, out: &mut ParticleSet<T, D>) -> Result<(), SolverError> {
         self.0.read_state(out).map_err(SolverError::new)
     }
@@ -245,6 +273,9 @@ impl<T: Real, const D: usize, S: Solver<T, D> + Send> DynSolver<T, D> for Erased
     }
     fn set_end_time(&mut self, end: Option<T>) {
         self.0.set_end_time(end)
+    }
+    fn end_time(&self) -> Option<T> {
+        self.0.end_time()
     }
     fn escaped(&self) -> usize {
         self.0.escaped()

@@ -22,6 +22,11 @@ impl Solver<f32, 3> for GpuSphSolver {
         GpuSphSolver::advance_to(self, f64::from(target))
     }
 
+    /// In batches of up to 256 steps per submission ([`GpuSphSolver::advance_past`]).
+    fn advance_past(&mut self, target: f32) -> Result<u64, GpuError> {
+        GpuSphSolver::advance_past(self, f64::from(target))
+    }
+
     fn step(&mut self) -> Result<StepReport<f32>, GpuError> {
         self.run_batch(f64::INFINITY, 1)?;
         Ok(StepReport {
@@ -78,6 +83,10 @@ impl Solver<f32, 3> for GpuSphSolver {
 
     fn set_end_time(&mut self, end: Option<f32>) {
         GpuSphSolver::set_end_time(self, end.map(f64::from))
+    }
+
+    fn end_time(&self) -> Option<f32> {
+        GpuSphSolver::end_time(self).map(|t| t as f32)
     }
 
     fn escaped(&self) -> usize {

@@ -4,10 +4,22 @@
 use super::*;
 
 impl GpuSphSolver {
-    /// Advances until the simulated time reaches `t_end` (or the first error), recording up to
-    /// 256 steps per submission and reading back only the status between submissions. Returns
-    /// the number of steps taken.
+    /// Advances until the simulated time reaches `t_end`, never past it (the step that would
+    /// pass it is shortened on the device, as [`set_end_time`](Self::set_end_time) does), in
+    /// batches as [`advance_past`](Self::advance_past). Returns the number of steps taken.
     pub fn advance_to(&mut self, t_end: f64) -> Result<u64, GpuError> {
+        let end = self.end_time;
+        self.set_end_time(Some(t_end));
+        let advanced = self.advance_past(t_end);
+        self.set_end_time(end);
+        advanced
+    }
+
+    /// Advances until the simulated time reaches `t_end` (or the first error), recording up to
+    /// 256 steps per submission and reading back only the status between submissions; the last
+    /// step may pass `t_end` (it lands on the end time, if one is set). Returns the number of
+    /// steps taken.
+    pub fn advance_past(&mut self, t_end: f64) -> Result<u64, GpuError> {
         let first = self.steps;
         while self.time < t_end {
             let remaining = if self.dt > 0.0 {
@@ -30,11 +42,17 @@ impl GpuSphSolver {
     /// Makes no step pass `end` (s): the step that would is shortened on the device to land on
     /// it (to the two-float clock's rounding, ~1e-15 s). `None` lets steps run past any time.
     pub fn set_end_time(&mut self, end: Option<f64>) {
+        self.end_time = end;
         let end = end.unwrap_or(f32::MAX as f64).min(f32::MAX as f64);
         let hi = end as f32;
         self.status.set(status::END_HI, hi.to_bits());
         self.status
             .set(status::END_LO, ((end - hi as f64) as f32).to_bits());
+    }
+
+    /// The time no step passes ([`set_end_time`](Self::set_end_time)).
+    pub fn end_time(&self) -> Option<f64> {
+        self.end_time
     }
 
     /// Runs at most `budget` steps, stopping on the GPU once the time reaches `target`.

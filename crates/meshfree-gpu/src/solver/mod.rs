@@ -91,8 +91,8 @@ const DEAD: u32 = 2;
 /// Every stage rebuilds the cell list on the GPU (cell index and an atomic histogram, an
 /// exclusive prefix scan, a scatter that sorts the particle state by cell) and then runs the
 /// interaction; a one-thread kernel reduces the time-step criteria. The state stays on the GPU:
-/// [`advance_to`](Self::advance_to) records many steps into one submission, the GPU itself
-/// stops at the target time or at the first error, and only a 256-byte status comes back per
+/// [`advance_to`](Self::advance_to) and [`advance_past`](Self::advance_past) record many steps
+/// into one submission, the GPU itself stops at the target time or at the first error, and only a 256-byte status comes back per
 /// batch. [`read_state`](Solver::read_state) downloads the particles (for probes and snapshots).
 ///
 /// Precision: f32 throughout; the clock is a two-float sum (t_hi + t_lo), so long runs keep
@@ -137,6 +137,8 @@ pub struct GpuSphSolver {
     pulls_by_id: Vec<bool>,
     /// What [`Solver::probe_context`] downloaded and sorted, kept for the next call.
     probe_view: Option<ProbeView>,
+    /// The time no step passes ([`GpuSphSolver::set_end_time`]), as the host knows it.
+    end_time: Option<f64>,
     /// The kernel's numbers the uniforms hold, and the shader with its WGSL.
     kernel: KernelShape,
     shader: String,
@@ -319,6 +321,7 @@ impl GpuSphSolver {
             mdbc_flags: 0,
             pulls_by_id: Vec::new(),
             probe_view: None,
+            end_time: None,
             kernel: shape,
             shader,
         };

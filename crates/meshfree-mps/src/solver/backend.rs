@@ -91,6 +91,15 @@ impl<
         MpsSolver::set_end_time(self, end)
     }
 
+    fn end_time(&self) -> Option<f64> {
+        self.end_time
+    }
+
+    /// [`MpsSolver::advance_to`]: the last two steps share what is left evenly.
+    fn advance_to(&mut self, target: f64) -> Result<u64, MpsError> {
+        MpsSolver::advance_to(self, target)
+    }
+
     fn escaped(&self) -> usize {
         self.escaped
     }

@@ -262,6 +262,35 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         self.end_time = end;
     }
 
+    /// The time no step passes ([`set_end_time`](Self::set_end_time)).
+    pub fn end_time(&self) -> Option<f64> {
+        self.end_time
+    }
+
+    /// Steps until the time reaches `target`, never past it, and returns the steps taken. The
+    /// pressure's source is divided by Δt² (Eq. (13) of the reference paper), so a sliver of a
+    /// last step would read another pressure from the same flow: where what is left lies
+    /// between one and two time steps, the last two steps share it evenly, so no step is
+    /// shorter than half the time-step rule's (unless `target` itself is that close).
+    pub fn advance_to(&mut self, target: f64) -> Result<u64, MpsError> {
+        let (end, start) = (self.end_time, self.steps);
+        while self.time < target {
+            let (remaining, dt) = (target - self.time, self.time_step());
+            let split = dt < remaining && remaining < 2.0 * dt;
+            self.end_time = Some(if split {
+                self.time + 0.5 * remaining
+            } else {
+                target
+            });
+            if let Err(e) = self.step() {
+                self.end_time = end;
+                return Err(e);
+            }
+        }
+        self.end_time = end;
+        Ok(self.steps - start)
+    }
+
     /// The particles, in the solver's current (cell-sorted) order.
     pub fn particles(&self) -> &ParticleSet<f64, D> {
         &self.particles

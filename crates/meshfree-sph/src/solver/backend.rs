@@ -97,6 +97,10 @@ impl<
         SphSolver::set_end_time(self, end)
     }
 
+    fn end_time(&self) -> Option<T> {
+        self.end_time
+    }
+
     fn escaped(&self) -> usize {
         self.escaped
     }

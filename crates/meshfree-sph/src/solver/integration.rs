@@ -157,6 +157,28 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         Ok(dt)
     }
 
+    /// Sets every stored pressure from the density the step ended with (Eq. (7); under
+    /// [`FreeSurfacePressure::NonNegative`] not below 0 where the last pass found the free
+    /// surface), so `particles().pressures()` after a step is the state's, not the mid-step
+    /// density's that the corrector used. One pass over the particles; the next stage sets
+    /// them again from its own densities.
+    fn refresh_stored_pressures(&mut self) {
+        let (c, solid) = (self.constants, self.solid_count);
+        let floored = &self.fields.free_surface;
+        let p = self.particles.split_mut();
+        p.pressure
+            .par_iter_mut()
+            .zip(p.density.par_iter())
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, (pressure, &rho))| {
+                *pressure = c.pressure(rho);
+                if Fields::<T, D>::at_free_surface(floored, solid, i) {
+                    *pressure = pressure.max(T::zero());
+                }
+            });
+    }
+
     /// The step `dt`, shortened to land on the end time if it would pass it.
     pub(super) fn clip_to_end(&mut self, dt: T) -> T {
         match self.end_time {
@@ -174,6 +196,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             Integrator::Symplectic => self.step_symplectic()?,
             Integrator::Verlet { euler_interval } => self.step_verlet(euler_interval)?,
         };
+        self.refresh_stored_pressures();
         self.check_guards()?;
         self.steps += 1;
         self.time = self.landing.take().unwrap_or(self.time + dt);

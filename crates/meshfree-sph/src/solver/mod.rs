@@ -277,16 +277,20 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         self.end_time = end;
     }
 
+    /// The time no step passes ([`set_end_time`](Self::set_end_time)).
+    pub fn end_time(&self) -> Option<T> {
+        self.end_time
+    }
+
     /// Switches how the fluid–fluid pairs are evaluated (the answers agree to rounding).
     pub fn set_pair_evaluation(&mut self, evaluation: PairEvaluation) {
         self.params.pair_evaluation = evaluation;
     }
 
     /// The particles, in the solver's current order: solids first, then the fluid, each block
-    /// sorted by cell. Positions, velocities and densities are those at the end of the last
-    /// step; the stored pressures are those the last interaction pass used (the symplectic
-    /// corrector's, from the mid-step densities), so a probe that wants the pressure of the
-    /// current state evaluates Eq. (6) on `densities()`, as the scene's probes do.
+    /// sorted by cell. Positions, velocities, densities and pressures are those at the end of
+    /// the last step (each pressure from its density by Eq. (7), not the mid-step one the
+    /// symplectic corrector used).
     pub fn particles(&self) -> &ParticleSet<T, D> {
         &self.particles
     }
@@ -385,6 +389,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             (&self.solid_search, 0..solid),
             (&self.fluid_search, solid..n),
         )
+        .with_kernel(&self.kernel)
     }
 
     /// Warnings of guards that tripped under [`GuardAction::Warn`](meshfree_core::guard::GuardAction::Warn)
