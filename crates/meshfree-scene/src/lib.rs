@@ -60,5 +60,5 @@ pub use run::{resume, run, run_engine, RunOptions, CHECKPOINT_FILE};
 pub use spec::{
     Comparison, Domain, Face, FluidBlock, FluidProperties, Guards, LinearMotionSpec, Method,
     MpsSettings, OutputSettings, Placement, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid,
-    SphSettings, Tank,
+    SphSettings, Tank, DEFAULT_SPH_BOUNDARY,
 };
