@@ -7,7 +7,7 @@ use meshfree::core::{Backend, ParticleSet, Solver, Vector};
 fn drive<S, B: Backend<f64, 2, S>>(
     backend: &B,
     particles: ParticleSet<f64, 2>,
-    setup: &S,
+    setup: S,
     t_end: f64,
 ) -> (u64, ParticleSet<f64, 2>) {
     let n = particles.len();
@@ -32,9 +32,9 @@ fn one_driver_runs_both_methods() {
         Vector::from([0.3, 0.3]),
         Vector::from([0.3, 0.5]),
     );
-    let (sph_steps, _) = drive(&meshfree::sph::SphCpuBackend, particles, &params, 0.05);
+    let (sph_steps, _) = drive(&meshfree::sph::SphCpuBackend, particles, params, 0.05);
     let (particles, params) = common::mps_tank::<2>(0.05, 0.3, 0.3);
-    let (mps_steps, _) = drive(&meshfree::mps::MpsCpuBackend, particles, &params, 0.05);
+    let (mps_steps, _) = drive(&meshfree::mps::MpsCpuBackend, particles, params, 0.05);
     // MPS steps are limited by the flow speed, SPH's by the speed of sound: far fewer MPS steps.
     assert!(
         mps_steps * 3 < sph_steps,
@@ -66,9 +66,9 @@ fn the_driver_passes_kernel_weight_and_wall_models_through_the_backends() {
         Vector::from([0.6, 0.5]),
     );
     let kernel = CubicSpline::new(params.smoothing_length()).unwrap();
-    let default = drive(&SphCpuBackend, particles.clone(), &params, 0.05).1;
+    let default = drive(&SphCpuBackend, particles.clone(), params.clone(), 0.05).1;
     let setup = SphSetup::with(params, kernel, DynamicBoundary);
-    let cubic = drive(&SphCpuBackend, particles, &setup, 0.05).1;
+    let cubic = drive(&SphCpuBackend, particles, setup, 0.05).1;
     // A dam break of 5 cm spacing moves ~1 cm in 0.05 s; another kernel moves it differently.
     let sph_difference = difference(&default, &cubic);
     assert!(
@@ -78,9 +78,9 @@ fn the_driver_passes_kernel_weight_and_wall_models_through_the_backends() {
 
     let (particles, params) = common::mps_tank::<2>(0.05, 0.3, 0.3);
     let weight = SmoothStandardWeight::new(params.effective_radius()).unwrap();
-    let default = drive(&MpsCpuBackend, particles.clone(), &params, 0.05).1;
+    let default = drive(&MpsCpuBackend, particles.clone(), params.clone(), 0.05).1;
     let setup = MpsSetup::with(params, weight, WallAndDummy);
-    let smooth = drive(&MpsCpuBackend, particles, &setup, 0.05).1;
+    let smooth = drive(&MpsCpuBackend, particles, setup, 0.05).1;
     let mps_difference = difference(&default, &smooth);
     assert!(
         mps_difference > 1e-9,

@@ -2,6 +2,8 @@
 //! boundary model, add a probe and hand the scene engine its own solver) and checks what it
 //! produced.
 
+mod common;
+
 #[allow(dead_code)]
 #[path = "../examples/custom_parts.rs"]
 mod custom_parts;
@@ -45,10 +47,18 @@ fn the_scene_engine_runs_boxed_builtin_and_user_solvers_with_a_user_probe() {
     let t_end = 0.3;
     let outcomes = custom_parts::run_all(&out, 0.1, t_end).unwrap();
     assert_eq!(outcomes.len(), 3);
+    assert!(
+        outcomes[2].wall_passes.is_some_and(|p| p > 0),
+        "the user's wall never ran"
+    );
     let mut fronts = Vec::new();
     for o in &outcomes {
         let s = &o.summary;
         assert_eq!(s.status, "completed", "{}", o.solver);
+        if let Some(passes) = o.wall_passes {
+            // The user's wall ran before each of the two interactions of every step.
+            assert_eq!(passes, 2 * s.steps, "{}", o.solver);
+        }
         // The CPU solvers' last step lands on t_end (the wrapper passes set_end_time on).
         assert_eq!(s.simulated_time_s, t_end, "{}", o.solver);
         let csv = std::fs::read_to_string(o.dir.join("probes.csv")).unwrap();
@@ -96,4 +106,44 @@ fn the_scene_engine_runs_boxed_builtin_and_user_solvers_with_a_user_probe() {
         );
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The user's repulsive wall (Monaghan & Kajtar 2009, through the wall-force hook) on the 2D
+/// dam break next to DBC and mDBC, dp 0.05, to 0.62 s: it holds the water (no particle lost,
+/// none below the floor's surface), its hooks ran at every stage and pushed, its front
+/// follows DBC's within 0.25 m and the Koshizuka & Oka data within 0.3 m.
+///
+/// Tolerance: the SPH solver tests' 0.25 m against the data (`tests/sph_solver.rs` says why
+/// the front leads) holds for DBC (largest lead 0.19 m) and mDBC (0.20 m); the repulsive wall
+/// leads by up to 0.27 m (at 0.27 s; likely, not measured: its bottom row stands further off
+/// the floor, where the wall's viscous pairs are weaker). 0.3 m still fails for a wall that lets the water through or
+/// throws it (a K of the front's v², 2 g H, runs 0.41 m ahead).
+#[test]
+fn the_repulsive_wall_holds_the_dam_break_and_its_front_follows_dbc_and_the_data() {
+    let data = common::read_pairs(&common::measured_data("koshizuka_oka_1996_front.csv"));
+    let runs = custom_parts::dam_break_walls(0.05, 0.62).unwrap();
+    let names: Vec<&str> = runs.iter().map(|r| r.wall).collect();
+    assert_eq!(names, ["DBC", "mDBC", "Monaghan-Kajtar"]);
+    for r in &runs {
+        assert_eq!(r.fluid.0, r.fluid.1, "{}: particles lost", r.wall);
+        assert!(
+            r.lowest > 0.0,
+            "{}: a particle {} m below the floor",
+            r.wall,
+            r.lowest
+        );
+        common::assert_front_follows(r.wall, &r.front, &data, 0.6, 0.3);
+    }
+    let (passes, pushes, largest) = runs[2].repulsion.unwrap();
+    // Symplectic: two interactions a step, each with its density pass and its force pass.
+    assert_eq!((passes, pushes), (2 * runs[2].steps, 2 * runs[2].steps));
+    // It holds 2 m of water: its pushes reach well past gravity.
+    assert!(largest > 10.0 * 9.81, "largest push {largest} m/s²");
+    let dbc = &runs[0].front;
+    for (&(t, x), &(_, x_dbc)) in runs[2].front.iter().zip(dbc) {
+        assert!(
+            (x - x_dbc).abs() < 0.25,
+            "t = {t:.2}: front {x} against DBC's {x_dbc}"
+        );
+    }
 }

@@ -45,6 +45,6 @@ pub use state::{Checkpoint, StateError, StateRecord};
 pub use traits::{
     boxed, Backend, BoundaryError, BoundaryModel, DynSolver, KernelFunction, KernelRef, Motion,
     MpsBoundary, MpsWeight, Neighbour, NeighbourSearch, PairSchedule, PointQuery, Probe,
-    ProbeContext, SolidDensity, Solver, SolverError, SphBoundary, SphKernel, SphSolidPass,
-    StepReport, WallSurface, WallTension, FORWARD_BATCH,
+    ProbeContext, SolidDensity, Solver, SolverError, SphBoundary, SphKernel, SphPhysics,
+    SphSolidPass, SphWallForcePass, StepReport, WallSurface, WallTension, FORWARD_BATCH,
 };

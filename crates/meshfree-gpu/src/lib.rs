@@ -24,7 +24,7 @@
 //!     particles.densities_mut()[i] = params.hydrostatic_density(depth);
 //! }
 //! // Fails with a clear message (and a hint to use the CPU backend) where no adapter exists.
-//! let mut solver = GpuBackend::new().build(particles, &params)?;
+//! let mut solver = GpuBackend::new().build(particles, params)?;
 //! solver.advance_to(0.1)?;
 //! let mut state = ParticleSet::new();
 //! solver.read_state(&mut state)?;

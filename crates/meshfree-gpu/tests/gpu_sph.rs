@@ -149,8 +149,8 @@ fn one_step_case_with_kernel<K: GpuKernel>(
     configure(&mut params);
     let kernel = kernel(params.smoothing_length()).unwrap();
     let setup = SphSetup::with(params, kernel, DynamicBoundary);
-    let mut cpu = SphCpuBackend.build(state.clone(), &setup).unwrap();
-    let mut gpu = GpuBackend::with_context(ctx).build(state, &setup).unwrap();
+    let mut cpu = SphCpuBackend.build(state.clone(), setup.clone()).unwrap();
+    let mut gpu = GpuBackend::with_context(ctx).build(state, setup).unwrap();
     let cpu_dt = cpu.step().unwrap().dt;
     let gpu_dt = gpu.step().unwrap().dt;
     let mut after = ParticleSet::new();
@@ -235,7 +235,7 @@ fn the_gpu_backend_refuses_boundary_models_it_does_not_run_naming_them() {
     let e = backend
         .build(
             particles.clone(),
-            &SphSetup::with(params.clone(), kernel, Sponge),
+            SphSetup::with(params.clone(), kernel, Sponge),
         )
         .unwrap_err();
     assert!(matches!(&e, GpuError::UnsupportedBoundary { name } if name == "sponge (test)"));
@@ -243,7 +243,7 @@ fn the_gpu_backend_refuses_boundary_models_it_does_not_run_naming_them() {
     let offsets = vec![None; particles.len()];
     let once = ModifiedDynamicBoundary::new(offsets, Slip::WallVelocity).with_every_stage(false);
     let e = backend
-        .build(particles, &SphSetup::with(params, kernel, once))
+        .build(particles, SphSetup::with(params, kernel, once))
         .unwrap_err();
     assert!(e.to_string().contains("first stage"), "{e}");
 }

@@ -417,6 +417,25 @@ impl<T: Real, const D: usize> SphParameters<T, D> {
         c0 * c0 * self.rho0 / self.gamma
     }
 
+    /// What a boundary model reads of these parameters ([`meshfree_core::SphPhysics`]).
+    pub fn physics(&self) -> meshfree_core::SphPhysics<T, D> {
+        let (artificial_viscosity, kinematic_viscosity) = match self.viscosity {
+            Viscosity::Artificial { alpha } => (alpha, T::zero()),
+            Viscosity::Laminar { nu } => (T::zero(), nu),
+        };
+        meshfree_core::SphPhysics {
+            dp: self.dp,
+            smoothing_length: self.smoothing_length(),
+            rho0: self.rho0,
+            sound_speed: self.sound_speed(),
+            gamma: self.gamma,
+            tait_stiffness: self.tait_stiffness(),
+            gravity: self.gravity,
+            artificial_viscosity,
+            kinematic_viscosity,
+        }
+    }
+
     /// Pressure of density `rho` by the Tait equation, Eq. (7): `B [(ρ/ρ0)^γ − 1]`.
     pub fn pressure(&self, rho: T) -> T {
         self.tait_stiffness() * (Power::new(self.gamma).of(rho / self.rho0) - T::one())

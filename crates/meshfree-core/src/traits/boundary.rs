@@ -64,6 +64,74 @@ pub enum SolidDensity<T> {
     Imposed,
 }
 
+/// The physics of an SPH run, as a boundary model reads it ([`SphSolidPass::physics`],
+/// [`SphWallForcePass::physics`]): spacing, smoothing length, the Tait equation of state of
+/// Eq. (7), gravity and the viscosity of the momentum equation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphPhysics<T: Real, const D: usize> {
+    /// Particle spacing `dp` (m).
+    pub dp: T,
+    /// Smoothing length `h` (m).
+    pub smoothing_length: T,
+    /// Reference density ρ0 (kg/m³).
+    pub rho0: T,
+    /// Speed of sound `c0` at ρ0 (m/s).
+    pub sound_speed: T,
+    /// Exponent γ of the Tait equation.
+    pub gamma: T,
+    /// Stiffness `B = c0² ρ0 / γ` of the Tait equation (Pa).
+    pub tait_stiffness: T,
+    /// Gravity (m/s²).
+    pub gravity: Vector<T, D>,
+    /// Coefficient α of the artificial viscosity of Eq. (4); 0 under laminar viscosity.
+    pub artificial_viscosity: T,
+    /// Kinematic viscosity ν of the laminar viscosity (m²/s); 0 under artificial viscosity.
+    pub kinematic_viscosity: T,
+}
+
+impl<T: Real, const D: usize> SphPhysics<T, D> {
+    /// The pressure of density `rho` by the Tait equation, Eq. (7): `B [(ρ/ρ0)^γ − 1]`.
+    pub fn pressure(&self, rho: T) -> T {
+        self.tait_stiffness * ((rho / self.rho0).powf(self.gamma) - T::one())
+    }
+}
+
+/// What a wall model that pushes the fluid sees, handed to [`SphBoundary::push_fluid`] after
+/// every interaction pass (each stage), once the fluid's accelerations hold Eq. (3) and
+/// gravity: the model adds its own to them (a repulsive wall of Monaghan & Kajtar 2009, a
+/// Lennard-Jones wall). The solver takes the time step's force criterion from the sum.
+///
+/// Solid slices are in the solver's solid order, fluid slices in the fluid order, as in
+/// [`SphSolidPass`].
+pub struct SphWallForcePass<'a, T: Real, const D: usize> {
+    /// Simulated time of the stage (s).
+    pub time: T,
+    /// Which interaction of the step this is (as in [`SphSolidPass::stage`]).
+    pub stage: u32,
+    /// The run's physics.
+    pub physics: SphPhysics<T, D>,
+    /// Solid particle ids.
+    pub solid_ids: &'a [u32],
+    /// Solid positions.
+    pub solid_positions: &'a [Vector<T, D>],
+    /// Velocity of each solid's imposed motion (zero for fixed solids).
+    pub wall_velocities: &'a [Vector<T, D>],
+    /// Solid masses.
+    pub solid_masses: &'a [T],
+    /// A search over `solid_positions` (radius: the kernel support plus the neighbour skin).
+    pub solid_search: &'a dyn PointQuery<T, D>,
+    /// Fluid positions.
+    pub fluid_positions: &'a [Vector<T, D>],
+    /// Fluid velocities.
+    pub fluid_velocities: &'a [Vector<T, D>],
+    /// Fluid densities.
+    pub fluid_densities: &'a [T],
+    /// Fluid masses.
+    pub fluid_masses: &'a [T],
+    /// The fluid's accelerations (m/s²): the model adds to them.
+    pub fluid_accelerations: &'a mut [Vector<T, D>],
+}
+
 /// What an SPH boundary pass sees and may change, handed to
 /// [`SphBoundary::before_interaction`] before every interaction pass (each stage of the
 /// integrator), after the neighbour search is rebuilt and the imposed motions are applied.
@@ -77,8 +145,10 @@ pub struct SphSolidPass<'a, T: Real, const D: usize> {
     /// Which interaction of the step this is: 0 for the first (the symplectic predictor's,
     /// or Verlet's only one), 1 for the corrector's.
     pub stage: u32,
-    /// Reference density ρ0 (kg/m³).
+    /// Reference density ρ0 (kg/m³; the same as `physics.rho0`).
     pub rho0: T,
+    /// The run's physics: spacing, smoothing length, equation of state, gravity, viscosity.
+    pub physics: SphPhysics<T, D>,
     /// Solid particle ids.
     pub solid_ids: &'a [u32],
     /// Solid positions.
@@ -185,6 +255,20 @@ pub trait SphBoundary<T: Real, const D: usize>: BoundaryModel<T, D> {
 
     /// Runs before every interaction pass (the default does nothing).
     fn before_interaction<K: SphKernel<T, D>>(&mut self, kernel: &K, pass: SphSolidPass<'_, T, D>) {
+        let _ = (kernel, pass);
+    }
+
+    /// Whether the model adds accelerations to the fluid ([`push_fluid`](Self::push_fluid)):
+    /// the solver calls it only then. The GPU backend refuses models it does not know, so a
+    /// model that pushes runs on the CPU.
+    fn pushes_fluid(&self) -> bool {
+        false
+    }
+
+    /// Adds the model's own accelerations to the fluid particles, after every interaction pass
+    /// (see [`SphWallForcePass`]); called only where [`pushes_fluid`](Self::pushes_fluid) says
+    /// so. The default adds nothing.
+    fn push_fluid<K: SphKernel<T, D>>(&mut self, kernel: &K, pass: SphWallForcePass<'_, T, D>) {
         let _ = (kernel, pass);
     }
 }

@@ -18,8 +18,8 @@ mod probe;
 mod solver;
 
 pub use boundary::{
-    BoundaryError, BoundaryModel, Motion, MpsBoundary, SolidDensity, SphBoundary, SphSolidPass,
-    WallSurface, WallTension,
+    BoundaryError, BoundaryModel, Motion, MpsBoundary, SolidDensity, SphBoundary, SphPhysics,
+    SphSolidPass, SphWallForcePass, WallSurface, WallTension,
 };
 pub use kernel::{KernelFunction, KernelRef, MpsWeight, SphKernel};
 pub use neighbour::{Neighbour, NeighbourSearch, PairSchedule, PointQuery, FORWARD_BATCH};

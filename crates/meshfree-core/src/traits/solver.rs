@@ -325,11 +325,11 @@ pub fn boxed<T: Real, const D: usize, S: Solver<T, D> + Send + 'static>(
 ///     type Solver = Frozen;
 ///     type Error = std::convert::Infallible;
 ///     fn name(&self) -> &str { "cpu" }
-///     fn build(&self, particles: ParticleSet<f32, 3>, _: &()) -> Result<Frozen, Self::Error> {
+///     fn build(&self, particles: ParticleSet<f32, 3>, _: ()) -> Result<Frozen, Self::Error> {
 ///         Ok(Frozen(particles))
 ///     }
 /// }
-/// let mut solver = Cpu.build(ParticleSet::new(), &()).unwrap();
+/// let mut solver = Cpu.build(ParticleSet::new(), ()).unwrap();
 /// assert_eq!(solver.step().unwrap().dt, 0.0);
 /// ```
 pub trait Backend<T: Real, const D: usize, Setup> {
@@ -339,10 +339,11 @@ pub trait Backend<T: Real, const D: usize, Setup> {
     type Error: std::error::Error + Send + Sync + 'static;
     /// Name, as the `--backend` argument spells it.
     fn name(&self) -> &str;
-    /// Builds a solver for `particles` with `setup`.
+    /// Builds a solver for `particles` with `setup`, which moves into the solver (a boundary
+    /// model that keeps state needs no `Clone`; clone a setup to build two solvers from it).
     fn build(
         &self,
         particles: ParticleSet<T, D>,
-        setup: &Setup,
+        setup: Setup,
     ) -> Result<Self::Solver, Self::Error>;
 }

@@ -142,9 +142,9 @@ impl meshfree_core::Backend<f32, 3, SphParameters<f32, 3>> for GpuBackend {
     fn build(
         &self,
         particles: ParticleSet<f32, 3>,
-        setup: &SphParameters<f32, 3>,
+        setup: SphParameters<f32, 3>,
     ) -> Result<GpuSphSolver, GpuError> {
-        GpuSphSolver::with_context(self.device()?, particles, setup.clone())
+        GpuSphSolver::with_context(self.device()?, particles, setup)
     }
 }
 
@@ -166,7 +166,7 @@ impl<K: GpuKernel, B: SphBoundary<f32, 3> + 'static>
     fn build(
         &self,
         particles: ParticleSet<f32, 3>,
-        setup: &SphSetup<f32, 3, K, B>,
+        setup: SphSetup<f32, 3, K, B>,
     ) -> Result<GpuSphSolver, GpuError> {
         let any: &dyn std::any::Any = &setup.boundary;
         let mdbc = if any.is::<DynamicBoundary>() {
@@ -204,12 +204,8 @@ impl<K: GpuKernel, B: SphBoundary<f32, 3> + 'static>
                 return refuse("mDBC with another determinant limit or without the density floor");
             }
         }
-        let mut solver = GpuSphSolver::with_kernel(
-            self.device()?,
-            particles,
-            setup.params.clone(),
-            &setup.kernel,
-        )?;
+        let mut solver =
+            GpuSphSolver::with_kernel(self.device()?, particles, setup.params, &setup.kernel)?;
         if let Some(m) = mdbc {
             solver.use_mdbc(m.ghost_offsets_by_id(), m.tension())?;
         }

@@ -19,9 +19,9 @@ impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for MpsCpu
     fn build(
         &self,
         particles: ParticleSet<f64, D>,
-        setup: &MpsParameters<D>,
+        setup: MpsParameters<D>,
     ) -> Result<MpsSolver<D>, MpsError> {
-        MpsSolver::new(particles, setup.clone())
+        MpsSolver::new(particles, setup)
     }
 }
 
@@ -39,14 +39,9 @@ impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static>
     fn build(
         &self,
         particles: ParticleSet<f64, D>,
-        setup: &MpsSetup<D, W, B>,
+        setup: MpsSetup<D, W, B>,
     ) -> Result<MpsSolver<D, W, B>, MpsError> {
-        MpsSolver::with_weight_and_boundary(
-            particles,
-            setup.params.clone(),
-            setup.weight,
-            setup.boundary,
-        )
+        MpsSolver::with_weight_and_boundary(particles, setup.params, setup.weight, setup.boundary)
     }
 }
 

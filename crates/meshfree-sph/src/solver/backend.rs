@@ -20,19 +20,15 @@ impl<T: Real, const D: usize> meshfree_core::Backend<T, D, SphParameters<T, D>> 
     fn build(
         &self,
         particles: ParticleSet<T, D>,
-        setup: &SphParameters<T, D>,
+        setup: SphParameters<T, D>,
     ) -> Result<SphSolver<T, D>, SphError> {
-        SphSolver::new(particles, setup.clone())
+        SphSolver::new(particles, setup)
     }
 }
 
 /// The whole setup: any kernel and boundary model.
-impl<
-        T: Real,
-        const D: usize,
-        K: SphKernel<T, D> + 'static,
-        B: SphBoundary<T, D> + Clone + 'static,
-    > meshfree_core::Backend<T, D, SphSetup<T, D, K, B>> for SphCpuBackend
+impl<T: Real, const D: usize, K: SphKernel<T, D> + 'static, B: SphBoundary<T, D> + 'static>
+    meshfree_core::Backend<T, D, SphSetup<T, D, K, B>> for SphCpuBackend
 {
     type Solver = SphSolver<T, D, K, B>;
     type Error = SphError;
@@ -44,14 +40,9 @@ impl<
     fn build(
         &self,
         particles: ParticleSet<T, D>,
-        setup: &SphSetup<T, D, K, B>,
+        setup: SphSetup<T, D, K, B>,
     ) -> Result<SphSolver<T, D, K, B>, SphError> {
-        SphSolver::with_kernel_and_boundary(
-            particles,
-            setup.params.clone(),
-            setup.kernel,
-            setup.boundary.clone(),
-        )
+        SphSolver::with_kernel_and_boundary(particles, setup.params, setup.kernel, setup.boundary)
     }
 }
 

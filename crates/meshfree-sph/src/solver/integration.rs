@@ -13,7 +13,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         self.stage_index = stage;
         self.boundary_pass();
         self.update_pressure();
-        Ok(self.interact())
+        let mut limits = self.interact();
+        if self.boundary.pushes_fluid() {
+            self.wall_force_pass(&mut limits);
+        }
+        Ok(limits)
     }
 
     /// Symplectic step (DualSPHysics): predictor to `n + ½` with the rates at `n`, corrector

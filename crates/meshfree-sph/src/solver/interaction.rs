@@ -120,6 +120,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             time: self.stage_time,
             stage: self.stage_index,
             rho0: self.constants.rho0,
+            physics: self.physics,
             solid_ids: &p.id[..solid],
             solid_positions: &p.position[..solid],
             wall_velocities: &p.velocity[..solid],
@@ -133,6 +134,35 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             solid_tension,
         };
         self.boundary.before_interaction(&self.kernel, pass);
+    }
+
+    /// The boundary model's own accelerations of the fluid ([`SphBoundary::push_fluid`]),
+    /// after the interaction; the force criterion of the time step then reads the sum.
+    pub(super) fn wall_force_pass(&mut self, limits: &mut PassLimits<T>) {
+        let solid = self.solid_count;
+        let p = self.particles.split_mut();
+        let fluid_accelerations = &mut self.fields.acceleration[solid..];
+        let pass = SphWallForcePass {
+            time: self.stage_time,
+            stage: self.stage_index,
+            physics: self.physics,
+            solid_ids: &p.id[..solid],
+            solid_positions: &p.position[..solid],
+            wall_velocities: &p.velocity[..solid],
+            solid_masses: &p.mass[..solid],
+            solid_search: &self.solid_search,
+            fluid_positions: &p.position[solid..],
+            fluid_velocities: &p.velocity[solid..],
+            fluid_densities: &p.density[solid..],
+            fluid_masses: &p.mass[solid..],
+            fluid_accelerations,
+        };
+        self.boundary.push_fluid(&self.kernel, pass);
+        limits.acceleration2 = self.fields.acceleration[solid..]
+            .par_iter()
+            .with_min_len(4096)
+            .map(|a| a.norm_squared())
+            .reduce(T::zero, |a, b| a.max(b));
     }
 
     /// Whether solids integrate the continuity equation, and their density floor.
