@@ -213,3 +213,21 @@ fn a_kernel_that_reaches_past_the_wall_layers_is_refused_by_both_lengths() {
     assert_eq!(enough.wall_layers(), 5);
     enough.check_kernel_support(support).unwrap();
 }
+
+#[test]
+fn a_run_its_backend_refuses_writes_nothing() {
+    // MPS has no GPU backend: refused by name, before the output folder is made (before
+    // issue 35 the folder was made and locked first, and stayed behind empty).
+    let mut scene = cases::kleefsman(Method::Mps, 0.1, 0.01).unwrap();
+    let dir = std::env::temp_dir().join(format!("meshfree-traps-refused-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    scene.output.dir = Some(dir.display().to_string());
+    let options = RunOptions {
+        backend: meshfree::scene::ComputeBackend::Gpu,
+        progress: false,
+        ..RunOptions::default()
+    };
+    let e = meshfree::scene::run(&scene, &options).unwrap_err();
+    assert!(matches!(e, SceneError::Backend(_)), "{e}");
+    assert!(!dir.exists(), "the refused run left {dir:?}");
+}

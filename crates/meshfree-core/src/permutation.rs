@@ -96,6 +96,25 @@ impl Permutation {
 ///
 /// Solvers keep their own per-particle fields (accelerations, density rates, number
 /// densities…); implementing `Reorder` for that bundle lets it follow the cell sort.
+///
+/// # Example
+/// ```
+/// use meshfree_core::{Permutation, Reorder};
+///
+/// /// A solver's own per-particle bookkeeping.
+/// struct Rates { density_rate: Vec<f64>, tag: Vec<u8> }
+/// impl Reorder for Rates {
+///     fn reorder(&mut self, perm: &Permutation) {
+///         let mut scratch = Vec::new();
+///         perm.apply(&mut self.density_rate, &mut scratch);
+///         let mut bytes = Vec::new();
+///         perm.apply(&mut self.tag, &mut bytes);
+///     }
+/// }
+/// let mut rates = Rates { density_rate: vec![0.0, 1.0, 2.0], tag: vec![b'a', b'b', b'c'] };
+/// rates.reorder(&Permutation::from_order(vec![2, 0, 1]).unwrap());
+/// assert_eq!((rates.density_rate, rates.tag), (vec![2.0, 0.0, 1.0], b"cab".to_vec()));
+/// ```
 pub trait Reorder {
     /// Applies `perm` to every per-particle field.
     fn reorder(&mut self, perm: &Permutation);

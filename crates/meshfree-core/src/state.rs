@@ -521,6 +521,33 @@ impl<'a> Reader<'a> {
 ///
 /// The solver restored into is built the way the saved one was (same particles at t = 0,
 /// parameters, kernel, boundary model, motions); `restore_state` then replaces what evolved.
+///
+/// # Example
+/// A clock that stops and goes on:
+/// ```
+/// use meshfree_core::{Checkpoint, StateError, StateRecord};
+///
+/// struct Clock { time: f64, steps: u64 }
+/// impl Checkpoint for Clock {
+///     fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
+///         record.put_f64("clock.time", self.time);
+///         record.put_u64("clock.steps", self.steps);
+///         Ok(())
+///     }
+///     fn restore_state(&mut self, record: &StateRecord) -> Result<(), StateError> {
+///         self.time = record.f64("clock.time")?;
+///         self.steps = record.u64("clock.steps")?;
+///         Ok(())
+///     }
+/// }
+/// let mut running = Clock { time: 0.25, steps: 7 };
+/// let mut record = StateRecord::new();
+/// running.save_state(&mut record).unwrap();
+/// let mut resumed = Clock { time: 0.0, steps: 0 };
+/// resumed.restore_state(&record).unwrap();
+/// assert_eq!((resumed.time, resumed.steps), (0.25, 7));
+/// assert!(Clock { time: 0.0, steps: 0 }.restore_state(&StateRecord::new()).is_err());
+/// ```
 pub trait Checkpoint {
     /// Adds the solver's state to `record` (a GPU backend downloads it first, which can fail).
     fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError>;

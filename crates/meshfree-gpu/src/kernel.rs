@@ -17,13 +17,50 @@ use meshfree_kernels::{WendlandC2, WendlandC4};
 /// sequence of operations as the CPU kernel for agreement to rounding.
 ///
 /// # Example
-/// The library's Wendland C2 (Eq. (5) of the reference paper):
+/// A user's kernel for the GPU: the cone `W = α (1 − q/2)` on `q < 2`, `α = 3 / (2π h³)`
+/// (its CPU side as [`SphKernel`], its GPU side as WGSL with the same operations):
 /// ```
+/// use meshfree_core::SphKernel;
 /// use meshfree_gpu::GpuKernel;
-/// use meshfree_kernels::WendlandC2;
 ///
-/// let kernel = WendlandC2::<f32, 3>::new(0.015).unwrap();
-/// assert!(kernel.wgsl().contains("fn gradient_factor(r: f32) -> f32"));
+/// #[derive(Clone, Copy, Debug)]
+/// struct Cone { h: f32 }
+/// impl SphKernel<f32, 3> for Cone {
+///     fn smoothing_length(&self) -> f32 { self.h }
+///     fn support_radius(&self) -> f32 { 2.0 * self.h }
+///     fn normalisation(&self) -> f32 { 3.0 / (2.0 * std::f32::consts::PI * self.h.powi(3)) }
+///     fn value(&self, r: f32) -> f32 {
+///         let q = r / self.h;
+///         if q >= 2.0 { 0.0 } else { self.normalisation() * (1.0 - 0.5 * q) }
+///     }
+///     fn derivative(&self, r: f32) -> f32 {
+///         if r / self.h >= 2.0 { 0.0 } else { -0.5 * self.normalisation() / self.h }
+///     }
+///     fn gradient_factor(&self, r: f32) -> f32 {
+///         if r > 0.0 { self.derivative(r) / r } else { 0.0 }
+///     }
+/// }
+/// impl GpuKernel for Cone {
+///     fn wgsl(&self) -> String {
+///         "
+/// fn kernel_value(r: f32) -> f32 {
+///     let q = r * params.inv_h;
+///     if (q >= 2.0) { return 0.0; }
+///     return params.kernel_alpha * (1.0 - 0.5 * q);
+/// }
+/// fn gradient_factor(r: f32) -> f32 {
+///     let q = r * params.inv_h;
+///     if (q >= 2.0 || r <= 0.0) { return 0.0; }
+///     return -0.5 * params.kernel_alpha * params.inv_h / r;
+/// }
+/// ".into()
+///     }
+/// }
+/// let cone = Cone { h: 0.015 };
+/// assert!(cone.wgsl().contains("fn gradient_factor(r: f32) -> f32"));
+/// // The library's kernels give theirs the same way.
+/// let c2 = meshfree_kernels::WendlandC2::<f32, 3>::new(0.015).unwrap();
+/// assert!(c2.wgsl().contains("fn kernel_value(r: f32) -> f32"));
 /// ```
 pub trait GpuKernel: SphKernel<f32, 3> + 'static {
     /// The WGSL of `kernel_value` and `gradient_factor`.

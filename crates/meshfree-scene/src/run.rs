@@ -141,9 +141,10 @@ fn execute_in<const D: usize>(
     options: &RunOptions,
     resume_from: Option<StateRecord>,
 ) -> Result<RunSummary, SceneError> {
-    let (estimate, lock) = claim_output(scene)?;
+    // Built before the folder is made: a refused backend or a bad probe writes nothing.
     let (engine, generated) = Engine::<D>::build_in(scene, options.backend)?;
     let probes = ProbeSet::new(scene, &generated)?;
+    let (estimate, lock) = claim_output(scene)?;
     drive(
         scene,
         options,

@@ -312,6 +312,29 @@ pub trait WallSurface<const D: usize>: Send + Sync {
 /// What an MPS wall model decides for each solid kind. The operators and the pressure Poisson
 /// equation only ask these questions, so another wall model can replace the wall + dummy
 /// model of the reference paper without touching them.
+///
+/// # Example
+/// Walls of wall particles only (no dummy layers), every one of them in the Poisson equation:
+/// ```
+/// use meshfree_core::{BoundaryModel, MpsBoundary, ParticleKind};
+///
+/// #[derive(Clone, Copy)]
+/// struct WallsOnly;
+/// impl BoundaryModel<f64, 2> for WallsOnly {
+///     fn name(&self) -> &str { "walls only" }
+///     fn layer_kinds(&self, support: f64, spacing: f64) -> Vec<ParticleKind> {
+///         vec![ParticleKind::Wall; (support / spacing).ceil() as usize]
+///     }
+/// }
+/// impl MpsBoundary<2> for WallsOnly {
+///     fn solves_pressure(&self, kind: ParticleKind) -> bool {
+///         matches!(kind, ParticleKind::Fluid | ParticleKind::Wall)
+///     }
+///     fn extrapolates_hydrostatic(&self, _kind: ParticleKind) -> bool { false }
+/// }
+/// assert_eq!(WallsOnly.layer_kinds(0.021, 0.01), vec![ParticleKind::Wall; 3]);
+/// assert!(WallsOnly.solves_pressure(ParticleKind::Wall));
+/// ```
 pub trait MpsBoundary<const D: usize>: BoundaryModel<f64, D> + Copy + Sync {
     /// Whether particles of `kind` get a pressure from the Poisson equation.
     fn solves_pressure(&self, kind: ParticleKind) -> bool;

@@ -99,7 +99,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> KernelFunction<T, D> for K {
 ///
 /// # Example
 /// ```
-/// use meshfree_core::{KernelFunction, KernelRef, SphKernel};
+/// use meshfree_core::{KernelRef, SphKernel};
 ///
 /// #[derive(Clone, Copy, Debug)]
 /// struct Flat; // W = 1/π on r < 1 (2D)
@@ -111,7 +111,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> KernelFunction<T, D> for K {
 ///     fn derivative(&self, _r: f64) -> f64 { 0.0 }
 ///     fn gradient_factor(&self, _r: f64) -> f64 { 0.0 }
 /// }
-/// let lent: &dyn KernelFunction<f64, 2> = &Flat;
+/// // `KernelFunction` is not imported: its methods share `SphKernel`'s names.
+/// let lent: &dyn meshfree_core::KernelFunction<f64, 2> = &Flat;
 /// let kernel = KernelRef(lent);
 /// assert_eq!(kernel.value(0.5), Flat.value(0.5));
 /// ```

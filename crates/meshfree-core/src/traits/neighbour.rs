@@ -29,6 +29,30 @@ impl<T: Real, const D: usize> Neighbour<T, D> {
 }
 
 /// Queries around an arbitrary point, object-safe so that probes can hold `&dyn PointQuery`.
+///
+/// # Example
+/// Particles on a line, found by binary search (a query of the kind a probe makes):
+/// ```
+/// use meshfree_core::{Neighbour, PointQuery, Vector};
+///
+/// /// Positions sorted by x; visits those within `radius` of the point.
+/// struct SortedLine { radius: f64 }
+/// impl PointQuery<f64, 1> for SortedLine {
+///     fn visit_near_point(&self, positions: &[Vector<f64, 1>], point: &Vector<f64, 1>,
+///                         visit: &mut dyn FnMut(Neighbour<f64, 1>)) {
+///         let first = positions.partition_point(|x| x.x < point.x - self.radius);
+///         for (index, x) in positions.iter().enumerate().skip(first) {
+///             if x.x > point.x + self.radius { break; }
+///             visit(Neighbour::at(index, point, x));
+///         }
+///     }
+/// }
+/// let line: Vec<Vector<f64, 1>> = (0..10).map(|i| Vector::from([0.1 * i as f64])).collect();
+/// let query: &dyn PointQuery<f64, 1> = &SortedLine { radius: 0.15 };
+/// let mut found = Vec::new();
+/// query.visit_near_point(&line, &Vector::from([0.42]), &mut |nb| found.push(nb.index));
+/// assert_eq!(found, [3, 4, 5]);
+/// ```
 pub trait PointQuery<T: Real, const D: usize>: Send + Sync {
     /// Calls `visit` for every particle within the search radius of `point`
     /// (`offset = point − x_j`). `positions` are the sorted positions the search was built for.
@@ -144,6 +168,52 @@ pub const FORWARD_BATCH: usize = 64;
 /// radius from exactly one of its two particles) lie in slabs `k` and `k + 1`. So the even slabs
 /// can be processed in parallel, then the odd ones, with no two tasks writing one particle.
 /// One slab holding everything is a valid (serial) schedule.
+///
+/// # Example
+/// The O(N²) search as one slab, each pair from its lower index:
+/// ```
+/// use meshfree_core::{Neighbour, NeighbourError, NeighbourSearch, PairSchedule, Permutation,
+///     PointQuery, Vector};
+///
+/// struct OneSlab { radius: f64, perm: Permutation }
+/// impl PointQuery<f64, 2> for OneSlab {
+///     fn visit_near_point(&self, pos: &[Vector<f64, 2>], p: &Vector<f64, 2>,
+///                         visit: &mut dyn FnMut(Neighbour<f64, 2>)) {
+///         for (index, x) in pos.iter().enumerate() {
+///             let nb = Neighbour::at(index, p, x);
+///             if nb.distance <= self.radius { visit(nb) }
+///         }
+///     }
+/// }
+/// impl NeighbourSearch<f64, 2> for OneSlab {
+///     fn radius(&self) -> f64 { self.radius }
+///     fn len(&self) -> usize { self.perm.len() }
+///     fn update(&mut self, pos: &[Vector<f64, 2>]) -> Result<&Permutation, NeighbourError> {
+///         self.perm = Permutation::identity(pos.len());
+///         Ok(&self.perm)
+///     }
+///     fn for_each_neighbour<F: FnMut(Neighbour<f64, 2>)>(&self, pos: &[Vector<f64, 2>], i: usize, mut visit: F) {
+///         self.visit_near_point(pos, &pos[i], &mut |n| if n.index != i { visit(n) });
+///     }
+/// }
+/// impl PairSchedule<f64, 2> for OneSlab {
+///     fn slab_count(&self) -> usize { 1 }
+///     fn for_each_slab_range(&self, _slab: usize, mut visit: impl FnMut(std::ops::Range<usize>)) {
+///         visit(0..self.perm.len());
+///     }
+///     fn for_each_forward_neighbour<F: FnMut(Neighbour<f64, 2>)>(&self, pos: &[Vector<f64, 2>], i: usize, mut visit: F) {
+///         self.for_each_neighbour(pos, i, |n| if n.index > i { visit(n) });
+///     }
+/// }
+/// let pos = [Vector::from([0.0, 0.0]), Vector::from([0.1, 0.0]), Vector::from([0.0, 0.1])];
+/// let mut search = OneSlab { radius: 0.12, perm: Permutation::default() };
+/// search.update(&pos).unwrap();
+/// let mut pairs = Vec::new();
+/// for i in 0..pos.len() {
+///     search.for_each_forward_batch(&pos, i, |batch| pairs.extend(batch.iter().map(|&j| (i, j))));
+/// }
+/// assert_eq!(pairs, [(0, 1), (0, 2)]); // each pair once; (1, 2) is 0.141 apart
+/// ```
 pub trait PairSchedule<T: Real, const D: usize>: NeighbourSearch<T, D> {
     /// Number of slabs.
     fn slab_count(&self) -> usize;

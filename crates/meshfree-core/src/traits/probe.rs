@@ -186,7 +186,7 @@ impl<T: Real, const D: usize> PointQuery<T, D> for ProbeContext<'_, T, D> {
 /// A measurement sampled during a run (wave gauge, pressure sensor, force on a face…). Only the
 /// probes a scene declares are built, so a run pays for nothing else. The scene's own probes
 /// implement it, and a user's probe attaches to a scene run next to them
-/// (`meshfree_scene::RunOptions::extra_probes`).
+/// (`meshfree_scene::ProbeSet::push`, then `meshfree_scene::run_engine`).
 ///
 /// # Example
 /// ```

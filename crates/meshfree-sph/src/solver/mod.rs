@@ -50,9 +50,12 @@ use guards::{boundary_failure, PassHealth};
 /// [`SphBoundary`], whose pass runs before every interaction and may set the solids' density
 /// and the velocity the fluid sees there.
 ///
-/// Each interaction pass runs in parallel (rayon) over particles sorted by cell; every pair is
-/// evaluated from both sides, so no atomics or locks are needed, and nothing is allocated in the
-/// step loop once the solver is built.
+/// Each interaction pass runs in parallel (rayon) over particles sorted by cell. Fluid–fluid
+/// pairs are evaluated once ([`PairEvaluation::Once`], the default: the even slabs of the
+/// cell list in parallel, then the odd ones, so no two tasks write one particle) or from both
+/// sides ([`PairEvaluation::BothSides`]); fluid–solid pairs are gathered per particle. No
+/// atomics or locks are needed, and nothing is allocated in the step loop once the solver is
+/// built.
 ///
 /// Precision: the solver computes in the `T` it is instantiated with, `f32` or `f64`; the
 /// examples use `f64`, the GPU backend `f32`.
