@@ -1,4 +1,4 @@
-//! Case 2 of `../shared/reference/cases.md` (Aureli et al. 2015): a dam-break wave on a dry
+//! Case 2 of the reference paper (Aureli et al. 2015, Adv. Water Resour. 76, 29–42): a dam-break wave on a dry
 //! bed, released by a gate lifted at 1.25 m/s, hitting a block. Writes `DIR/probes.csv`
 //! (`time_s,Fx_N`: the force on the block's upstream face) and `DIR/summary.json`.
 //!

@@ -1,5 +1,5 @@
-//! Case 1 of `../shared/reference/cases.md`: the MARIN dam break with a box (Kleefsman et al.
-//! 2005), with the gauges H1–H4 and the pressure sensors P1–P8. Writes
+//! Case 1 of the reference paper: the MARIN dam break with a box (Kleefsman et al. 2005,
+//! J. Comput. Phys. 206, 363–393), with the gauges H1–H4 and the pressure sensors P1–P8. Writes
 //! `DIR/probes.csv` (`time_s,H1_m,…,H4_m,P1_Pa,…,P8_Pa`), `DIR/summary.json` and PNG plots of
 //! H2, H4, P1 and P3 against the experiment. The same scene is `scenes/kleefsman.toml`.
 //!

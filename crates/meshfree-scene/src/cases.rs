@@ -1,4 +1,6 @@
-//! The two validation cases of `../shared/reference/cases.md` as scenes.
+//! The two validation cases of the reference paper as scenes: the MARIN dam break with a box
+//! (Kleefsman et al. 2005, J. Comput. Phys. 206, 363–393) and the dam-break wave on a block of
+//! Aureli et al. (2015, Adv. Water Resour. 76, 29–42).
 
 use crate::error::SceneError;
 use crate::spec::{Comparison, Face, LinearMotionSpec, Method, ProbeSpec, Scene, Shape};
