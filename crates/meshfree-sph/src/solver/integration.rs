@@ -70,6 +70,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         // Corrector.
         self.stage(self.time + half, 1)?;
         let two = T::of(2.0);
+        let c = self.constants;
         let f = &mut self.fields;
         let p = self.particles.split_mut();
         let health = p
@@ -77,9 +78,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .par_iter_mut()
             .zip(p.velocity.par_iter_mut())
             .zip(p.density.par_iter_mut())
+            .zip(p.pressure.par_iter_mut())
             .enumerate()
             .with_min_len(1024)
-            .map(|(i, ((x, v), rho))| {
+            .map(|(i, (((x, v), rho), pressure))| {
                 let is_fluid = p.kind[i].is_fluid();
                 if is_fluid || boundary_integrates {
                     let epsilon = -f.density_rate[i] / *rho * dt;
@@ -91,6 +93,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     } else {
                         updated
                     };
+                    *pressure = state_pressure(&c, &f.free_surface, solid, i, *rho);
                 }
                 if is_fluid {
                     let v0 = f.velocity_start[i];
@@ -118,6 +121,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let at_surface =
             |flags: &[bool], i: usize| Fields::<T, D>::at_free_surface(flags, solid, i);
         let (half_dt2, two_dt) = (T::of(0.5) * dt * dt, T::of(2.0) * dt);
+        let c = self.constants;
         let f = &mut self.fields;
         let p = self.particles.split_mut();
         let health = p
@@ -125,11 +129,12 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .par_iter_mut()
             .zip(p.velocity.par_iter_mut())
             .zip(p.density.par_iter_mut())
+            .zip(p.pressure.par_iter_mut())
             .zip(f.velocity_start.par_iter_mut())
             .zip(f.density_start.par_iter_mut())
             .enumerate()
             .with_min_len(1024)
-            .map(|(i, ((((x, v), rho), v_prev), rho_prev))| {
+            .map(|(i, (((((x, v), rho), pressure), v_prev), rho_prev))| {
                 let is_fluid = p.kind[i].is_fluid();
                 if is_fluid || boundary_integrates {
                     let base = if euler { *rho } else { *rho_prev };
@@ -143,6 +148,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     } else {
                         updated
                     };
+                    *pressure = state_pressure(&c, &f.free_surface, solid, i, *rho);
                 }
                 if is_fluid {
                     let a = f.acceleration[i];
@@ -159,28 +165,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         self.drift_since_rebuild += dt * health.speed;
         self.apply_motion(self.time + dt);
         Ok(dt)
-    }
-
-    /// Sets every stored pressure from the density the step ended with (Eq. (7); under
-    /// [`FreeSurfacePressure::NonNegative`] not below 0 where the last pass found the free
-    /// surface), so `particles().pressures()` after a step is the state's, not the mid-step
-    /// density's that the corrector used. One pass over the particles; the next stage sets
-    /// them again from its own densities.
-    fn refresh_stored_pressures(&mut self) {
-        let (c, solid) = (self.constants, self.solid_count);
-        let floored = &self.fields.free_surface;
-        let p = self.particles.split_mut();
-        p.pressure
-            .par_iter_mut()
-            .zip(p.density.par_iter())
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, (pressure, &rho))| {
-                *pressure = c.pressure(rho);
-                if Fields::<T, D>::at_free_surface(floored, solid, i) {
-                    *pressure = pressure.max(T::zero());
-                }
-            });
     }
 
     /// The step `dt`, shortened to land on the end time if it would pass it.
@@ -200,7 +184,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             Integrator::Symplectic => self.step_symplectic()?,
             Integrator::Verlet { euler_interval } => self.step_verlet(euler_interval)?,
         };
-        self.refresh_stored_pressures();
         self.check_guards()?;
         self.steps += 1;
         self.time = self.landing.take().unwrap_or(self.time + dt);
@@ -210,5 +193,26 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             time: self.time,
             dt,
         })
+    }
+}
+
+/// The stored pressure of particle `i` at density `rho`, set where the step's last loop writes
+/// the density, so that `particles().pressures()` after a step is the state's (not the
+/// mid-step density's the corrector used): Eq. (7), not below 0 where the last pass found the
+/// free surface ([`FreeSurfacePressure::NonNegative`]). Particles whose density the loop does
+/// not write keep the pressure their last pass set from that same density.
+#[inline(always)]
+fn state_pressure<T: Real, const D: usize>(
+    c: &PairConstants<T, D>,
+    free_surface: &[bool],
+    solid: usize,
+    i: usize,
+    rho: T,
+) -> T {
+    let pressure = c.pressure(rho);
+    if Fields::<T, D>::at_free_surface(free_surface, solid, i) {
+        pressure.max(T::zero())
+    } else {
+        pressure
     }
 }

@@ -120,7 +120,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             time: self.stage_time,
             stage: self.stage_index,
             rho0: self.constants.rho0,
-            physics: self.physics,
+            physics: self.params.physics(),
             solid_ids: &p.id[..solid],
             solid_positions: &p.position[..solid],
             wall_velocities: &p.velocity[..solid],
@@ -145,7 +145,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let pass = SphWallForcePass {
             time: self.stage_time,
             stage: self.stage_index,
-            physics: self.physics,
+            physics: self.params.physics(),
             solid_ids: &p.id[..solid],
             solid_positions: &p.position[..solid],
             wall_velocities: &p.velocity[..solid],

@@ -15,8 +15,7 @@ use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
 use meshfree_core::{
     BoundaryError, Motion, NeighbourError, NeighbourSearch, PairSchedule, ParticleKind,
     ParticleSet, Permutation, PointQuery, ProbeContext, Real, Reorder, SolidDensity, Solver,
-    SphBoundary, SphKernel, SphPhysics, SphSolidPass, SphWallForcePass, StepReport, Vector,
-    WallTension,
+    SphBoundary, SphKernel, SphSolidPass, SphWallForcePass, StepReport, Vector, WallTension,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_neighbours::CellList;
@@ -72,8 +71,6 @@ pub struct SphSolver<
 {
     params: SphParameters<T, D>,
     constants: PairConstants<T, D>,
-    /// What the boundary model reads of the parameters.
-    physics: SphPhysics<T, D>,
     kernel: K,
     boundary: B,
     particles: ParticleSet<T, D>,
@@ -243,7 +240,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         }
         let mut solver = Self {
             fields,
-            physics: params.physics(),
             params,
             constants,
             kernel,
