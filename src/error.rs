@@ -51,6 +51,9 @@ pub enum Error {
     /// The GPU backend ([`gpu::GpuError`](crate::gpu::GpuError)).
     #[cfg(feature = "gpu")]
     Gpu(meshfree_gpu::GpuError),
+    /// A run decomposed over MPI ([`mpi::MpiError`](crate::mpi::MpiError)).
+    #[cfg(feature = "mpi")]
+    Mpi(meshfree_mpi::MpiError),
     /// A scene: its file, its particles, its run or its outputs
     /// ([`scene::SceneError`](crate::scene::SceneError)).
     #[cfg(feature = "scene")]
@@ -72,6 +75,8 @@ impl Error {
             Self::Mps(e) => e,
             #[cfg(feature = "gpu")]
             Self::Gpu(e) => e,
+            #[cfg(feature = "mpi")]
+            Self::Mpi(e) => e,
             #[cfg(feature = "scene")]
             Self::Scene(e) => e,
         }
@@ -116,6 +121,8 @@ from_crate_error! {
     Mps(meshfree_mps::MpsError);
     #[cfg(feature = "gpu")]
     Gpu(meshfree_gpu::GpuError);
+    #[cfg(feature = "mpi")]
+    Mpi(meshfree_mpi::MpiError);
     #[cfg(feature = "scene")]
     Scene(meshfree_scene::SceneError);
 }

@@ -38,7 +38,7 @@ pub mod state;
 pub mod traits;
 
 pub use error::{NeighbourError, ParameterError};
-pub use particles::{ParticleFieldsMut, ParticleKind, ParticleSet};
+pub use particles::{ParticleFieldsMut, ParticleKind, ParticleSet, ParticleState};
 pub use permutation::{Permutation, Reorder};
 pub use real::{Real, Vector};
 pub use state::{Checkpoint, StateError, StateRecord};

@@ -133,6 +133,43 @@ impl<T: Real, const D: usize> ParticleSet<T, D> {
         id
     }
 
+    /// Adds a particle with all its fields (its id too: e.g. one that arrived from another
+    /// process of a decomposed run, whose ids are global).
+    pub fn push_state(&mut self, state: ParticleState<T, D>) {
+        self.position.push(state.position);
+        self.velocity.push(state.velocity);
+        self.density.push(state.density);
+        self.pressure.push(state.pressure);
+        self.mass.push(state.mass);
+        self.kind.push(state.kind);
+        self.id.push(state.id);
+    }
+
+    /// Every field of particle `i`.
+    #[inline]
+    pub fn state(&self, i: usize) -> ParticleState<T, D> {
+        ParticleState {
+            id: self.id[i],
+            kind: self.kind[i],
+            position: self.position[i],
+            velocity: self.velocity[i],
+            density: self.density[i],
+            pressure: self.pressure[i],
+            mass: self.mass[i],
+        }
+    }
+
+    /// Appends every particle of `other`, ids kept.
+    pub fn extend_from(&mut self, other: &Self) {
+        self.position.extend_from_slice(&other.position);
+        self.velocity.extend_from_slice(&other.velocity);
+        self.density.extend_from_slice(&other.density);
+        self.pressure.extend_from_slice(&other.pressure);
+        self.mass.extend_from_slice(&other.mass);
+        self.kind.extend_from_slice(&other.kind);
+        self.id.extend_from_slice(&other.id);
+    }
+
     /// Number of particles.
     #[inline]
     pub fn len(&self) -> usize {
@@ -255,6 +292,26 @@ impl<T: Real, const D: usize> ParticleSet<T, D> {
     }
 }
 
+/// One particle with every field of a [`ParticleSet`] ([`ParticleSet::state`],
+/// [`ParticleSet::push_state`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleState<T: Real, const D: usize> {
+    /// Stable identifier.
+    pub id: u32,
+    /// Kind.
+    pub kind: ParticleKind,
+    /// Position (m).
+    pub position: Vector<T, D>,
+    /// Velocity (m/s).
+    pub velocity: Vector<T, D>,
+    /// Density (kg/m³).
+    pub density: T,
+    /// Pressure (Pa).
+    pub pressure: T,
+    /// Mass (kg, or kg/m in 2D).
+    pub mass: T,
+}
+
 /// Simultaneous access to the fields of a [`ParticleSet`] (see [`ParticleSet::split_mut`]).
 pub struct ParticleFieldsMut<'a, T: Real, const D: usize> {
     /// Positions.
@@ -306,6 +363,26 @@ mod tests {
             assert_eq!(set.masses()[new], 10.0 + x);
             assert_eq!(set.pressures()[new], 100.0 * x);
         }
+    }
+
+    #[test]
+    fn a_state_pushed_back_is_the_same_particle() {
+        let mut set = ParticleSet::<f64, 3>::new();
+        set.push(ParticleKind::Fluid, Vector::from([1.0, 2.0, 3.0]), 0.5);
+        set.push(ParticleKind::Boundary, Vector::from([4.0, 5.0, 6.0]), 0.25);
+        set.velocities_mut()[1] = Vector::from([-1.0, 0.0, 1.0]);
+        set.densities_mut()[1] = 1001.0;
+        set.pressures_mut()[1] = 7.0;
+        let perm = Permutation::from_order(vec![1, 0]).unwrap();
+        set.reorder(&perm);
+        let mut copy = ParticleSet::new();
+        copy.push_state(set.state(1));
+        copy.extend_from(&set);
+        assert_eq!(copy.len(), 3);
+        for (i, j) in [(0, 1), (1, 0), (2, 1)] {
+            assert_eq!(copy.state(i), set.state(j));
+        }
+        assert_eq!(copy.ids(), &[0, 1, 0]);
     }
 
     #[test]

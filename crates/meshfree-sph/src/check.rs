@@ -12,6 +12,14 @@ pub fn check_particles<T: Real, const D: usize>(
     if particles.count_of(ParticleKind::Fluid) == 0 {
         return Err(SphError::NoFluid);
     }
+    check_particle_values(particles)
+}
+
+/// [`check_particles`] without the need for fluid: the kinds and values only (a rank of a
+/// decomposed run may hold no fluid).
+pub(crate) fn check_particle_values<T: Real, const D: usize>(
+    particles: &ParticleSet<T, D>,
+) -> Result<(), SphError> {
     for i in 0..particles.len() {
         let id = particles.ids()[i];
         let bad = |reason: String| {

@@ -83,12 +83,21 @@ pub enum SphError {
     },
     /// The neighbour search failed for a reason other than escaped particles.
     Neighbour(NeighbourError),
+    /// Another rank of a decomposed run ([`SphHalo`](crate::SphHalo)) failed in the same step;
+    /// every rank stops with its error's text.
+    RankFailed {
+        /// The rank that failed (the lowest, if several did).
+        rank: usize,
+        /// Its error, as it printed it (names the global particle id, the step and the time).
+        message: String,
+    },
 }
 
 impl fmt::Display for SphError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Parameter(e) => e.fmt(f),
+            Self::RankFailed { rank, message } => write!(f, "rank {rank} failed: {message}"),
             Self::NoFluid => write!(f, "the particle set has no fluid particle"),
             Self::InvalidParticle { particle, reason } => {
                 write!(f, "particle {particle}: {reason}")

@@ -53,4 +53,4 @@ pub use params::{
     DensityDiffusion, EscapePolicy, FreeSurfacePressure, Integrator, PairEvaluation, Power,
     PressureDissipation, SphParameters, SphSetup, Viscosity,
 };
-pub use solver::{force_on_solids, SphCpuBackend, SphSolver};
+pub use solver::{force_on_solids, GhostFields, SphCpuBackend, SphHalo, SphSolver};

@@ -36,6 +36,10 @@ pub(super) struct Fields<T: Real, const D: usize> {
     /// [`FreeSurfacePressure::NonNegative`] (empty otherwise); found afresh before every pass,
     /// never reordered.
     pub(super) free_surface: Vec<bool>,
+    /// Whether each particle is a ghost (a copy of another rank's, [`SphHalo`]); empty in a
+    /// run of one process.
+    pub(super) ghost: Vec<bool>,
+    pub(super) scratch_flag: Vec<bool>,
 }
 
 /// The fluid partial sums as the slab schedule of the once-per-pair pass writes them.
@@ -58,6 +62,12 @@ impl<T: Real, const D: usize> SlabWrites<T, D> {
 }
 
 impl<T: Real, const D: usize> Fields<T, D> {
+    /// Whether particle `i` is a ghost by `flags` ([`Fields::ghost`]; empty: none is).
+    #[inline(always)]
+    pub(super) fn is_ghost(flags: &[bool], i: usize) -> bool {
+        flags.get(i) == Some(&true)
+    }
+
     /// Whether particle `i` (solids first, `solid` of them) is fluid flagged at the free surface
     /// in `flags` ([`Fields::free_surface`]; empty: none is).
     #[inline(always)]
@@ -119,5 +129,6 @@ impl<T: Real, const D: usize> Reorder for Fields<T, D> {
         reorder_if_used(perm, &mut self.velocity_start, &mut self.scratch_vector);
         reorder_if_used(perm, &mut self.density_rate, &mut self.scratch_scalar);
         reorder_if_used(perm, &mut self.density_start, &mut self.scratch_scalar);
+        reorder_if_used(perm, &mut self.ghost, &mut self.scratch_flag);
     }
 }

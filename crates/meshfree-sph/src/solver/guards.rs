@@ -84,9 +84,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let p = &self.particles;
         let solid = self.solid_count;
         let guard = self.wall_guard.as_ref();
+        let ghost = &self.fields.ghost;
         let GuardScan { worst, crossed } = (solid..p.len())
             .into_par_iter()
             .with_min_len(4096)
+            .filter(|&i| !Fields::<T, D>::is_ghost(ghost, i))
             .map(|i| {
                 let error = (p.densities()[i] / rho0 - T::one()).abs();
                 GuardScan::of(

@@ -9,6 +9,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// Runs the refresh, equation of state and interaction of one stage.
     pub(super) fn stage(&mut self, time: T, stage: u32) -> Result<PassLimits<T>, SphError> {
         self.refresh_neighbours()?;
+        if stage == 0 {
+            if let Some(halo) = self.halo.as_mut() {
+                halo.sorted(self.particles.ids());
+            }
+        }
         self.stage_time = time;
         self.stage_index = stage;
         self.boundary_pass();
@@ -23,7 +28,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// Symplectic step (DualSPHysics): predictor to `n + ½` with the rates at `n`, corrector
     /// with the rates at `n + ½`.
     pub(super) fn step_symplectic(&mut self) -> Result<T, SphError> {
-        let limits = self.stage(self.time, 0)?;
+        let limits = self.stage(self.time, 0);
+        let limits = self.agree_limits(limits)?;
         let dt = self.time_step(limits);
         self.check_dt(dt)?;
         let dt = self.clip_to_end(dt);
@@ -32,6 +38,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let (solid, rho_ref) = (self.solid_count, self.constants.rho0);
         let at_surface =
             |flags: &[bool], i: usize| Fields::<T, D>::at_free_surface(flags, solid, i);
+        let ghost = |flags: &[bool], i: usize| Fields::<T, D>::is_ghost(flags, i);
 
         // Predictor.
         let f = &mut self.fields;
@@ -60,10 +67,14 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                 } else if boundary_integrates {
                     *rho = (*rho + half * f.density_rate[i]).max(rho_min);
                 }
+                if ghost(&f.ghost, i) {
+                    return PassHealth::ok();
+                }
                 PassHealth::of(i, x, v, *rho)
             })
             .reduce(PassHealth::ok, PassHealth::merge);
-        self.check(health)?;
+        let predictor = self.check(health);
+        self.exchange_before_corrector(predictor)?;
         self.drift_since_rebuild += half * health.speed;
         self.apply_motion(self.time + half);
 
@@ -99,6 +110,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     let v0 = f.velocity_start[i];
                     *v = v0 + f.acceleration[i] * dt;
                     *x = f.position_start[i] + (v0 + *v) * half;
+                }
+                if ghost(&f.ghost, i) {
+                    return PassHealth::ok();
                 }
                 PassHealth::of(i, x, v, *rho)
             })

@@ -158,10 +158,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             fluid_accelerations,
         };
         self.boundary.push_fluid(&self.kernel, pass);
+        let ghost = &self.fields.ghost;
         limits.acceleration2 = self.fields.acceleration[solid..]
             .par_iter()
+            .enumerate()
             .with_min_len(4096)
-            .map(|a| a.norm_squared())
+            .filter(|(i, _)| !Fields::<T, D>::is_ghost(ghost, solid + i))
+            .map(|(_, a)| a.norm_squared())
             .reduce(T::zero, |a, b| a.max(b));
     }
 
@@ -200,6 +203,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         // one per solid).
         let wall_normals = wall_normals_read(&c, &self.boundary);
         let wall_velocities = &p.velocities()[..solid];
+        let ghost = &self.fields.ghost;
 
         self.fields
             .acceleration
@@ -270,6 +274,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     let acc = sums.acceleration + c.gravity;
                     *acc_out = acc;
                     *drho_out = drho;
+                    if Fields::<T, D>::is_ghost(ghost, a) {
+                        return PassLimits::zero();
+                    }
                     PassLimits {
                         acceleration2: acc.norm_squared(),
                         viscous_rate: sums.viscous_rate,
@@ -292,6 +299,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     }
                     *acc_out = Vector::zeros();
                     *drho_out = drho;
+                    if Fields::<T, D>::is_ghost(ghost, a) {
+                        return PassLimits::zero();
+                    }
                     PassLimits {
                         acceleration2: T::zero(),
                         viscous_rate,

@@ -27,6 +27,7 @@ mod checkpoint;
 mod fields;
 mod forces;
 mod guards;
+mod halo;
 mod integration;
 mod interaction;
 #[cfg(test)]
@@ -39,6 +40,7 @@ use blocks::lift_permutation;
 use fields::{Fields, SlabWrites};
 pub use forces::force_on_solids;
 use guards::{boundary_failure, PassHealth};
+pub use halo::{GhostFields, SphHalo};
 
 /// Weakly-compressible SPH on the CPU, in the formulation of DualSPHysics and Section 2.2 of
 /// the reference paper: momentum Eq. (3) with artificial viscosity Eq. (4) (or laminar
@@ -105,6 +107,8 @@ pub struct SphSolver<
     /// lands on, until the step is counted.
     end_time: Option<T>,
     landing: Option<T>,
+    /// The collective points of a decomposed run ([`SphSolver::set_halo`]); none by default.
+    halo: Option<Box<dyn SphHalo<T, D>>>,
 }
 
 impl<T: Real, const D: usize> SphSolver<T, D> {
@@ -264,6 +268,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             warnings: Vec::new(),
             end_time: None,
             landing: None,
+            halo: None,
         };
         solver.build_wall_guard();
         // Sorts the particles and validates their positions against the domain at once, so the

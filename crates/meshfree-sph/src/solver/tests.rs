@@ -79,3 +79,75 @@ fn verlet_and_symplectic_both_keep_a_column_at_rest() {
     let (a, b) = (symplectic.kinetic_energy(), verlet.kinetic_energy());
     assert!(a < 1e-3 && b < 1e-3, "{a} {b}");
 }
+
+/// The column's fluid plus one dense particle alone in the air (no neighbour within reach):
+/// `ghost` says whether it is flagged a ghost.
+fn column_with_a_lone_dense_particle(ghost: bool) -> SphSolver<f64, 2> {
+    let mut solver = column();
+    let solid = solver.solid_count();
+    let mut fluid = ParticleSet::new();
+    for i in solid..solver.particles.len() {
+        fluid.push_state(solver.particles.state(i));
+    }
+    let mut lone = fluid.state(0);
+    lone.id = 10_000;
+    lone.position = Vector::from([0.15, 0.55]);
+    // 1.25 ρ0 (inside the 30 % density guard): a sound speed 1.25³ ≈ 1.95 times c0 under
+    // γ = 7, which would shorten the step.
+    lone.density = 1250.0;
+    fluid.push_state(lone);
+    let mut flags = vec![false; solid + fluid.len()];
+    *flags.last_mut().unwrap() = ghost;
+    solver.replace_fluid(&fluid, &flags).unwrap();
+    solver
+}
+
+#[test]
+fn a_ghost_counts_in_no_time_step_criterion() {
+    let mut alone = column();
+    let mut counted = column_with_a_lone_dense_particle(false);
+    let mut ghosted = column_with_a_lone_dense_particle(true);
+    let (a, b, c) = (
+        alone.step().unwrap().dt,
+        counted.step().unwrap().dt,
+        ghosted.step().unwrap().dt,
+    );
+    // The test can fail: counted, the lone particle's sound speed shortens the step.
+    assert!(b < 0.7 * a, "counted: {b} vs {a}");
+    assert_eq!(c, a, "a ghost's criteria count nowhere");
+    // Its neighbours are none, so the fluid's own state is the same to the bit.
+    let ids = |s: &SphSolver<f64, 2>| {
+        let mut v: Vec<(u32, [u64; 2])> = (0..s.particles.len())
+            .filter(|&i| s.particles.ids()[i] != 10_000)
+            .map(|i| {
+                let x = s.particles.positions()[i];
+                (s.particles.ids()[i], [x.x.to_bits(), x.y.to_bits()])
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(ids(&alone), ids(&ghosted));
+    assert_eq!(ghosted.ghosts().iter().filter(|&&g| g).count(), 1);
+}
+
+#[test]
+fn replacing_the_fluid_refuses_solids_and_wrong_flag_counts() {
+    let mut solver = column();
+    let solid = solver.solid_count();
+    let mut fluid = ParticleSet::new();
+    fluid.push_state(solver.particles.state(solid));
+    let e = solver.replace_fluid(&fluid, &[false; 1]).unwrap_err();
+    assert!(e.to_string().contains("ghost flags"), "{e}");
+    fluid.push_state(solver.particles.state(0));
+    let e = solver
+        .replace_fluid(&fluid, &vec![false; solid + 2])
+        .unwrap_err();
+    assert!(e.to_string().contains("solid particle in the fluid block"), "{e}");
+    // A rank may hold no fluid at all, and still step.
+    solver
+        .replace_fluid(&ParticleSet::new(), &vec![false; solid])
+        .unwrap();
+    solver.step().unwrap();
+    assert_eq!(solver.particles.len(), solid);
+}

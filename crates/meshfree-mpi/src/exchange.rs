@@ -1,0 +1,333 @@
+//! What the ranks send each other: the communicator, the halo plan of the current step, the
+//! collective agreements on failures and criteria, and the counts of what crossed.
+
+use crate::decomposition::SlabDecomposition;
+use meshfree_core::{Real, Vector};
+use meshfree_sph::operators::PassLimits;
+use meshfree_sph::{GhostFields, SphError, SphHalo};
+use mpi::datatype::{Partition, PartitionMut};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use mpi::Count;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// What crossed between ranks, summed over a run (this rank's sends; the time is this rank's
+/// wall time inside MPI calls, waiting included).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ExchangeStats {
+    /// Point-to-point payloads sent to other ranks (one per non-empty destination of an
+    /// all-to-all exchange; the small collectives are counted in `collectives`).
+    pub messages: u64,
+    /// Bytes of those payloads.
+    pub bytes: u64,
+    /// Collective calls (all-to-all, all-gather, broadcast).
+    pub collectives: u64,
+    /// Wall time inside MPI calls (s).
+    pub seconds: f64,
+    /// Steps whose particles were redistributed (migration and new ghosts).
+    pub epochs: u64,
+    /// Times the cuts moved because the imbalance passed the threshold.
+    pub rebalances: u64,
+    /// Fluid particles that changed rank.
+    pub migrated: u64,
+}
+
+/// The communicator. rsmpi's handle holds a raw pointer for derived communicators, hence no
+/// automatic `Send`/`Sync`.
+pub(crate) struct Comm(pub(crate) SimpleCommunicator);
+
+// SAFETY: MPI is initialised with `Threading::Serialized` or higher by the caller
+// (`DistributedSph::new` checks it), and every MPI call goes through `&mut Exchange` behind a
+// mutex, so no two calls run at once. No `&self` method of the halo makes an MPI call, so
+// sharing `&Comm` between threads (the solver is read by rayon tasks) calls nothing.
+unsafe impl Send for Comm {}
+unsafe impl Sync for Comm {}
+
+/// The state of the exchange that the driver and the solver's hook share.
+pub(crate) struct Exchange<T: Real, const D: usize> {
+    pub(crate) comm: Comm,
+    pub(crate) rank: usize,
+    pub(crate) size: usize,
+    pub(crate) decomposition: SlabDecomposition,
+    /// Halo depth: kernel support + skin (m).
+    pub(crate) reach: f64,
+    pub(crate) solid_count: usize,
+    /// Per rank: ids of this rank's fluid that it holds as ghosts (sorted), and the ids of
+    /// this rank's ghosts that it owns (sorted).
+    pub(crate) fluid_sends: Vec<Vec<u32>>,
+    pub(crate) fluid_receives: Vec<Vec<u32>>,
+    /// Per rank: indices of the solids this rank owns that it reads, and of the solids it owns
+    /// that this rank reads (solids are replicated, in one order on every rank).
+    pub(crate) solid_sends: Vec<Vec<u32>>,
+    pub(crate) solid_receives: Vec<Vec<u32>>,
+    /// The rank that owned each solid in the last step.
+    pub(crate) solid_owner: Vec<u32>,
+    /// Memory index of each local fluid id, as the first stage sorted them.
+    pub(crate) index_of: HashMap<u32, u32>,
+    pub(crate) send: Vec<f64>,
+    pub(crate) receive: Vec<f64>,
+    pub(crate) send_counts: Vec<Count>,
+    pub(crate) receive_counts: Vec<Count>,
+    pub(crate) stats: ExchangeStats,
+    _real: std::marker::PhantomData<Vector<T, D>>,
+}
+
+/// The values one ghost fluid particle carries at the corrector's exchange: x, v, ρ.
+const fn ghost_len(dimensions: usize) -> usize {
+    2 * dimensions + 1
+}
+
+fn displacements(counts: &[Count]) -> Vec<Count> {
+    counts
+        .iter()
+        .scan(0, |acc, &c| {
+            let d = *acc;
+            *acc += c;
+            Some(d)
+        })
+        .collect()
+}
+
+impl<T: Real, const D: usize> Exchange<T, D> {
+    pub(crate) fn new(
+        comm: SimpleCommunicator,
+        decomposition: SlabDecomposition,
+        reach: f64,
+        solid_count: usize,
+    ) -> Self {
+        let (rank, size) = (comm.rank() as usize, comm.size() as usize);
+        Self {
+            comm: Comm(comm),
+            rank,
+            size,
+            decomposition,
+            reach,
+            solid_count,
+            fluid_sends: vec![Vec::new(); size],
+            fluid_receives: vec![Vec::new(); size],
+            solid_sends: vec![Vec::new(); size],
+            solid_receives: vec![Vec::new(); size],
+            solid_owner: Vec::new(),
+            index_of: HashMap::new(),
+            send: Vec::new(),
+            receive: Vec::new(),
+            send_counts: vec![0; size],
+            receive_counts: vec![0; size],
+            stats: ExchangeStats::default(),
+            _real: std::marker::PhantomData,
+        }
+    }
+
+    fn timed<R>(&mut self, call: impl FnOnce(&SimpleCommunicator) -> R) -> R {
+        let start = Instant::now();
+        let out = call(&self.comm.0);
+        self.stats.seconds += start.elapsed().as_secs_f64();
+        self.stats.collectives += 1;
+        out
+    }
+
+    /// Every rank's `values` (the same count on each), rank after rank.
+    pub(crate) fn all_gather(&mut self, values: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; values.len() * self.size];
+        self.timed(|c| c.all_gather_into(values, &mut out[..]));
+        out
+    }
+
+    /// Sends `self.send` (partitioned by `self.send_counts`, rank order) to every rank and
+    /// receives into `self.receive`; the counts to receive are exchanged first unless
+    /// `receive_counts_known`.
+    pub(crate) fn all_to_all(&mut self, receive_counts_known: bool) {
+        if !receive_counts_known {
+            let mut counts = vec![0 as Count; self.size];
+            let send_counts = self.send_counts.clone();
+            self.timed(|c| c.all_to_all_into(&send_counts[..], &mut counts[..]));
+            self.receive_counts = counts;
+        }
+        let total: Count = self.receive_counts.iter().sum();
+        self.receive.clear();
+        self.receive.resize(total as usize, 0.0);
+        let send_displs = displacements(&self.send_counts);
+        let receive_displs = displacements(&self.receive_counts);
+        for (r, &c) in self.send_counts.iter().enumerate() {
+            if r != self.rank && c > 0 {
+                self.stats.messages += 1;
+                self.stats.bytes += 8 * c as u64;
+            }
+        }
+        let start = Instant::now();
+        {
+            let send = Partition::new(&self.send[..], &self.send_counts[..], &send_displs[..]);
+            let mut receive = PartitionMut::new(
+                &mut self.receive[..],
+                &self.receive_counts[..],
+                &receive_displs[..],
+            );
+            self.comm.0.all_to_all_varcount_into(&send, &mut receive);
+        }
+        self.stats.seconds += start.elapsed().as_secs_f64();
+        self.stats.collectives += 1;
+    }
+
+    /// The outcome of every rank: `Ok(payloads)` (each rank's `payload`, rank after rank) if
+    /// all succeeded, else the error of the lowest rank that failed, on every rank (its own on
+    /// that rank, [`SphError::RankFailed`] with its text on the others).
+    pub(crate) fn agree<X>(
+        &mut self,
+        local: Result<X, SphError>,
+        payload: &[f64],
+    ) -> Result<(X, Vec<f64>), SphError> {
+        let mut mine = Vec::with_capacity(payload.len() + 1);
+        mine.push(if local.is_err() { 1.0 } else { 0.0 });
+        mine.extend_from_slice(payload);
+        let all = self.all_gather(&mine);
+        let stride = payload.len() + 1;
+        let failed = (0..self.size).find(|&r| all[r * stride] != 0.0);
+        match failed {
+            None => {
+                let payloads = (0..self.size)
+                    .flat_map(|r| all[r * stride + 1..(r + 1) * stride].iter().copied())
+                    .collect();
+                Ok((local.expect("no rank failed"), payloads))
+            }
+            Some(root) => {
+                let mut text = match &local {
+                    Err(e) if root == self.rank => e.to_string().into_bytes(),
+                    _ => Vec::new(),
+                };
+                let mut length = text.len() as u64;
+                self.timed(|c| c.process_at_rank(root as i32).broadcast_into(&mut length));
+                text.resize(length as usize, 0);
+                self.timed(|c| c.process_at_rank(root as i32).broadcast_into(&mut text[..]));
+                match local {
+                    Err(e) if root == self.rank => Err(e),
+                    _ => Err(SphError::RankFailed {
+                        rank: root,
+                        message: String::from_utf8_lossy(&text).into_owned(),
+                    }),
+                }
+            }
+        }
+    }
+
+    /// Before the first stage of a step: the solids' densities from the ranks in `sends` /
+    /// `receives` (by solid index, per rank).
+    pub(crate) fn refresh_solids(
+        &mut self,
+        densities: &mut [T],
+        sends: &[Vec<u32>],
+        receives: &[Vec<u32>],
+    ) {
+        self.send.clear();
+        for r in 0..self.size {
+            for &s in &sends[r] {
+                self.send.push(densities[s as usize].to_f64());
+            }
+            self.send_counts[r] = sends[r].len() as Count;
+            self.receive_counts[r] = receives[r].len() as Count;
+        }
+        self.all_to_all(true);
+        let mut at = 0;
+        for from in receives {
+            for &s in from {
+                densities[s as usize] = T::of(self.receive[at]);
+                at += 1;
+            }
+        }
+    }
+}
+
+/// The solver's hook: the shared exchange.
+pub(crate) struct MpiHalo<T: Real, const D: usize>(pub(crate) Arc<Mutex<Exchange<T, D>>>);
+
+impl<T: Real, const D: usize> SphHalo<T, D> for MpiHalo<T, D> {
+    fn sorted(&mut self, ids: &[u32]) {
+        let mut x = self.0.lock().expect("the exchange is not poisoned");
+        let solid = x.solid_count;
+        x.index_of.clear();
+        for (i, &id) in ids.iter().enumerate().skip(solid) {
+            x.index_of.insert(id, i as u32);
+        }
+    }
+
+    fn agree_limits(
+        &mut self,
+        local: Result<PassLimits<T>, SphError>,
+    ) -> Result<PassLimits<T>, SphError> {
+        let mut x = self.0.lock().expect("the exchange is not poisoned");
+        let mine = match &local {
+            Ok(l) => [
+                l.acceleration2.to_f64(),
+                l.viscous_rate.to_f64(),
+                l.sound_speed.to_f64(),
+            ],
+            Err(_) => [0.0; 3],
+        };
+        let (_, all) = x.agree(local, &mine)?;
+        let mut limits = PassLimits::zero();
+        for r in all.chunks_exact(3) {
+            limits = limits.merge(PassLimits {
+                acceleration2: T::of(r[0]),
+                viscous_rate: T::of(r[1]),
+                sound_speed: T::of(r[2]),
+            });
+        }
+        Ok(limits)
+    }
+
+    fn refresh_ghosts(
+        &mut self,
+        local: Result<(), SphError>,
+        fields: GhostFields<'_, T, D>,
+    ) -> Result<(), SphError> {
+        let mut guard = self.0.lock().expect("the exchange is not poisoned");
+        let x = &mut *guard;
+        x.agree(local, &[])?;
+        let len = ghost_len(D);
+        x.send.clear();
+        for r in 0..x.size {
+            let before = x.send.len();
+            for id in &x.fluid_sends[r] {
+                match x.index_of.get(id) {
+                    Some(&i) => {
+                        let i = i as usize;
+                        x.send
+                            .extend(fields.positions[i].iter().map(|c| c.to_f64()));
+                        x.send
+                            .extend(fields.velocities[i].iter().map(|c| c.to_f64()));
+                        x.send.push(fields.densities[i].to_f64());
+                    }
+                    // Removed at the first stage (it left the domain): so did its ghosts,
+                    // which lay at the same place; the receiver skips the record.
+                    None => x.send.extend(std::iter::repeat_n(f64::NAN, len)),
+                }
+            }
+            for &s in &x.solid_sends[r] {
+                x.send.push(fields.densities[s as usize].to_f64());
+            }
+            x.send_counts[r] = (x.send.len() - before) as Count;
+            x.receive_counts[r] =
+                (x.fluid_receives[r].len() * len + x.solid_receives[r].len()) as Count;
+        }
+        x.all_to_all(true);
+        let mut at = 0;
+        for r in 0..x.size {
+            for id in &x.fluid_receives[r] {
+                let record = &x.receive[at..at + len];
+                at += len;
+                if let Some(&i) = x.index_of.get(id) {
+                    let i = i as usize;
+                    fields.positions[i] = Vector::from_fn(|k, _| T::of(record[k]));
+                    fields.velocities[i] = Vector::from_fn(|k, _| T::of(record[D + k]));
+                    fields.densities[i] = T::of(record[2 * D]);
+                }
+            }
+            for &s in &x.solid_receives[r] {
+                fields.densities[s as usize] = T::of(x.receive[at]);
+                at += 1;
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,532 @@
+//! SPH over MPI: one slab of the domain a rank, with ghost copies of the neighbours' particles
+//! within the kernel's reach, renewed before each step and refreshed before the corrector's
+//! pass.
+
+use crate::decomposition::SlabDecomposition;
+use crate::error::MpiError;
+use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
+use crate::pack::{push_record, read_record, record_len};
+use meshfree_boundary::DynamicBoundary;
+use meshfree_core::{ParticleSet, Real, SphKernel, StepReport};
+use meshfree_kernels::WendlandC2;
+use meshfree_sph::SphSolver;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use mpi::Count;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+/// How the domain is cut and kept balanced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecompositionSettings {
+    /// The axis cut into slabs; `None`: the domain's longest.
+    pub axis: Option<usize>,
+    /// Halo depth beyond the kernel support, as a fraction of it: the particles of two ranks
+    /// may close this gap during a step (checked after each step: twice the fastest particle's
+    /// step displacement must stay below it).
+    pub halo_skin: f64,
+    /// The cuts move, by the fluid's particle count per plane, when `max / mean − 1` of the
+    /// ranks' fluid counts passes this (checked before every step).
+    pub rebalance_threshold: f64,
+}
+
+impl Default for DecompositionSettings {
+    /// The longest axis, a skin of 10 % of the support, rebalancing past 10 % imbalance.
+    fn default() -> Self {
+        Self {
+            axis: None,
+            halo_skin: 0.1,
+            rebalance_threshold: 0.1,
+        }
+    }
+}
+
+/// One rank of an SPH run decomposed over MPI: the [`SphSolver`] of this rank's slab (its fluid,
+/// ghost copies of the fluid within reach, and every solid, replicated), with the exchanges
+/// that make each step the one a single process would take, to rounding:
+///
+/// * before each step, fluid particles move to the rank that owns their position (every field
+///   travels; ids are the global ones), the ghosts are renewed, and the solids' densities come
+///   from the rank that owns them (DBC integrates them from the fluid);
+/// * at the first stage, the time-step criteria are the maxima over all ranks;
+/// * before the corrector's pass, the ghosts' predicted positions, velocities and densities,
+///   and the solids' densities, come from their owners;
+/// * a failure on any rank (a guard, a non-finite value, a particle leaving the domain) stops
+///   every rank at the same step with that rank's error ([`meshfree_sph::SphError::RankFailed`] on the
+///   others), never a hang.
+///
+/// The boundary model is DBC ([`DynamicBoundary`]); mDBC reads the fluid at ghost nodes inside
+/// it, which may lie beyond one interaction radius from the solid, and is not decomposed yet.
+/// The integrator must be symplectic.
+///
+/// With one rank, nothing is exchanged and the solver runs exactly as it does alone.
+pub struct DistributedSph<T: Real, const D: usize, K: SphKernel<T, D> = WendlandC2<T, D>> {
+    solver: SphSolver<T, D, K, DynamicBoundary>,
+    exchange: Arc<Mutex<Exchange<T, D>>>,
+    settings: DecompositionSettings,
+    lo: f64,
+    hi: f64,
+    width: f64,
+    owned_fluid: usize,
+}
+
+impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
+    /// This rank's part of a run: every rank passes a solver built from the same whole
+    /// particle set (the ranks check that they agree) and keeps the fluid of its slab, cut along
+    /// cell planes so that each rank holds nearly the same number of fluid particles.
+    ///
+    /// MPI must be initialised with `Threading::Serialized` or above (the solver may be moved
+    /// between threads; calls never overlap).
+    pub fn new(
+        comm: SimpleCommunicator,
+        solver: SphSolver<T, D, K, DynamicBoundary>,
+        settings: DecompositionSettings,
+    ) -> Result<Self, MpiError> {
+        if !(settings.halo_skin.is_finite() && settings.halo_skin > 0.0) {
+            return Err(MpiError::Invalid {
+                name: "halo_skin",
+                value: settings.halo_skin,
+                expected: "a fraction of the kernel support > 0",
+            });
+        }
+        if !(settings.rebalance_threshold.is_finite() && settings.rebalance_threshold >= 0.0) {
+            return Err(MpiError::Invalid {
+                name: "rebalance_threshold",
+                value: settings.rebalance_threshold,
+                expected: "an imbalance ≥ 0",
+            });
+        }
+        let params = solver.parameters();
+        let (dmin, dmax) = (params.domain_min, params.domain_max);
+        let axis = match settings.axis {
+            Some(a) if a < D => a,
+            Some(a) => {
+                return Err(MpiError::Invalid {
+                    name: "axis",
+                    value: a as f64,
+                    expected: "an axis of the domain (0, 1 or 2)",
+                })
+            }
+            None => (0..D)
+                .max_by(|&a, &b| {
+                    (dmax[a] - dmin[a])
+                        .to_f64()
+                        .total_cmp(&(dmax[b] - dmin[b]).to_f64())
+                })
+                .expect("D > 0"),
+        };
+        let support = solver.kernel().support_radius().to_f64();
+        let (lo, hi) = (dmin[axis].to_f64(), dmax[axis].to_f64());
+        let size = comm.size() as usize;
+        let solid_count = solver.solid_count();
+        let mut decomposition = SlabDecomposition::uniform(axis, lo, hi, support, size)?;
+        let histogram = fluid_histogram(&decomposition, &solver, axis);
+        decomposition = SlabDecomposition::balanced(axis, lo, hi, support, &histogram, size)?;
+        let reach = support * (1.0 + settings.halo_skin);
+        let exchange = Exchange::new(comm, decomposition, reach, solid_count);
+        let mut this = Self {
+            owned_fluid: solver.particles().len() - solid_count,
+            solver,
+            exchange: Arc::new(Mutex::new(exchange)),
+            settings,
+            lo,
+            hi,
+            width: support,
+        };
+        this.check_agreement()?;
+        if size > 1 {
+            this.solver
+                .set_halo(Box::new(MpiHalo(Arc::clone(&this.exchange))))?;
+            // Every rank holds the whole set: each keeps its part, no message needed.
+            this.redistribute(false)?;
+        }
+        Ok(this)
+    }
+
+    fn exchange(&self) -> MutexGuard<'_, Exchange<T, D>> {
+        self.exchange.lock().expect("the exchange is not poisoned")
+    }
+
+    /// The ranks must start from the same set: same counts and the same total fluid mass.
+    fn check_agreement(&mut self) -> Result<(), MpiError> {
+        let p = self.solver.particles();
+        let mass: f64 = p.masses().iter().map(|m| m.to_f64()).sum();
+        let mine = [p.len() as f64, self.solver.solid_count() as f64, mass];
+        let all = self.exchange().all_gather(&mine);
+        for r in all.chunks_exact(3) {
+            if r[0] != mine[0] || r[1] != mine[1] || (r[2] - mine[2]).abs() > 1e-9 * mine[2] {
+                return Err(MpiError::Disagree {
+                    what: format!(
+                        "particles, solids, mass: {:?} here, {:?} on another rank",
+                        mine, r
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// This rank's solver (its slab's fluid, the ghosts, every solid).
+    pub fn solver(&self) -> &SphSolver<T, D, K, DynamicBoundary> {
+        &self.solver
+    }
+
+    /// This rank's index and the number of ranks.
+    pub fn rank(&self) -> (usize, usize) {
+        let x = self.exchange();
+        (x.rank, x.size)
+    }
+
+    /// The cuts now.
+    pub fn decomposition(&self) -> SlabDecomposition {
+        self.exchange().decomposition.clone()
+    }
+
+    /// Fluid particles this rank owns (not counting ghosts).
+    pub fn owned_fluid(&self) -> usize {
+        self.owned_fluid
+    }
+
+    /// What this rank sent and how long it spent in MPI, so far.
+    pub fn stats(&self) -> ExchangeStats {
+        self.exchange().stats
+    }
+
+    /// [`stats`](Self::stats) over all ranks: counts summed, the time in MPI the largest
+    /// rank's. Collective.
+    pub fn total_stats(&self) -> ExchangeStats {
+        let mut x = self.exchange();
+        let s = x.stats;
+        let mine = [
+            s.messages as f64,
+            s.bytes as f64,
+            s.collectives as f64,
+            s.seconds,
+            s.migrated as f64,
+        ];
+        let all = x.all_gather(&mine);
+        let mut total = ExchangeStats {
+            epochs: s.epochs,
+            rebalances: s.rebalances,
+            ..ExchangeStats::default()
+        };
+        for r in all.chunks_exact(5) {
+            total.messages += r[0] as u64;
+            total.bytes += r[1] as u64;
+            total.collectives += r[2] as u64;
+            total.seconds = total.seconds.max(r[3]);
+            total.migrated += r[4] as u64;
+        }
+        total
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> T {
+        self.solver.time()
+    }
+
+    /// One step on every rank: redistribution (more than one rank), the solver's step with
+    /// its two collective points, and the check that every rank succeeded.
+    pub fn step(&mut self) -> Result<StepReport<T>, MpiError> {
+        let size = self.exchange().size;
+        if size == 1 {
+            return Ok(self.solver.step()?);
+        }
+        self.redistribute(true)?;
+        let report = self.solver.step();
+        let speed = self.fastest_owned();
+        let dt = report.as_ref().map_or(0.0, |r| r.dt.to_f64());
+        let (report, speeds) = self.exchange().agree(report, &[speed * dt])?;
+        let gap = 2.0 * speeds.iter().fold(0.0f64, |a, &b| a.max(b));
+        let (reach, support) = (self.exchange().reach, self.width);
+        if gap > reach - support {
+            return Err(MpiError::Invalid {
+                name: "halo_skin",
+                value: self.settings.halo_skin,
+                expected: "a skin wider than twice the fastest particle's step \
+                           (raise halo_skin)",
+            });
+        }
+        Ok(report)
+    }
+
+    /// Steps until the time reaches `end` (no step passes it).
+    pub fn advance_to(&mut self, end: T) -> Result<u64, MpiError> {
+        let before = self.solver.end_time();
+        self.solver.set_end_time(Some(end));
+        let mut steps = 0;
+        let result = loop {
+            if self.solver.time() >= end {
+                break Ok(steps);
+            }
+            if let Err(e) = self.step() {
+                break Err(e);
+            }
+            steps += 1;
+        };
+        self.solver.set_end_time(before);
+        result
+    }
+
+    fn fastest_owned(&self) -> f64 {
+        let p = self.solver.particles();
+        let ghosts = self.solver.ghosts();
+        (self.solver.solid_count()..p.len())
+            .filter(|&i| !ghosts.get(i).copied().unwrap_or(false))
+            .map(|i| p.velocities()[i].norm().to_f64())
+            .fold(0.0, f64::max)
+    }
+
+    /// Every rank's owned particles (fluid and solids), sorted by id, on `root`; `None`
+    /// elsewhere. Collective.
+    pub fn gather(&self, root: usize) -> Option<ParticleSet<T, D>> {
+        let p = self.solver.particles();
+        let ghosts = self.solver.ghosts();
+        let solid = self.solver.solid_count();
+        let x = self.exchange();
+        let mut records = Vec::new();
+        for i in 0..p.len() {
+            let owned = if i < solid {
+                x.size == 1
+                    || x.decomposition
+                        .owner(p.positions()[i][x.decomposition.axis()].to_f64())
+                        == x.rank
+            } else {
+                !ghosts.get(i).copied().unwrap_or(false)
+            };
+            if owned {
+                push_record(&mut records, &p.state(i));
+            }
+        }
+        let comm = &x.comm.0;
+        let root_process = comm.process_at_rank(root as i32);
+        let len = record_len(D);
+        if x.rank == root {
+            let mut counts = vec![0 as Count; x.size];
+            root_process.gather_into_root(&(records.len() as Count), &mut counts[..]);
+            let displs: Vec<Count> = counts
+                .iter()
+                .scan(0, |a, &c| {
+                    let d = *a;
+                    *a += c;
+                    Some(d)
+                })
+                .collect();
+            let mut all = vec![0.0; counts.iter().sum::<Count>() as usize];
+            {
+                let mut partition =
+                    mpi::datatype::PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+                root_process.gather_varcount_into_root(&records[..], &mut partition);
+            }
+            let mut states: Vec<_> = all.chunks_exact(len).map(read_record::<T, D>).collect();
+            states.sort_by_key(|s| s.id);
+            let mut set = ParticleSet::with_capacity(states.len());
+            for s in states {
+                set.push_state(s);
+            }
+            Some(set)
+        } else {
+            root_process.gather_into(&(records.len() as Count));
+            root_process.gather_varcount_into(&records[..]);
+            None
+        }
+    }
+
+    /// Moves the fluid to the ranks that own it, renews the ghosts and the halo plan, and
+    /// refreshes the solids' densities. `send`: exchange with the other ranks (false at the
+    /// start, where every rank holds every particle and keeps its own).
+    fn redistribute(&mut self, send: bool) -> Result<(), MpiError> {
+        let solid = self.solver.solid_count();
+        let mut guard = self.exchange.lock().expect("the exchange is not poisoned");
+        let x = &mut *guard;
+        let axis = x.decomposition.axis();
+        let (rank, size, reach) = (x.rank, x.size, x.reach);
+        let p = self.solver.particles();
+        let ghosts = self.solver.ghosts();
+        let owned: Vec<usize> = (solid..p.len())
+            .filter(|&i| !ghosts.get(i).copied().unwrap_or(false))
+            .collect();
+
+        // Rebalance when the fluid counts drift apart.
+        if send {
+            let counts = x.all_gather(&[owned.len() as f64]);
+            let counts: Vec<u64> = counts.iter().map(|&c| c as u64).collect();
+            if SlabDecomposition::imbalance(&counts) > self.settings.rebalance_threshold {
+                let mut histogram = vec![0.0; x.decomposition.planes()];
+                for &i in &owned {
+                    histogram[x.decomposition.bin(p.positions()[i][axis].to_f64())] += 1.0;
+                }
+                let mut total = vec![0.0; histogram.len()];
+                let start = std::time::Instant::now();
+                x.comm.0.all_reduce_into(
+                    &histogram[..],
+                    &mut total[..],
+                    mpi::collective::SystemOperation::sum(),
+                );
+                x.stats.seconds += start.elapsed().as_secs_f64();
+                x.stats.collectives += 1;
+                let total: Vec<u64> = total.iter().map(|&c| c as u64).collect();
+                let candidate =
+                    SlabDecomposition::balanced(axis, self.lo, self.hi, self.width, &total, size)?;
+                // Cuts cannot split a plane: move them only where that measurably helps (by half
+                // the threshold), so an imbalance the planes cannot cure costs no move a step.
+                let now = SlabDecomposition::imbalance(&counts);
+                if candidate.imbalance_of(&total) < now - 0.5 * self.settings.rebalance_threshold {
+                    x.decomposition = candidate;
+                    x.stats.rebalances += 1;
+                }
+            }
+        }
+
+        // Route: each owned particle to its owner, and a ghost copy to each other rank within
+        // reach. A leading tag tells them apart (0: owned, 1: ghost).
+        let len = record_len(D) + 1;
+        let d = x.decomposition.clone();
+        let mut buckets: Vec<Vec<f64>> = vec![Vec::new(); size];
+        let sources: Box<dyn Iterator<Item = usize>> = if send {
+            Box::new(owned.iter().copied())
+        } else {
+            Box::new(solid..p.len())
+        };
+        let mut migrated = 0u64;
+        for i in sources {
+            let c = p.positions()[i][axis].to_f64();
+            let owner = d.owner(c);
+            let state = p.state(i);
+            if !send && owner != rank && !d.near(rank, c, reach) {
+                continue;
+            }
+            if owner != rank {
+                migrated += 1;
+            }
+            for r in d.ranks_within(c, reach) {
+                let tag = if r == owner {
+                    0.0
+                } else if d.near(r, c, reach) {
+                    1.0
+                } else {
+                    continue;
+                };
+                if !send && r != rank {
+                    continue;
+                }
+                buckets[r].push(tag);
+                push_record(&mut buckets[r], &state);
+            }
+        }
+        if send {
+            x.stats.epochs += 1;
+            x.stats.migrated += migrated;
+            x.send.clear();
+            for (r, b) in buckets.iter().enumerate() {
+                x.send.extend_from_slice(b);
+                x.send_counts[r] = b.len() as Count;
+            }
+            x.all_to_all(false);
+        } else {
+            x.receive = std::mem::take(&mut buckets[rank]);
+        }
+
+        // The new fluid block: owned, then ghosts.
+        let mut fluid = ParticleSet::with_capacity(x.receive.len() / len);
+        let mut ghost_fluid = ParticleSet::new();
+        for record in x.receive.chunks_exact(len) {
+            let state = read_record::<T, D>(&record[1..]);
+            if record[0] == 0.0 {
+                fluid.push_state(state);
+            } else {
+                ghost_fluid.push_state(state);
+            }
+        }
+        let owned_count = fluid.len();
+        fluid.extend_from(&ghost_fluid);
+        let mut flags = Vec::with_capacity(solid + fluid.len());
+        let solid_positions = &p.positions()[..solid];
+        flags.extend(
+            solid_positions
+                .iter()
+                .map(|s| d.owner(s[axis].to_f64()) != rank),
+        );
+        flags.extend((0..fluid.len()).map(|i| i >= owned_count));
+
+        // The halo plan of the step: by id for the fluid (sorted, so both sides agree on the
+        // order), by index for the solids (one order on every rank).
+        for r in 0..size {
+            x.fluid_sends[r].clear();
+            x.fluid_receives[r].clear();
+            x.solid_sends[r].clear();
+            x.solid_receives[r].clear();
+        }
+        for i in 0..fluid.len() {
+            let c = fluid.positions()[i][axis].to_f64();
+            let id = fluid.ids()[i];
+            if i < owned_count {
+                for r in d.ranks_within(c, reach) {
+                    if r != rank && d.near(r, c, reach) {
+                        x.fluid_sends[r].push(id);
+                    }
+                }
+            } else {
+                x.fluid_receives[d.owner(c)].push(id);
+            }
+        }
+        // A solid's density is right on the rank that owned it in the last step (which held
+        // all the fluid around it): the step's first refresh comes from there, even where the
+        // cuts have just moved; the corrector's from the owner by the new cuts.
+        let mut first_sends = vec![Vec::new(); size];
+        let mut first_receives = vec![Vec::new(); size];
+        x.solid_owner.resize(solid, u32::MAX);
+        for (i, s) in solid_positions.iter().enumerate() {
+            let c = s[axis].to_f64();
+            let owner = d.owner(c);
+            let last_owner = if send {
+                x.solid_owner[i] as usize
+            } else {
+                owner
+            };
+            for r in d.ranks_within(c, reach) {
+                if r != rank && d.near(r, c, reach) {
+                    if owner == rank {
+                        x.solid_sends[r].push(i as u32);
+                    }
+                    if last_owner == rank {
+                        first_sends[r].push(i as u32);
+                    }
+                }
+            }
+            if d.near(rank, c, reach) || owner == rank {
+                if owner != rank {
+                    x.solid_receives[owner].push(i as u32);
+                }
+                if last_owner != rank {
+                    first_receives[last_owner].push(i as u32);
+                }
+            }
+            x.solid_owner[i] = owner as u32;
+        }
+        for r in 0..size {
+            x.fluid_sends[r].sort_unstable();
+            x.fluid_receives[r].sort_unstable();
+        }
+        self.owned_fluid = owned_count;
+        self.solver.replace_fluid(&fluid, &flags)?;
+        if send {
+            let fields = self.solver.ghost_fields();
+            x.refresh_solids(fields.densities, &first_sends, &first_receives);
+        }
+        Ok(())
+    }
+}
+
+/// Fluid particles per plane along `axis` (every rank holds the whole set at the start).
+fn fluid_histogram<T: Real, const D: usize, K: SphKernel<T, D>>(
+    d: &SlabDecomposition,
+    solver: &SphSolver<T, D, K, DynamicBoundary>,
+    axis: usize,
+) -> Vec<u64> {
+    let mut histogram = vec![0u64; d.planes()];
+    let p = solver.particles();
+    for x in &p.positions()[solver.solid_count()..] {
+        histogram[d.bin(x[axis].to_f64())] += 1;
+    }
+    histogram
+}

@@ -1,0 +1,370 @@
+//! SPH decomposed over MPI against the same run in one process (issue 33). Each test starts
+//! `mpirun -np N` on this test binary's own `rank_entry` (ignored in a plain `cargo test`), which
+//! runs one case on every rank and writes what rank 0 gathered; the test compares it with the
+//! case run here, without MPI.
+//!
+//! Needs OpenMPI's `mpirun` on the PATH (`scripts/test` installs it).
+
+use meshfree::cases::DamBreak2d;
+use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, Real, Vector};
+use meshfree::mpi::rsmpi;
+use meshfree::mpi::{DecompositionSettings, DistributedSph, MpiError};
+use meshfree::sph::{DynamicBoundary, PairEvaluation, SphParameters, SphSolver};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const CASE: &str = "MESHFREE_MPI_CASE";
+/// Steps of the 2D runs: 0.2 s of the collapse, the surge 0.6 m along the floor and the
+/// column's top 0.2 m down, so particles cross a cut in either direction.
+const STEPS_2D: usize = 1200;
+const OUT: &str = "MESHFREE_MPI_OUT";
+
+/// The 2D dam break of Koshizuka & Oka at dp 0.05 m (800 fluid particles in a 4 m tank).
+fn dam_break_2d(pairs: PairEvaluation) -> SphSolver<f64, 2> {
+    let dp = 0.05;
+    let case = DamBreak2d::<f64>::koshizuka_oka();
+    let layers = BoundaryModel::<f64, 2>::layer_kinds(&DynamicBoundary, 3.0 * dp, dp);
+    let mut particles = case.particles(dp, &layers, 1000.0).unwrap();
+    let (lo, hi) = case.domain(dp, layers.len());
+    let mut params = SphParameters::new(dp, case.column_height, lo, hi);
+    params.pair_evaluation = pairs;
+    for i in 0..particles.len() {
+        let depth = case.depth_of_water_above(&particles.positions()[i], dp);
+        particles.densities_mut()[i] = params.hydrostatic_density(depth);
+    }
+    SphSolver::new(particles, params).unwrap()
+}
+
+/// A 3D dam break: a 0.3 × 0.2 × 0.3 m column at one end of a 1.0 × 0.2 m tank, dp 0.025 m.
+fn dam_break_3d() -> SphSolver<f64, 3> {
+    let (dp, depth) = (0.025, 0.3);
+    let tank = Vector::from([1.0, 0.2, 0.4]);
+    let column = Vector::from([0.3, 0.2, depth]);
+    let mut particles = ParticleSet::<f64, 3>::new();
+    particles
+        .fill_box(ParticleKind::Fluid, Vector::zeros(), column, dp, 1000.0)
+        .unwrap();
+    particles
+        .fill_tank_walls(
+            &[ParticleKind::Boundary; 3],
+            Vector::zeros(),
+            tank,
+            dp,
+            true,
+            1000.0,
+        )
+        .unwrap();
+    let margin = Vector::repeat(0.2);
+    let params = SphParameters::new(dp, depth, -margin, tank + margin);
+    for i in 0..particles.len() {
+        let z = particles.positions()[i].z;
+        particles.densities_mut()[i] = params.hydrostatic_density((depth - z).max(0.0));
+    }
+    SphSolver::new(particles, params).unwrap()
+}
+
+/// Every particle, sorted by id: `id kind x… v… ρ`, full precision.
+fn describe<T: Real, const D: usize>(p: &ParticleSet<T, D>) -> String {
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by_key(|&i| p.ids()[i]);
+    let mut out = String::new();
+    for i in order {
+        write!(out, "{} {}", p.ids()[i], p.kinds()[i] as u8).unwrap();
+        for c in p.positions()[i].iter().chain(p.velocities()[i].iter()) {
+            write!(out, " {:?}", c.to_f64()).unwrap();
+        }
+        writeln!(
+            out,
+            " {:?} {:?}",
+            p.densities()[i].to_f64(),
+            p.masses()[i].to_f64()
+        )
+        .unwrap();
+    }
+    out
+}
+
+struct Parsed {
+    ids: Vec<u32>,
+    kinds: Vec<u8>,
+    values: Vec<Vec<f64>>,
+}
+
+fn parse(text: &str) -> Parsed {
+    let mut parsed = Parsed {
+        ids: Vec::new(),
+        kinds: Vec::new(),
+        values: Vec::new(),
+    };
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        parsed.ids.push(words.next().unwrap().parse().unwrap());
+        parsed.kinds.push(words.next().unwrap().parse().unwrap());
+        parsed
+            .values
+            .push(words.map(|w| w.parse::<f64>().unwrap()).collect());
+    }
+    parsed
+}
+
+/// The case's run on every rank of this process's MPI world; rank 0 writes what it gathered,
+/// then the exchange counts, to `OUT`.
+fn run_case(case: &str, out: &Path) {
+    let (universe, _) = rsmpi::initialize_with_threading(rsmpi::Threading::Serialized).unwrap();
+    let world = universe.world();
+    let rank = rsmpi::traits::Communicator::rank(&world);
+    let steps = |n: usize, run: &mut dyn FnMut() -> Result<(), MpiError>| {
+        for _ in 0..n {
+            if let Err(e) = run() {
+                println!("rank {rank}: {e}");
+                return Err(e);
+            }
+        }
+        Ok(())
+    };
+    let mut settings = DecompositionSettings::default();
+    let (text, stats) = match case {
+        "2d-once" | "2d-both" | "2d-once-x" => {
+            let pairs = if case == "2d-both" {
+                PairEvaluation::BothSides
+            } else {
+                PairEvaluation::Once
+            };
+            if case == "2d-once-x" {
+                // Across the surge's path (the longest axis, the default, is the height).
+                settings.axis = Some(0);
+            }
+            let mut run = DistributedSph::new(world, dam_break_2d(pairs), settings).unwrap();
+            steps(STEPS_2D, &mut || run.step().map(|_| ())).unwrap();
+            (run.gather(0).map(|p| describe(&p)), run.total_stats())
+        }
+        "3d" => {
+            let mut run = DistributedSph::new(world, dam_break_3d(), settings).unwrap();
+            steps(150, &mut || run.step().map(|_| ())).unwrap();
+            (run.gather(0).map(|p| describe(&p)), run.total_stats())
+        }
+        "escape" => {
+            // A fluid particle in the air at the top of the domain, over the far end of the
+            // tank (the last rank's slab), rising: it leaves the domain within a few steps, its
+            // rank fails, and every rank must stop with that error at the same step.
+            let mut solver = dam_break_2d(PairEvaluation::Once);
+            let mut particles = solver.particles().clone();
+            let fluid = (0..particles.len())
+                .filter(|&i| particles.kinds()[i].is_fluid())
+                .max_by_key(|&i| particles.ids()[i])
+                .unwrap();
+            let top = solver.parameters().domain_max;
+            particles.positions_mut()[fluid] = Vector::from([top.x - 0.05, top.y - 1e-3]);
+            particles.velocities_mut()[fluid] = Vector::from([0.0, 20.0]);
+            let params = solver.parameters().clone();
+            solver = SphSolver::new(particles, params).unwrap();
+            let mut run = DistributedSph::new(world, solver, settings).unwrap();
+            let result = steps(50, &mut || run.step().map(|_| ()));
+            let text = format!("{:?}", result.err());
+            if rank == 0 {
+                std::fs::write(out, &text).unwrap();
+            }
+            return;
+        }
+        "disagree" => {
+            let mut solver = dam_break_2d(PairEvaluation::Once);
+            if rank == 1 {
+                let mut particles = solver.particles().clone();
+                particles.truncate(particles.len() - 1);
+                let params = solver.parameters().clone();
+                solver = SphSolver::new(particles, params).unwrap();
+            }
+            let result = DistributedSph::new(world, solver, settings).map(|_| ());
+            println!("rank {rank}: {result:?}");
+            if rank == 0 {
+                std::fs::write(out, format!("{result:?}")).unwrap();
+            }
+            return;
+        }
+        other => panic!("unknown case {other}"),
+    };
+    if let Some(text) = text {
+        std::fs::write(out, text).unwrap();
+        std::fs::write(out.with_extension("stats"), format!("{stats:?}")).unwrap();
+    }
+}
+
+/// Runs on every rank under `mpirun` (see the file's header); ignored otherwise.
+#[test]
+#[ignore = "run by the other tests under mpirun"]
+fn rank_entry() {
+    let case = std::env::var(CASE).expect("started by a test, which names the case");
+    let out = PathBuf::from(std::env::var(OUT).expect("started by a test, which names the file"));
+    run_case(&case, &out);
+}
+
+/// `mpirun -np ranks` on `rank_entry` with `case`; rank 0's file and the ranks' output. Fails
+/// the test if the ranks have not all ended within `limit`.
+fn mpirun(ranks: usize, case: &str, limit: Duration) -> (String, String, String) {
+    let dir = std::env::temp_dir().join(format!(
+        "meshfree-mpi-{}-{case}-{ranks}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("rank0.txt");
+    let _ = std::fs::remove_file(&out);
+    let exe = std::env::current_exe().unwrap();
+    let mut child = Command::new("mpirun")
+        .args(["--allow-run-as-root", "--oversubscribe", "-np"])
+        .arg(ranks.to_string())
+        .arg(&exe)
+        .args([
+            "--ignored",
+            "--exact",
+            "rank_entry",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CASE, case)
+        .env(OUT, &out)
+        .env("RAYON_NUM_THREADS", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mpirun (OpenMPI) on the PATH: scripts/test installs it");
+    let started = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if started.elapsed() > limit {
+            child.kill().unwrap();
+            panic!("{ranks} ranks of `{case}` still running after {limit:?}: a hang");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let output = child.wait_with_output().unwrap();
+    let log = format!(
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let text = std::fs::read_to_string(&out).unwrap_or_else(|_| panic!("no output:\n{log}"));
+    let stats = std::fs::read_to_string(out.with_extension("stats")).unwrap_or_default();
+    (text, stats, log)
+}
+
+/// Largest difference of each value column between two descriptions, after checking that they
+/// hold the same particles with the same kinds and masses.
+fn largest_differences(reference: &str, decomposed: &str) -> Vec<f64> {
+    let (a, b) = (parse(reference), parse(decomposed));
+    assert_eq!(a.ids, b.ids, "the same particles, each once");
+    assert_eq!(a.kinds, b.kinds);
+    let columns = a.values[0].len();
+    let mut worst = vec![0.0f64; columns];
+    for (x, y) in a.values.iter().zip(&b.values) {
+        assert_eq!(x[columns - 1], y[columns - 1], "mass travels exactly");
+        for k in 0..columns - 1 {
+            worst[k] = worst[k].max((x[k] - y[k]).abs());
+        }
+    }
+    worst
+}
+
+fn reference_2d(pairs: PairEvaluation) -> String {
+    let mut solver = dam_break_2d(pairs);
+    for _ in 0..STEPS_2D {
+        solver.step().unwrap();
+    }
+    describe(solver.particles())
+}
+
+/// Tolerance: the ranks sum each particle's neighbours in another order, so the states differ
+/// by rounding, which the flow amplifies over the steps; 300 steps of the collapse (t ≈ 0.17 s)
+/// stay below 1e-9 m and 1e-6 kg/m³ here (measured 2026-12-24: see docs/scale-out.md), far
+/// from a missing neighbour (a particle's spacing, 5e-2 m) or a wrong ghost (≥ 1e-4).
+const POSITION_TOLERANCE: f64 = 1e-8;
+const DENSITY_TOLERANCE: f64 = 1e-5;
+
+fn assert_close(worst: &[f64], dims: usize, what: &str) {
+    let position = worst[..dims].iter().fold(0.0f64, |a, &b| a.max(b));
+    let velocity = worst[dims..2 * dims].iter().fold(0.0f64, |a, &b| a.max(b));
+    let density = worst[2 * dims];
+    println!("{what}: |Δx| ≤ {position:e} m, |Δv| ≤ {velocity:e} m/s, |Δρ| ≤ {density:e} kg/m³");
+    assert!(position < POSITION_TOLERANCE, "{what}: |Δx| = {position:e}");
+    assert!(
+        velocity < 100.0 * POSITION_TOLERANCE,
+        "{what}: |Δv| = {velocity:e}"
+    );
+    assert!(density < DENSITY_TOLERANCE, "{what}: |Δρ| = {density:e}");
+}
+
+#[test]
+fn one_rank_under_mpirun_is_the_single_process_run_to_the_bit() {
+    let reference = reference_2d(PairEvaluation::Once);
+    let (text, _, log) = mpirun(1, "2d-once", Duration::from_secs(120));
+    assert!(
+        text == reference,
+        "one rank differs from one process\n{log}"
+    );
+}
+
+#[test]
+fn two_and_three_ranks_reproduce_one_process_in_2d() {
+    for (pairs, case) in [
+        (PairEvaluation::Once, "2d-once"),
+        (PairEvaluation::Once, "2d-once-x"),
+        (PairEvaluation::BothSides, "2d-both"),
+    ] {
+        let reference = reference_2d(pairs);
+        for ranks in [2, 3] {
+            let (text, stats, log) = mpirun(ranks, case, Duration::from_secs(180));
+            let worst = largest_differences(&reference, &text);
+            assert_close(&worst, 2, &format!("{case}, {ranks} ranks"));
+            // The collapse carries particles across the cuts (down across a cut in height,
+            // along the floor across one in length).
+            println!("{case}, {ranks} ranks, all ranks: {stats}");
+            let migrated = stats
+                .split("migrated: ")
+                .nth(1)
+                .and_then(|m| m.trim_end_matches([' ', '}']).parse::<u64>().ok());
+            assert!(migrated.is_some_and(|m| m > 0), "{stats}\n{log}");
+        }
+    }
+}
+
+#[test]
+fn two_ranks_reproduce_one_process_in_3d() {
+    let mut solver = dam_break_3d();
+    for _ in 0..150 {
+        solver.step().unwrap();
+    }
+    let reference = describe(solver.particles());
+    let (text, stats, _) = mpirun(2, "3d", Duration::from_secs(240));
+    let worst = largest_differences(&reference, &text);
+    assert_close(&worst, 3, "3d, 2 ranks");
+    println!("3d, 2 ranks, rank 0: {stats}");
+}
+
+#[test]
+fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
+    let (text, _, log) = mpirun(3, "escape", Duration::from_secs(120));
+    // Rank 0 holds none of the flung particle's neighbours: it reports the other rank's error.
+    assert!(text.contains("RankFailed"), "{text}\n{log}");
+    assert!(text.contains("left the domain"), "{text}\n{log}");
+    let lines: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("left the domain"))
+        .filter_map(|l| l.find("rank ").map(|k| &l[k..]))
+        .collect();
+    assert_eq!(lines.len(), 3, "every rank stopped with an error:\n{log}");
+    let message = |l: &str| l.split_once("left the domain").map(|(_, m)| m.to_string());
+    assert!(
+        lines.iter().all(|l| message(l) == message(lines[0])),
+        "the same error on every rank:\n{log}"
+    );
+}
+
+#[test]
+fn ranks_given_different_particles_refuse_to_start() {
+    let (text, _, log) = mpirun(2, "disagree", Duration::from_secs(60));
+    assert!(text.contains("Disagree"), "{text}\n{log}");
+}
