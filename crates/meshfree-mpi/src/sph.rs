@@ -9,7 +9,7 @@ use crate::pack::{push_record, read_record, record_len};
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::{ParticleSet, Real, SphKernel, StepReport};
 use meshfree_kernels::WendlandC2;
-use meshfree_sph::SphSolver;
+use meshfree_sph::{FreeSurfacePressure, SphSolver};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use mpi::Count;
@@ -96,6 +96,14 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             });
         }
         let params = solver.parameters();
+        if params.free_surface_pressure != FreeSurfacePressure::Unbounded {
+            // A ghost's surface flag comes from its own neighbourhood, which the halo cuts.
+            return Err(MpiError::Invalid {
+                name: "free_surface_pressure",
+                value: f64::NAN,
+                expected: "Unbounded in a decomposed run (NonNegative is not decomposed)",
+            });
+        }
         let (dmin, dmax) = (params.domain_min, params.domain_max);
         let axis = match settings.axis {
             Some(a) if a < D => a,

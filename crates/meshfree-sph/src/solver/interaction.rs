@@ -214,6 +214,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .map(|(a, (acc_out, drho_out))| {
                 let this = sides[a];
                 let xa = pos[a];
+                if Fields::<T, D>::is_ghost(ghost, a) {
+                    // A ghost's own rates are never read: its owner sends its next state. Its
+                    // share of the once-per-pair sums of its neighbours is in their partials.
+                    *acc_out = Vector::zeros();
+                    *drho_out = T::zero();
+                    return PassLimits::zero();
+                }
                 if a >= solid {
                     let fluid_fluid = partials.get(a - solid).copied().unwrap_or_default();
                     let mut sums = FluidSums {
@@ -274,9 +281,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     let acc = sums.acceleration + c.gravity;
                     *acc_out = acc;
                     *drho_out = drho;
-                    if Fields::<T, D>::is_ghost(ghost, a) {
-                        return PassLimits::zero();
-                    }
                     PassLimits {
                         acceleration2: acc.norm_squared(),
                         viscous_rate: sums.viscous_rate,
@@ -299,9 +303,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
                     }
                     *acc_out = Vector::zeros();
                     *drho_out = drho;
-                    if Fields::<T, D>::is_ghost(ghost, a) {
-                        return PassLimits::zero();
-                    }
                     PassLimits {
                         acceleration2: T::zero(),
                         viscous_rate,

@@ -143,7 +143,10 @@ fn replacing_the_fluid_refuses_solids_and_wrong_flag_counts() {
     let e = solver
         .replace_fluid(&fluid, &vec![false; solid + 2])
         .unwrap_err();
-    assert!(e.to_string().contains("solid particle in the fluid block"), "{e}");
+    assert!(
+        e.to_string().contains("solid particle in the fluid block"),
+        "{e}"
+    );
     // A rank may hold no fluid at all, and still step.
     solver
         .replace_fluid(&ParticleSet::new(), &vec![false; solid])
