@@ -309,13 +309,15 @@ fn one_rank_under_mpirun_is_the_single_process_run_to_the_bit() {
 
 #[test]
 fn two_and_three_ranks_reproduce_one_process_in_2d() {
-    for (pairs, case) in [
-        (PairEvaluation::Once, "2d-once"),
-        (PairEvaluation::Once, "2d-once-x"),
-        (PairEvaluation::BothSides, "2d-both"),
+    // Three ranks (an uneven cut, and the cuts move once) for the default schedule; two for the
+    // others (a third rank on two cores mostly waits: 20 s a run here).
+    for (pairs, case, rank_counts) in [
+        (PairEvaluation::Once, "2d-once", &[2, 3][..]),
+        (PairEvaluation::Once, "2d-once-x", &[2][..]),
+        (PairEvaluation::BothSides, "2d-both", &[2][..]),
     ] {
         let reference = reference_2d(pairs);
-        for ranks in [2, 3] {
+        for &ranks in rank_counts {
             let (text, stats, log) = mpirun(ranks, case, Duration::from_secs(180));
             let worst = largest_differences(&reference, &text);
             assert_close(&worst, 2, &format!("{case}, {ranks} ranks"));
