@@ -65,6 +65,43 @@ fn dam_break_3d() -> SphSolver<f64, 3> {
     SphSolver::new(particles, params).unwrap()
 }
 
+/// A small column (0.06 × 0.2 m, dp 0.02: 30 fluid particles) at one end of a 1 m tank: its fluid
+/// lies in two planes (0.06 m apart) of the cut along x, so a third rank starts with no fluid.
+fn small_column_2d() -> SphSolver<f64, 2> {
+    let (dp, depth) = (0.02, 0.2);
+    let tank = Vector::from([1.0, 0.4]);
+    let mut particles = ParticleSet::<f64, 2>::new();
+    particles
+        .fill_box(
+            ParticleKind::Fluid,
+            Vector::zeros(),
+            Vector::from([0.06, depth]),
+            dp,
+            1000.0,
+        )
+        .unwrap();
+    particles
+        .fill_tank_walls(
+            &[ParticleKind::Boundary; 3],
+            Vector::zeros(),
+            tank,
+            dp,
+            true,
+            1000.0,
+        )
+        .unwrap();
+    let margin = Vector::repeat(0.1);
+    let params = SphParameters::new(dp, depth, -margin, tank + margin);
+    for i in 0..particles.len() {
+        let y = particles.positions()[i].y;
+        particles.densities_mut()[i] = params.hydrostatic_density((depth - y).max(0.0));
+    }
+    SphSolver::new(particles, params).unwrap()
+}
+
+/// Steps of the small column's runs.
+const STEPS_SMALL: usize = 400;
+
 /// Every particle, sorted by id: `id kind x… v… ρ`, full precision.
 fn describe<T: Real, const D: usize>(p: &ParticleSet<T, D>) -> String {
     let mut order: Vec<usize> = (0..p.len()).collect();
@@ -140,6 +177,13 @@ fn run_case(case: &str, out: &Path) {
             steps(STEPS_2D, &mut || run.step().map(|_| ())).unwrap();
             (run.gather(0).map(|p| describe(&p)), run.total_stats())
         }
+        "2d-empty" => {
+            settings.axis = Some(0);
+            let mut run = DistributedSph::new(world, small_column_2d(), settings).unwrap();
+            println!("owned at the start: {}", run.owned_fluid());
+            steps(STEPS_SMALL, &mut || run.step().map(|_| ())).unwrap();
+            (run.gather(0).map(|p| describe(&p)), run.total_stats())
+        }
         "3d" => {
             let mut run = DistributedSph::new(world, dam_break_3d(), settings).unwrap();
             steps(150, &mut || run.step().map(|_| ())).unwrap();
@@ -165,6 +209,18 @@ fn run_case(case: &str, out: &Path) {
             let text = format!("{:?}", result.err());
             if rank == 0 {
                 std::fs::write(out, &text).unwrap();
+            }
+            return;
+        }
+        "kill" => {
+            // Rank 1 dies mid-run, as a killed process would (no unwinding, no MPI_Finalize).
+            let mut run =
+                DistributedSph::new(world, dam_break_2d(PairEvaluation::Once), settings).unwrap();
+            for step in 0..1000 {
+                if rank == 1 && step == 20 {
+                    std::process::abort();
+                }
+                run.step().unwrap();
             }
             return;
         }
@@ -200,16 +256,14 @@ fn rank_entry() {
     run_case(&case, &out);
 }
 
-/// `mpirun -np ranks` on `rank_entry` with `case`; rank 0's file and the ranks' output. Fails
-/// the test if the ranks have not all ended within `limit`.
-fn mpirun(ranks: usize, case: &str, limit: Duration) -> (String, String, String) {
-    let dir = std::env::temp_dir().join(format!(
-        "meshfree-mpi-{}-{case}-{ranks}",
-        std::process::id()
-    ));
-    std::fs::create_dir_all(&dir).unwrap();
-    let out = dir.join("rank0.txt");
-    let _ = std::fs::remove_file(&out);
+/// `mpirun -np ranks` on `rank_entry` with `case`, writing rank 0's file to `out`; its exit
+/// status and the ranks' output. Fails the test if the ranks have not all ended within `limit`.
+fn spawn_ranks(
+    ranks: usize,
+    case: &str,
+    out: &Path,
+    limit: Duration,
+) -> (std::process::ExitStatus, String) {
     let exe = std::env::current_exe().unwrap();
     let mut child = Command::new("mpirun")
         .args(["--allow-run-as-root", "--oversubscribe", "-np"])
@@ -223,7 +277,7 @@ fn mpirun(ranks: usize, case: &str, limit: Duration) -> (String, String, String)
             "--test-threads=1",
         ])
         .env(CASE, case)
-        .env(OUT, &out)
+        .env(OUT, out)
         .env("RAYON_NUM_THREADS", "1")
         .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
         .stdout(Stdio::piped())
@@ -247,9 +301,32 @@ fn mpirun(ranks: usize, case: &str, limit: Duration) -> (String, String, String)
         String::from_utf8_lossy(&output.stdout),
         String::from_utf8_lossy(&output.stderr)
     );
+    (output.status, log)
+}
+
+fn case_dir(ranks: usize, case: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "meshfree-mpi-{}-{case}-{ranks}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// [`spawn_ranks`] for a case that ends: rank 0's file, its exchange counts, the ranks' output.
+fn mpirun(ranks: usize, case: &str, limit: Duration) -> (String, String, String) {
+    let out = case_dir(ranks, case).join("rank0.txt");
+    let _ = std::fs::remove_file(&out);
+    let (_, log) = spawn_ranks(ranks, case, &out, limit);
     let text = std::fs::read_to_string(&out).unwrap_or_else(|_| panic!("no output:\n{log}"));
     let stats = std::fs::read_to_string(out.with_extension("stats")).unwrap_or_default();
     (text, stats, log)
+}
+
+/// [`spawn_ranks`] for a case whose status is what counts.
+fn mpirun_status(ranks: usize, case: &str, limit: Duration) -> (std::process::ExitStatus, String) {
+    let out = case_dir(ranks, case).join("rank0.txt");
+    spawn_ranks(ranks, case, &out, limit)
 }
 
 /// Largest difference of each value column between two descriptions, after checking that they
@@ -347,6 +424,30 @@ fn two_ranks_reproduce_one_process_in_3d() {
 }
 
 #[test]
+fn a_rank_with_no_fluid_takes_part_in_every_step() {
+    let mut solver = small_column_2d();
+    for _ in 0..STEPS_SMALL {
+        solver.step().unwrap();
+    }
+    let reference = describe(solver.particles());
+    let (text, stats, log) = mpirun(3, "2d-empty", Duration::from_secs(120));
+    let owned: Vec<usize> = log
+        .lines()
+        .filter_map(|l| l.split("owned at the start: ").nth(1))
+        .map(|n| n.trim().parse().unwrap())
+        .collect();
+    assert_eq!(owned.len(), 3, "{log}");
+    assert!(
+        owned.contains(&0),
+        "some rank starts without fluid: {owned:?}"
+    );
+    assert_eq!(owned.iter().sum::<usize>(), 30);
+    let worst = largest_differences(&reference, &text);
+    assert_close(&worst, 2, "small column, 3 ranks");
+    println!("small column, 3 ranks: {owned:?} fluid at the start; {stats}");
+}
+
+#[test]
 fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
     let (text, _, log) = mpirun(3, "escape", Duration::from_secs(120));
     // Rank 0 holds none of the flung particle's neighbours: it reports the other rank's error.
@@ -363,6 +464,18 @@ fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
         lines.iter().all(|l| message(l) == message(lines[0])),
         "the same error on every rank:\n{log}"
     );
+}
+
+#[test]
+fn a_killed_rank_ends_the_run_within_seconds() {
+    let started = Instant::now();
+    let (status, log) = mpirun_status(2, "kill", Duration::from_secs(60));
+    let took = started.elapsed();
+    assert!(!status.success(), "the run ends with an error:\n{log}");
+    // mpirun's own start takes about a second; the survivor is stopped by OpenMPI when its
+    // peer's process ends abnormally, never left waiting in a collective.
+    assert!(took < Duration::from_secs(30), "took {took:?}:\n{log}");
+    println!("a killed rank ended the run in {took:?} ({status})");
 }
 
 #[test]

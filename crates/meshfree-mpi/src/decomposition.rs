@@ -2,6 +2,7 @@
 //! particle count.
 
 use crate::error::MpiError;
+use meshfree_core::ParameterError;
 use std::ops::Range;
 
 /// Slabs along `axis`: rank `r` owns the particles whose coordinate lies in
@@ -53,11 +54,11 @@ impl SlabDecomposition {
     ) -> Result<Self, MpiError> {
         let planes = Self::plane_count(lo, hi, width, ranks)?;
         if histogram.len() != planes {
-            return Err(MpiError::Invalid {
-                name: "histogram",
-                value: histogram.len() as f64,
-                expected: "one bin per slab of cells along the axis",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "histogram",
+                histogram.len() as f64,
+                "one bin per slab of cells along the axis",
+            )));
         }
         let total: u64 = histogram.iter().sum();
         if total == 0 {
@@ -88,25 +89,25 @@ impl SlabDecomposition {
 
     fn plane_count(lo: f64, hi: f64, width: f64, ranks: usize) -> Result<usize, MpiError> {
         if ranks == 0 {
-            return Err(MpiError::Invalid {
-                name: "ranks",
-                value: 0.0,
-                expected: "at least 1",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "ranks",
+                0.0,
+                "at least 1",
+            )));
         }
         if !(width.is_finite() && width > 0.0) {
-            return Err(MpiError::Invalid {
-                name: "slab plane spacing",
-                value: width,
-                expected: "a finite length > 0 (the interaction radius)",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "slab plane spacing",
+                width,
+                "a finite length > 0 (the interaction radius)",
+            )));
         }
         if !(lo.is_finite() && hi.is_finite() && hi > lo) {
-            return Err(MpiError::Invalid {
-                name: "domain extent along the cut axis",
-                value: hi - lo,
-                expected: "a finite length > 0",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "domain extent along the cut axis",
+                hi - lo,
+                "a finite length > 0",
+            )));
         }
         Ok((((hi - lo) / width).ceil() as usize).max(1))
     }

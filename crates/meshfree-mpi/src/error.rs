@@ -1,5 +1,6 @@
 //! Errors of a decomposed run.
 
+use meshfree_core::ParameterError;
 use meshfree_sph::SphError;
 use std::fmt;
 
@@ -10,14 +11,7 @@ use std::fmt;
 #[non_exhaustive]
 pub enum MpiError {
     /// A setting is out of range; names it and its value.
-    Invalid {
-        /// The setting.
-        name: &'static str,
-        /// Its value.
-        value: f64,
-        /// What it must be.
-        expected: &'static str,
-    },
+    Parameter(ParameterError),
     /// The ranks were not given the same input (each builds its part from the whole set).
     Disagree {
         /// What differs between ranks.
@@ -30,11 +24,7 @@ pub enum MpiError {
 impl fmt::Display for MpiError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Invalid {
-                name,
-                value,
-                expected,
-            } => write!(f, "{name} = {value}: expected {expected}"),
+            Self::Parameter(e) => e.fmt(f),
             Self::Disagree { what } => write!(f, "the ranks disagree: {what}"),
             Self::Sph(e) => e.fmt(f),
         }
@@ -45,8 +35,15 @@ impl std::error::Error for MpiError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Sph(e) => e.source(),
+            Self::Parameter(e) => Some(e),
             _ => None,
         }
+    }
+}
+
+impl From<ParameterError> for MpiError {
+    fn from(e: ParameterError) -> Self {
+        Self::Parameter(e)
     }
 }
 

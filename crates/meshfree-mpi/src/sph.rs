@@ -7,6 +7,7 @@ use crate::error::MpiError;
 use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
 use crate::pack::{push_record, read_record, record_len};
 use meshfree_boundary::DynamicBoundary;
+use meshfree_core::ParameterError;
 use meshfree_core::{ParticleSet, Real, SphKernel, StepReport};
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{FreeSurfacePressure, SphSolver};
@@ -82,37 +83,37 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         settings: DecompositionSettings,
     ) -> Result<Self, MpiError> {
         if !(settings.halo_skin.is_finite() && settings.halo_skin > 0.0) {
-            return Err(MpiError::Invalid {
-                name: "halo_skin",
-                value: settings.halo_skin,
-                expected: "a fraction of the kernel support > 0",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "halo_skin",
+                settings.halo_skin,
+                "a fraction of the kernel support > 0",
+            )));
         }
         if !(settings.rebalance_threshold.is_finite() && settings.rebalance_threshold >= 0.0) {
-            return Err(MpiError::Invalid {
-                name: "rebalance_threshold",
-                value: settings.rebalance_threshold,
-                expected: "an imbalance ≥ 0",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "rebalance_threshold",
+                settings.rebalance_threshold,
+                "an imbalance ≥ 0",
+            )));
         }
         let params = solver.parameters();
         if params.free_surface_pressure != FreeSurfacePressure::Unbounded {
             // A ghost's surface flag comes from its own neighbourhood, which the halo cuts.
-            return Err(MpiError::Invalid {
-                name: "free_surface_pressure",
-                value: f64::NAN,
-                expected: "Unbounded in a decomposed run (NonNegative is not decomposed)",
-            });
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "free_surface_pressure",
+                f64::NAN,
+                "Unbounded in a decomposed run (NonNegative is not decomposed)",
+            )));
         }
         let (dmin, dmax) = (params.domain_min, params.domain_max);
         let axis = match settings.axis {
             Some(a) if a < D => a,
             Some(a) => {
-                return Err(MpiError::Invalid {
-                    name: "axis",
-                    value: a as f64,
-                    expected: "an axis of the domain (0, 1 or 2)",
-                })
+                return Err(MpiError::Parameter(ParameterError::invalid(
+                    "axis",
+                    a as f64,
+                    "an axis of the domain (0, 1 or 2)",
+                )))
             }
             None => (0..D)
                 .max_by(|&a, &b| {
@@ -247,12 +248,12 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let gap = 2.0 * speeds.iter().fold(0.0f64, |a, &b| a.max(b));
         let (reach, support) = (self.exchange().reach, self.width);
         if gap > reach - support {
-            return Err(MpiError::Invalid {
-                name: "halo_skin",
-                value: self.settings.halo_skin,
-                expected: "a skin wider than twice the fastest particle's step \
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "halo_skin",
+                self.settings.halo_skin,
+                "a skin wider than twice the fastest particle's step \
                            (raise halo_skin)",
-            });
+            )));
         }
         Ok(report)
     }
