@@ -6,7 +6,7 @@
 //! Needs OpenMPI's `mpirun` on the PATH (`scripts/test` installs it).
 
 use meshfree::cases::DamBreak2d;
-use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, Real, Vector};
+use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, Real, StateRecord, Vector};
 use meshfree::mpi::rsmpi;
 use meshfree::mpi::{DecompositionSettings, DistributedSph, MpiError};
 use meshfree::sph::{DynamicBoundary, PairEvaluation, SphParameters, SphSolver};
@@ -209,6 +209,37 @@ fn run_case(case: &str, out: &Path) {
             let text = format!("{:?}", result.err());
             if rank == 0 {
                 std::fs::write(out, &text).unwrap();
+            }
+            return;
+        }
+        "checkpoint" => {
+            // 300 steps, a checkpoint of each rank's part, 300 more; then the same 300 from the
+            // checkpoint, and a checkpoint that claims another rank count.
+            let solver = || dam_break_2d(PairEvaluation::Once);
+            let mut run = DistributedSph::new(world, solver(), settings).unwrap();
+            steps(300, &mut || run.step().map(|_| ())).unwrap();
+            let mut record = StateRecord::new();
+            run.save_state(&mut record).unwrap();
+            let bytes = record.to_bytes();
+            steps(300, &mut || run.step().map(|_| ())).unwrap();
+            let straight = run.gather(0).map(|p| describe(&p));
+            drop(run);
+            let record = StateRecord::from_bytes(&bytes).unwrap();
+            let mut resumed =
+                DistributedSph::resume(universe.world(), solver(), settings, &record).unwrap();
+            steps(300, &mut || resumed.step().map(|_| ())).unwrap();
+            let again = resumed.gather(0).map(|p| describe(&p));
+            drop(resumed);
+            let mut other_count = record.clone();
+            other_count.put_u64("mpi_ranks", 3);
+            let refused =
+                DistributedSph::resume(universe.world(), solver(), settings, &other_count)
+                    .err()
+                    .map(|e| e.to_string())
+                    .unwrap_or_default();
+            println!("rank {rank}: {refused}");
+            if let (Some(straight), Some(again)) = (straight, again) {
+                std::fs::write(out, format!("{straight}---\n{again}---\n{refused}")).unwrap();
             }
             return;
         }
@@ -464,6 +495,37 @@ fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
         lines.iter().all(|l| message(l) == message(lines[0])),
         "the same error on every rank:\n{log}"
     );
+}
+
+#[test]
+fn a_decomposed_run_resumes_from_its_checkpoint_to_the_bit() {
+    let mut solver = dam_break_2d(PairEvaluation::Once);
+    for _ in 0..600 {
+        solver.step().unwrap();
+    }
+    let reference = describe(solver.particles());
+    let (text, _, log) = mpirun(2, "checkpoint", Duration::from_secs(120));
+    let parts: Vec<&str> = text.split("---\n").collect();
+    assert_eq!(parts.len(), 3, "{text}\n{log}");
+    assert!(
+        parts[0] == parts[1],
+        "the resumed run differs from the straight one\n{log}"
+    );
+    assert_close(
+        &largest_differences(&reference, parts[0]),
+        2,
+        "2 ranks, 600 steps",
+    );
+    assert!(
+        parts[2].contains("written by 3 ranks, 2 are running"),
+        "another rank count is refused by name: {}",
+        parts[2]
+    );
+    let refusals = log
+        .lines()
+        .filter(|l| l.contains("written by 3 ranks"))
+        .count();
+    assert_eq!(refusals, 2, "every rank refuses:\n{log}");
 }
 
 #[test]

@@ -112,6 +112,31 @@ impl SlabDecomposition {
         Ok((((hi - lo) / width).ceil() as usize).max(1))
     }
 
+    /// The first plane of rank `rank`'s slab (`rank = ranks()`: the plane count).
+    pub fn start_plane(&self, rank: usize) -> usize {
+        self.starts[rank]
+    }
+
+    /// The same planes cut at other ranks' starts (a saved decomposition): `starts` has
+    /// `ranks() + 1` entries, non-decreasing, from 0 to [`planes`](Self::planes).
+    pub fn with_starts(&self, starts: Vec<usize>) -> Result<Self, MpiError> {
+        let valid = starts.len() == self.starts.len()
+            && starts.first() == Some(&0)
+            && starts.last() == Some(&self.planes)
+            && starts.windows(2).all(|w| w[0] <= w[1]);
+        if !valid {
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "slab starts",
+                starts.len() as f64,
+                "one non-decreasing start plane per rank, from 0, then the plane count",
+            )));
+        }
+        Ok(Self {
+            starts,
+            ..self.clone()
+        })
+    }
+
     /// The axis the slabs are cut along.
     pub fn axis(&self) -> usize {
         self.axis

@@ -1,6 +1,6 @@
 //! Errors of a decomposed run.
 
-use meshfree_core::ParameterError;
+use meshfree_core::{ParameterError, StateError};
 use meshfree_sph::SphError;
 use std::fmt;
 
@@ -17,6 +17,15 @@ pub enum MpiError {
         /// What differs between ranks.
         what: String,
     },
+    /// A checkpoint written by another number of ranks (the part of each rank is its slab's).
+    RankCount {
+        /// Ranks that wrote the checkpoint.
+        saved: usize,
+        /// Ranks running now.
+        running: usize,
+    },
+    /// A checkpoint that does not fit (another rank's part, another scene, a damaged file).
+    State(StateError),
     /// The SPH solver of this rank failed, or another rank's did ([`SphError::RankFailed`]).
     Sph(SphError),
 }
@@ -26,6 +35,12 @@ impl fmt::Display for MpiError {
         match self {
             Self::Parameter(e) => e.fmt(f),
             Self::Disagree { what } => write!(f, "the ranks disagree: {what}"),
+            Self::RankCount { saved, running } => write!(
+                f,
+                "the checkpoint was written by {saved} ranks, {running} are running: resume it \
+                 with mpirun -np {saved}"
+            ),
+            Self::State(e) => e.fmt(f),
             Self::Sph(e) => e.fmt(f),
         }
     }
@@ -36,6 +51,7 @@ impl std::error::Error for MpiError {
         match self {
             Self::Sph(e) => e.source(),
             Self::Parameter(e) => Some(e),
+            Self::State(e) => Some(e),
             _ => None,
         }
     }
@@ -44,6 +60,12 @@ impl std::error::Error for MpiError {
 impl From<ParameterError> for MpiError {
     fn from(e: ParameterError) -> Self {
         Self::Parameter(e)
+    }
+}
+
+impl From<StateError> for MpiError {
+    fn from(e: StateError) -> Self {
+        Self::State(e)
     }
 }
 

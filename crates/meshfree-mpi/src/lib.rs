@@ -6,10 +6,11 @@
 //! | --- | --- |
 //! | slabs along cell planes of the longest axis, balanced by fluid count, rebalanced past a threshold | [`SlabDecomposition`], [`DecompositionSettings`] |
 //! | SPH (DBC, symplectic, both pair schedules): migration and ghosts before each step, the time step from the global maxima of its criteria, ghosts refreshed before the corrector's pass, failures agreed | [`DistributedSph`] |
+//! | each rank's part of a checkpoint, resumed with the same rank count | [`DistributedSph::save_state`], [`DistributedSph::resume`] |
 //! | what crossed, and the time spent in MPI | [`ExchangeStats`] |
 //!
 //! Not yet decomposed: MPS and its pressure Poisson equation, mDBC, the Verlet integrator,
-//! the scene layer (`meshfree run` under `mpirun`), checkpoints of a decomposed run. See
+//! the scene layer (`meshfree run` under `mpirun`, its outputs and `meshfree resume`). See
 //! `docs/scale-out.md` in the repository.
 //!
 //! ```no_run

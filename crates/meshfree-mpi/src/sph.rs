@@ -8,7 +8,9 @@ use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
 use crate::pack::{push_record, read_record, record_len};
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::ParameterError;
-use meshfree_core::{ParticleSet, Real, SphKernel, StepReport};
+use meshfree_core::{
+    Checkpoint, ParticleSet, Real, SphKernel, StateError, StateRecord, StepReport,
+};
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{FreeSurfacePressure, SphSolver};
 use mpi::topology::SimpleCommunicator;
@@ -82,6 +84,15 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         solver: SphSolver<T, D, K, DynamicBoundary>,
         settings: DecompositionSettings,
     ) -> Result<Self, MpiError> {
+        Self::build(comm, solver, settings, None)
+    }
+
+    fn build(
+        comm: SimpleCommunicator,
+        solver: SphSolver<T, D, K, DynamicBoundary>,
+        settings: DecompositionSettings,
+        checkpoint: Option<&StateRecord>,
+    ) -> Result<Self, MpiError> {
         if !(settings.halo_skin.is_finite() && settings.halo_skin > 0.0) {
             return Err(MpiError::Parameter(ParameterError::invalid(
                 "halo_skin",
@@ -142,13 +153,118 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             width: support,
         };
         this.check_agreement()?;
-        if size > 1 {
+        if let Some(record) = checkpoint {
+            // Every rank reads its part; all stop if any could not.
+            let local = this.restore_part(record);
+            let failed = this
+                .exchange()
+                .all_gather(&[if local.is_err() { 1.0 } else { 0.0 }]);
+            local?;
+            if failed.iter().any(|&f| f != 0.0) {
+                return Err(MpiError::Disagree {
+                    what: "another rank could not read its part of the checkpoint".into(),
+                });
+            }
+            if size > 1 {
+                this.solver
+                    .set_halo(Box::new(MpiHalo(Arc::clone(&this.exchange))))?;
+            }
+        } else if size > 1 {
             this.solver
                 .set_halo(Box::new(MpiHalo(Arc::clone(&this.exchange))))?;
             // Every rank holds the whole set: each keeps its part, no message needed.
             this.redistribute(false)?;
         }
         Ok(this)
+    }
+
+    /// This rank's part of a checkpoint into the whole solver: its fluid, the solids' state, the
+    /// clock, the cuts.
+    fn restore_part(&mut self, record: &StateRecord) -> Result<(), MpiError> {
+        let (rank, size) = self.rank();
+        let saved = record.u64("mpi_ranks")? as usize;
+        if saved != size {
+            return Err(MpiError::RankCount {
+                saved,
+                running: size,
+            });
+        }
+        let saved_rank = record.u64("mpi_rank")? as usize;
+        if saved_rank != rank {
+            return Err(MpiError::State(StateError::Mismatch {
+                reason: format!("rank {rank} was given the part of rank {saved_rank}"),
+            }));
+        }
+        let starts: Vec<usize> = record
+            .u64s("mpi_slab_starts")?
+            .iter()
+            .map(|&s| s as usize)
+            .collect();
+        let decomposition = self.exchange().decomposition.with_starts(starts)?;
+        self.solver.restore_state(record)?;
+        let solid = self.solver.solid_count();
+        self.owned_fluid = self.solver.particles().len() - solid;
+        let axis = decomposition.axis();
+        let owners: Vec<u32> = self.solver.particles().positions()[..solid]
+            .iter()
+            .map(|s| decomposition.owner(s[axis].to_f64()) as u32)
+            .collect();
+        let mut x = self.exchange();
+        x.decomposition = decomposition;
+        x.solid_owner = owners;
+        Ok(())
+    }
+
+    /// This rank's part of a checkpoint: its solver's state without the ghosts (its fluid and
+    /// every solid), the rank, the rank count and the cuts. Each rank writes its own (collective
+    /// only in that all ranks save between the same steps); [`resume`](Self::resume) reads them
+    /// back with the same rank count.
+    pub fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
+        self.solver.save_state(record)?;
+        let p = self.solver.particles();
+        let ghosts = self.solver.ghosts();
+        // Every solid (replicated; the ghost flag of a solid only says another rank owns it),
+        // and this rank's own fluid.
+        let solid = self.solver.solid_count();
+        let keep: Vec<usize> = (0..p.len())
+            .filter(|&i| i < solid || !ghosts.get(i).copied().unwrap_or(false))
+            .collect();
+        let mut kept = ParticleSet::with_capacity(keep.len());
+        for &i in &keep {
+            kept.push_state(p.state(i));
+        }
+        record.put_particles("particles", &kept);
+        if record.names().any(|n| n == "body") {
+            let body = record.u32s("body")?.to_vec();
+            let origin = record.vectors::<T, D>("origin", p.len())?;
+            record.put_u32s("body", keep.iter().map(|&i| body[i]).collect());
+            let origin: Vec<_> = keep.iter().map(|&i| origin[i]).collect();
+            record.put_vectors("origin", &origin);
+        }
+        let x = self.exchange();
+        record.put_u64("mpi_ranks", x.size as u64);
+        record.put_u64("mpi_rank", x.rank as u64);
+        record.put_u64s(
+            "mpi_slab_starts",
+            (0..=x.size)
+                .map(|r| x.decomposition.start_plane(r) as u64)
+                .collect(),
+        );
+        Ok(())
+    }
+
+    /// Continues a run from this rank's part of a checkpoint ([`save_state`](Self::save_state)):
+    /// `solver` is built as for [`new`](Self::new) (the whole set, on every rank), `record` is
+    /// the part this rank wrote. The next step is the one the saved run would have taken (the
+    /// same bits, tested). Refuses, on every rank, a checkpoint written by another rank count
+    /// ([`MpiError::RankCount`]; repartitioning is not built) or a part of another rank.
+    pub fn resume(
+        comm: SimpleCommunicator,
+        solver: SphSolver<T, D, K, DynamicBoundary>,
+        settings: DecompositionSettings,
+        record: &StateRecord,
+    ) -> Result<Self, MpiError> {
+        Self::build(comm, solver, settings, Some(record))
     }
 
     fn exchange(&self) -> MutexGuard<'_, Exchange<T, D>> {
