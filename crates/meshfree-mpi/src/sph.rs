@@ -70,6 +70,19 @@ pub struct DistributedSph<T: Real, const D: usize, K: SphKernel<T, D> = Wendland
     hi: f64,
     width: f64,
     owned_fluid: usize,
+    buffers: EpochBuffers<T, D>,
+}
+
+/// What the redistribution before each step fills, kept so that a step allocates nothing that
+/// grows with the particles once the sizes have settled.
+struct EpochBuffers<T: Real, const D: usize> {
+    owned: Vec<usize>,
+    buckets: Vec<Vec<f64>>,
+    fluid: ParticleSet<T, D>,
+    ghost_fluid: ParticleSet<T, D>,
+    flags: Vec<bool>,
+    first_sends: Vec<Vec<u32>>,
+    first_receives: Vec<Vec<u32>>,
 }
 
 impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
@@ -151,6 +164,15 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             lo,
             hi,
             width: support,
+            buffers: EpochBuffers {
+                owned: Vec::new(),
+                buckets: Vec::new(),
+                fluid: ParticleSet::new(),
+                ghost_fluid: ParticleSet::new(),
+                flags: Vec::new(),
+                first_sends: Vec::new(),
+                first_receives: Vec::new(),
+            },
         };
         this.check_agreement()?;
         if let Some(record) = checkpoint {
@@ -467,9 +489,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let (rank, size, reach) = (x.rank, x.size, x.reach);
         let p = self.solver.particles();
         let ghosts = self.solver.ghosts();
-        let owned: Vec<usize> = (solid..p.len())
-            .filter(|&i| !ghosts.get(i).copied().unwrap_or(false))
-            .collect();
+        let b = &mut self.buffers;
+        b.owned.clear();
+        b.owned
+            .extend((solid..p.len()).filter(|&i| !ghosts.get(i).copied().unwrap_or(false)));
+        let owned = &b.owned;
 
         // Rebalance when the fluid counts drift apart.
         if send {
@@ -477,7 +501,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             let counts: Vec<u64> = counts.iter().map(|&c| c as u64).collect();
             if SlabDecomposition::imbalance(&counts) > self.settings.rebalance_threshold {
                 let mut histogram = vec![0.0; x.decomposition.planes()];
-                for &i in &owned {
+                for &i in owned {
                     histogram[x.decomposition.bin(p.positions()[i][axis].to_f64())] += 1.0;
                 }
                 let mut total = vec![0.0; histogram.len()];
@@ -506,12 +530,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         // reach. A leading tag tells them apart (0: owned, 1: ghost).
         let len = record_len(D) + 1;
         let d = x.decomposition.clone();
-        let mut buckets: Vec<Vec<f64>> = vec![Vec::new(); size];
-        let sources: Box<dyn Iterator<Item = usize>> = if send {
-            Box::new(owned.iter().copied())
-        } else {
-            Box::new(solid..p.len())
-        };
+        b.buckets.resize_with(size, Vec::new);
+        b.buckets.iter_mut().for_each(Vec::clear);
+        let buckets = &mut b.buckets;
+        // At the start every rank holds every particle and looks at all of them.
+        let (mut from_owned, mut from_all) = (owned.iter().copied(), solid..p.len());
+        let sources: &mut dyn Iterator<Item = usize> =
+            if send { &mut from_owned } else { &mut from_all };
         let mut migrated = 0u64;
         for i in sources {
             let c = p.positions()[i][axis].to_f64();
@@ -548,12 +573,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             }
             x.all_to_all(false);
         } else {
-            x.receive = std::mem::take(&mut buckets[rank]);
+            std::mem::swap(&mut x.receive, &mut buckets[rank]);
         }
 
         // The new fluid block: owned, then ghosts.
-        let mut fluid = ParticleSet::with_capacity(x.receive.len() / len);
-        let mut ghost_fluid = ParticleSet::new();
+        let (fluid, ghost_fluid) = (&mut b.fluid, &mut b.ghost_fluid);
+        fluid.truncate(0);
+        ghost_fluid.truncate(0);
         for record in x.receive.chunks_exact(len) {
             let state = read_record::<T, D>(&record[1..]);
             if record[0] == 0.0 {
@@ -563,8 +589,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             }
         }
         let owned_count = fluid.len();
-        fluid.extend_from(&ghost_fluid);
-        let mut flags = Vec::with_capacity(solid + fluid.len());
+        fluid.extend_from(ghost_fluid);
+        let flags = &mut b.flags;
+        flags.clear();
         let solid_positions = &p.positions()[..solid];
         flags.extend(
             solid_positions
@@ -597,8 +624,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         // A solid's density is right on the rank that owned it in the last step (which held
         // all the fluid around it): the step's first refresh comes from there, even where the
         // cuts have just moved; the corrector's from the owner by the new cuts.
-        let mut first_sends = vec![Vec::new(); size];
-        let mut first_receives = vec![Vec::new(); size];
+        let (first_sends, first_receives) = (&mut b.first_sends, &mut b.first_receives);
+        for plan in [&mut *first_sends, &mut *first_receives] {
+            plan.resize_with(size, Vec::new);
+            plan.iter_mut().for_each(Vec::clear);
+        }
         x.solid_owner.resize(solid, u32::MAX);
         for (i, s) in solid_positions.iter().enumerate() {
             let c = s[axis].to_f64();
@@ -633,10 +663,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             x.fluid_receives[r].sort_unstable();
         }
         self.owned_fluid = owned_count;
-        self.solver.replace_fluid(&fluid, &flags)?;
+        self.solver.replace_fluid(&b.fluid, &b.flags)?;
         if send {
             let fields = self.solver.ghost_fields();
-            x.refresh_solids(fields.densities, &first_sends, &first_receives);
+            x.refresh_solids(fields.densities, &b.first_sends, &b.first_receives);
         }
         Ok(())
     }

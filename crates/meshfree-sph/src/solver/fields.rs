@@ -96,6 +96,19 @@ impl<T: Real, const D: usize> Fields<T, D> {
         f
     }
 
+    /// Makes the per-particle vectors that `integrator` uses `n` long (new entries zero),
+    /// keeping their buffers.
+    pub(super) fn resize(&mut self, n: usize, integrator: Integrator) {
+        self.acceleration.resize(n, Vector::zeros());
+        self.density_rate.resize(n, T::zero());
+        self.sides.resize(n, PairSide::default());
+        if integrator == Integrator::Symplectic {
+            self.position_start.resize(n, Vector::zeros());
+        }
+        self.velocity_start.resize(n, Vector::zeros());
+        self.density_start.resize(n, T::zero());
+    }
+
     pub(super) fn truncate(&mut self, n: usize) {
         self.acceleration.truncate(n);
         self.density_rate.truncate(n);

@@ -162,19 +162,18 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         crate::check::check_particle_values(fluid)?;
         self.particles.truncate(solid);
         self.particles.extend_from(fluid);
-        let mut fields = Fields::new(n, self.params.integrator);
+        // The per-particle fields keep their buffers: every one the step reads is written
+        // before (the rates by the pass, the start state by the predictor), but the solids'
+        // motions, kept, and the flags, given.
+        self.fields.resize(n, self.params.integrator);
         if !self.fields.body.is_empty() {
-            fields.body = self.fields.body[..solid].to_vec();
-            fields.body.resize(n, NO_BODY);
-            fields.origin = self.fields.origin[..solid].to_vec();
-            fields.origin.resize(n, Vector::zeros());
+            self.fields.body.truncate(solid);
+            self.fields.body.resize(n, NO_BODY);
+            self.fields.origin.truncate(solid);
+            self.fields.origin.resize(n, Vector::zeros());
         }
-        fields.interaction_velocity = std::mem::take(&mut self.fields.interaction_velocity);
-        fields.solid_tension = std::mem::take(&mut self.fields.solid_tension);
-        fields.partials = std::mem::take(&mut self.fields.partials);
-        fields.free_surface = std::mem::take(&mut self.fields.free_surface);
-        fields.ghost = ghost.to_vec();
-        self.fields = fields;
+        self.fields.ghost.clear();
+        self.fields.ghost.extend_from_slice(ghost);
         for i in solid..n {
             let rho = self.particles.densities()[i];
             self.particles.pressures_mut()[i] = self.params.pressure(rho);
