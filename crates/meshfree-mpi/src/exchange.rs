@@ -39,7 +39,7 @@ pub struct ExchangeStats {
 pub(crate) struct Comm(pub(crate) SimpleCommunicator);
 
 // SAFETY: MPI is initialised with `Threading::Serialized` or higher by the caller
-// (`DistributedSph::new` checks it), and every MPI call goes through `&mut Exchange` behind a
+// (`DistributedSph::new` refuses to start otherwise), and every MPI call goes through `&mut Exchange` behind a
 // mutex, so no two calls run at once. No `&self` method of the halo makes an MPI call, so
 // sharing `&Comm` between threads (the solver is read by rayon tasks) calls nothing.
 unsafe impl Send for Comm {}

@@ -106,6 +106,17 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         settings: DecompositionSettings,
         checkpoint: Option<&StateRecord>,
     ) -> Result<Self, MpiError> {
+        // The solver (and its hook) may move between threads; its MPI calls never overlap.
+        if !matches!(
+            mpi::environment::threading_support(),
+            mpi::Threading::Serialized | mpi::Threading::Multiple
+        ) {
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "MPI threading level",
+                f64::NAN,
+                "Serialized or Multiple (initialise with mpi::initialize_with_threading)",
+            )));
+        }
         if !(settings.halo_skin.is_finite() && settings.halo_skin > 0.0) {
             return Err(MpiError::Parameter(ParameterError::invalid(
                 "halo_skin",
