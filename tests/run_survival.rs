@@ -415,6 +415,29 @@ fn coarse_water_runs_with_a_warning_kept_in_the_summary() {
 }
 
 #[test]
+fn started_as_one_of_several_mpi_ranks_it_refuses_by_name() {
+    // What mpirun -np 2 sets for each rank (OpenMPI); a one-rank job runs as usual.
+    let output = Command::new(BINARY)
+        .args(["--help"])
+        .env("OMPI_COMM_WORLD_SIZE", "2")
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let message = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        message.contains("one of 2 MPI ranks (OMPI_COMM_WORLD_SIZE = 2)"),
+        "{message}"
+    );
+    assert!(message.contains("DistributedSph"), "{message}");
+    let one = Command::new(BINARY)
+        .args(["--help"])
+        .env("OMPI_COMM_WORLD_SIZE", "1")
+        .output()
+        .unwrap();
+    assert!(one.status.success());
+}
+
+#[test]
 fn help_prints_usage_and_succeeds() {
     for args in [
         &["--help"][..],

@@ -12,7 +12,8 @@
 //! the run after its current step with every output written; further signals within
 //! [`GRACE_S`] of the first are ignored (GNU `timeout` signals the process and then its whole
 //! group at once), a signal after that ends the process at once. Exit status: 0 done, 1 an
-//! error (or outputs that could not be written), 130 interrupted.
+//! error (or outputs that could not be written), 130 interrupted. Started as one of several MPI
+//! ranks it refuses (scenes are not decomposed yet; `meshfree::mpi` decomposes SPH).
 
 use meshfree::scene::{resume, run, Method, RunOptions, RunSummary, Scene, SceneError};
 use std::io::Write;
@@ -210,7 +211,28 @@ fn report(s: &RunSummary, dir: &std::path::Path) -> ExitCode {
     }
 }
 
+/// The size of the MPI job this process was started in (OpenMPI, MPICH and Slurm's launchers
+/// say it in the environment), if more than one.
+fn mpi_job_size() -> Option<(usize, &'static str)> {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"]
+        .into_iter()
+        .find_map(|name| {
+            let size: usize = std::env::var(name).ok()?.trim().parse().ok()?;
+            (size > 1).then_some((size, name))
+        })
+}
+
 fn main() -> ExitCode {
+    if let Some((size, variable)) = mpi_job_size() {
+        // Each rank would run the whole scene into the same output folder.
+        eprintln!(
+            "error: started as one of {size} MPI ranks ({variable} = {size}): `meshfree run` does \
+             not decompose a scene yet, and every rank would run all of it into the same output \
+             folder; run it without mpirun, or decompose SPH from a program with \
+             meshfree::mpi::DistributedSph (docs/scale-out.md)"
+        );
+        return ExitCode::FAILURE;
+    }
     let command = match parse() {
         Ok(c) => c,
         Err(message) => {
