@@ -37,12 +37,17 @@ fn dam_break_2d(pairs: PairEvaluation) -> SphSolver<f64, 2> {
     SphSolver::new(particles, params).unwrap()
 }
 
-/// A 3D dam break: a 0.3 × 0.2 × 0.3 m column at one end of a 1.0 × 0.2 m tank, dp 0.025 m.
-fn dam_break_3d() -> SphSolver<f64, 3> {
-    let (dp, depth) = (0.025, 0.3);
-    let tank = Vector::from([1.0, 0.2, 0.4]);
-    let column = Vector::from([0.3, 0.2, depth]);
-    let mut particles = ParticleSet::<f64, 3>::new();
+/// A water column `[0, column]` at rest (hydrostatic densities, the depth along the last axis) at
+/// one end of an open tank `[0, tank]` with three DBC layers, spacing `dp`, the domain `margin`
+/// beyond the tank.
+fn column_in_tank<const D: usize>(
+    column: Vector<f64, D>,
+    tank: Vector<f64, D>,
+    dp: f64,
+    margin: f64,
+) -> SphSolver<f64, D> {
+    let depth = column[D - 1];
+    let mut particles = ParticleSet::<f64, D>::new();
     particles
         .fill_box(ParticleKind::Fluid, Vector::zeros(), column, dp, 1000.0)
         .unwrap();
@@ -56,47 +61,34 @@ fn dam_break_3d() -> SphSolver<f64, 3> {
             1000.0,
         )
         .unwrap();
-    let margin = Vector::repeat(0.2);
+    let margin = Vector::repeat(margin);
     let params = SphParameters::new(dp, depth, -margin, tank + margin);
     for i in 0..particles.len() {
-        let z = particles.positions()[i].z;
-        particles.densities_mut()[i] = params.hydrostatic_density((depth - z).max(0.0));
+        let height = particles.positions()[i][D - 1];
+        particles.densities_mut()[i] = params.hydrostatic_density((depth - height).max(0.0));
     }
     SphSolver::new(particles, params).unwrap()
+}
+
+/// A 3D dam break: a 0.3 × 0.2 × 0.3 m column at one end of a 1.0 × 0.2 m tank, dp 0.025 m.
+fn dam_break_3d() -> SphSolver<f64, 3> {
+    column_in_tank(
+        Vector::from([0.3, 0.2, 0.3]),
+        Vector::from([1.0, 0.2, 0.4]),
+        0.025,
+        0.2,
+    )
 }
 
 /// A small column (0.06 × 0.2 m, dp 0.02: 30 fluid particles) at one end of a 1 m tank: its fluid
 /// lies in two planes (0.06 m apart) of the cut along x, so a third rank starts with no fluid.
 fn small_column_2d() -> SphSolver<f64, 2> {
-    let (dp, depth) = (0.02, 0.2);
-    let tank = Vector::from([1.0, 0.4]);
-    let mut particles = ParticleSet::<f64, 2>::new();
-    particles
-        .fill_box(
-            ParticleKind::Fluid,
-            Vector::zeros(),
-            Vector::from([0.06, depth]),
-            dp,
-            1000.0,
-        )
-        .unwrap();
-    particles
-        .fill_tank_walls(
-            &[ParticleKind::Boundary; 3],
-            Vector::zeros(),
-            tank,
-            dp,
-            true,
-            1000.0,
-        )
-        .unwrap();
-    let margin = Vector::repeat(0.1);
-    let params = SphParameters::new(dp, depth, -margin, tank + margin);
-    for i in 0..particles.len() {
-        let y = particles.positions()[i].y;
-        particles.densities_mut()[i] = params.hydrostatic_density((depth - y).max(0.0));
-    }
-    SphSolver::new(particles, params).unwrap()
+    column_in_tank(
+        Vector::from([0.06, 0.2]),
+        Vector::from([1.0, 0.4]),
+        0.02,
+        0.1,
+    )
 }
 
 /// Steps of the small column's runs.
