@@ -81,6 +81,7 @@ struct EpochBuffers<T: Real, const D: usize> {
     fluid: ParticleSet<T, D>,
     ghost_fluid: ParticleSet<T, D>,
     flags: Vec<bool>,
+    idle: Vec<bool>,
     first_sends: Vec<Vec<u32>>,
     first_receives: Vec<Vec<u32>>,
 }
@@ -181,6 +182,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
                 fluid: ParticleSet::new(),
                 ghost_fluid: ParticleSet::new(),
                 flags: Vec::new(),
+                idle: Vec::new(),
                 first_sends: Vec::new(),
                 first_receives: Vec::new(),
             },
@@ -675,6 +677,16 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         }
         self.owned_fluid = owned_count;
         self.solver.replace_fluid(&b.fluid, &b.flags)?;
+        // Solids of other ranks beyond the halo: read by nothing here this step.
+        b.idle.clear();
+        b.idle.extend(
+            self.solver.particles().positions()[..solid]
+                .iter()
+                .zip(&b.flags)
+                .map(|(s, &ghost)| ghost && !d.near(rank, s[axis].to_f64(), reach)),
+        );
+        b.idle.resize(b.flags.len(), false);
+        self.solver.set_idle(&b.idle)?;
         if send {
             let fields = self.solver.ghost_fields();
             x.refresh_solids(fields.densities, &b.first_sends, &b.first_receives);

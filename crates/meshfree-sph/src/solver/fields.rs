@@ -39,6 +39,9 @@ pub(super) struct Fields<T: Real, const D: usize> {
     /// Whether each particle is a ghost (a copy of another rank's, [`SphHalo`]); empty in a
     /// run of one process.
     pub(super) ghost: Vec<bool>,
+    /// Whether each particle is idle: a ghost that nothing local reads this step (a solid of
+    /// another rank beyond the halo), skipped by every loop; empty when none is.
+    pub(super) idle: Vec<bool>,
     pub(super) scratch_flag: Vec<bool>,
 }
 
@@ -143,5 +146,6 @@ impl<T: Real, const D: usize> Reorder for Fields<T, D> {
         reorder_if_used(perm, &mut self.density_rate, &mut self.scratch_scalar);
         reorder_if_used(perm, &mut self.density_start, &mut self.scratch_scalar);
         reorder_if_used(perm, &mut self.ghost, &mut self.scratch_flag);
+        reorder_if_used(perm, &mut self.idle, &mut self.scratch_flag);
     }
 }

@@ -174,11 +174,37 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         }
         self.fields.ghost.clear();
         self.fields.ghost.extend_from_slice(ghost);
+        self.fields.idle.clear();
         for i in solid..n {
             let rho = self.particles.densities()[i];
             self.particles.pressures_mut()[i] = self.params.pressure(rho);
         }
         self.fresh = true;
+        Ok(())
+    }
+
+    /// Marks ghosts that nothing local reads until the next [`replace_fluid`](Self::replace_fluid)
+    /// (solids of other ranks beyond the halo): every loop of the step skips them, so a rank
+    /// pays for the replicated solids of the whole domain only a flag each. `idle` has one flag
+    /// per local particle, and may flag only ghosts.
+    pub fn set_idle(&mut self, idle: &[bool]) -> Result<(), SphError> {
+        let n = self.particles.len();
+        let bad = idle.len() != n
+            || idle
+                .iter()
+                .enumerate()
+                .any(|(i, &x)| x && !Fields::<T, D>::is_ghost(&self.fields.ghost, i));
+        if bad {
+            return Err(SphError::Parameter(
+                meshfree_core::ParameterError::Invalid {
+                    name: "idle flags",
+                    value: idle.len() as f64,
+                    expected: "one flag per local particle, set on ghosts only",
+                },
+            ));
+        }
+        self.fields.idle.clear();
+        self.fields.idle.extend_from_slice(idle);
         Ok(())
     }
 

@@ -54,6 +54,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .enumerate()
             .with_min_len(1024)
             .map(|(i, (((((x, v), rho), x0), v0), rho0))| {
+                if ghost(&f.idle, i) {
+                    return PassHealth::ok();
+                }
                 *x0 = *x;
                 *v0 = *v;
                 *rho0 = *rho;
@@ -93,6 +96,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .enumerate()
             .with_min_len(1024)
             .map(|(i, (((x, v), rho), pressure))| {
+                if ghost(&f.idle, i) {
+                    return PassHealth::ok();
+                }
                 let is_fluid = p.kind[i].is_fluid();
                 if is_fluid || boundary_integrates {
                     let epsilon = -f.density_rate[i] / *rho * dt;

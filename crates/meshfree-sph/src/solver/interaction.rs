@@ -12,6 +12,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     pub(super) fn update_pressure(&mut self) {
         let c = self.constants;
         let fields = self.particles.split_mut();
+        let idle = &self.fields.idle;
         fields
             .pressure
             .par_iter_mut()
@@ -19,10 +20,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .zip(fields.density.par_iter())
             .zip(fields.velocity.par_iter())
             .zip(fields.mass.par_iter())
+            .enumerate()
             .with_min_len(1024)
-            .for_each(|((((p, side), &rho), &velocity), &mass)| {
-                *side = PairSide::new(&c, velocity, rho, mass, true);
-                *p = side.pressure;
+            .for_each(|(i, ((((p, side), &rho), &velocity), &mass))| {
+                if !Fields::<T, D>::is_ghost(idle, i) {
+                    *side = PairSide::new(&c, velocity, rho, mass, true);
+                    *p = side.pressure;
+                }
             });
         let imposed = &self.fields.interaction_velocity;
         if !imposed.is_empty() {

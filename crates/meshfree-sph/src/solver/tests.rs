@@ -154,3 +154,36 @@ fn replacing_the_fluid_refuses_solids_and_wrong_flag_counts() {
     solver.step().unwrap();
     assert_eq!(solver.particles.len(), solid);
 }
+
+#[test]
+fn only_ghosts_may_be_idle() {
+    // A solid whose density a step changes (DBC integrates it from the fluid next to it).
+    let mut reference = column();
+    let solid = reference.solid_count();
+    let before: Vec<f64> = reference.particles.densities()[..solid].to_vec();
+    reference.step().unwrap();
+    let moved = (0..solid)
+        .find(|&j| reference.particles.densities()[j] != before[j])
+        .expect("a solid next to the water");
+
+    let mut solver = column();
+    let n = solver.particles.len();
+    let mut ghost = vec![false; n];
+    ghost[moved] = true;
+    let mut fluid = ParticleSet::new();
+    for i in solid..n {
+        fluid.push_state(solver.particles.state(i));
+    }
+    solver.replace_fluid(&fluid, &ghost).unwrap();
+    let mut idle = vec![false; n];
+    idle[(moved + 1) % solid] = true;
+    let e = solver.set_idle(&idle).unwrap_err();
+    assert!(e.to_string().contains("idle flags"), "{e}");
+    assert!(solver.set_idle(&[false; 2]).is_err());
+    idle.fill(false);
+    idle[moved] = true;
+    solver.set_idle(&idle).unwrap();
+    // Idle, it is skipped by every loop: its density stays as it was.
+    solver.step().unwrap();
+    assert_eq!(solver.particles.densities()[moved], before[moved]);
+}
