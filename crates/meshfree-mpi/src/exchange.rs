@@ -10,6 +10,7 @@ use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use mpi::Count;
 use std::collections::HashMap;
+use std::marker::PhantomData;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -46,7 +47,7 @@ unsafe impl Send for Comm {}
 unsafe impl Sync for Comm {}
 
 /// The state of the exchange that the driver and the solver's hook share.
-pub(crate) struct Exchange<T: Real, const D: usize> {
+pub(crate) struct Exchange {
     pub(crate) comm: Comm,
     pub(crate) rank: usize,
     pub(crate) size: usize,
@@ -71,7 +72,6 @@ pub(crate) struct Exchange<T: Real, const D: usize> {
     pub(crate) send_counts: Vec<Count>,
     pub(crate) receive_counts: Vec<Count>,
     pub(crate) stats: ExchangeStats,
-    _real: std::marker::PhantomData<Vector<T, D>>,
 }
 
 /// The values one ghost fluid particle carries at the corrector's exchange: x, v, ρ.
@@ -79,7 +79,8 @@ const fn ghost_len(dimensions: usize) -> usize {
     2 * dimensions + 1
 }
 
-fn displacements(counts: &[Count]) -> Vec<Count> {
+/// Where each rank's part starts in a buffer partitioned by `counts`.
+pub(crate) fn displacements(counts: &[Count]) -> Vec<Count> {
     counts
         .iter()
         .scan(0, |acc, &c| {
@@ -90,7 +91,7 @@ fn displacements(counts: &[Count]) -> Vec<Count> {
         .collect()
 }
 
-impl<T: Real, const D: usize> Exchange<T, D> {
+impl Exchange {
     pub(crate) fn new(
         comm: SimpleCommunicator,
         decomposition: SlabDecomposition,
@@ -116,7 +117,6 @@ impl<T: Real, const D: usize> Exchange<T, D> {
             send_counts: vec![0; size],
             receive_counts: vec![0; size],
             stats: ExchangeStats::default(),
-            _real: std::marker::PhantomData,
         }
     }
 
@@ -213,7 +213,7 @@ impl<T: Real, const D: usize> Exchange<T, D> {
 
     /// Before the first stage of a step: the solids' densities from the ranks in `sends` /
     /// `receives` (by solid index, per rank).
-    pub(crate) fn refresh_solids(
+    pub(crate) fn refresh_solids<T: Real>(
         &mut self,
         densities: &mut [T],
         sends: &[Vec<u32>],
@@ -239,11 +239,27 @@ impl<T: Real, const D: usize> Exchange<T, D> {
 }
 
 /// The solver's hook: the shared exchange.
-pub(crate) struct MpiHalo<T: Real, const D: usize>(pub(crate) Arc<Mutex<Exchange<T, D>>>);
+pub(crate) struct MpiHalo<T: Real, const D: usize> {
+    exchange: Arc<Mutex<Exchange>>,
+    _state: PhantomData<Vector<T, D>>,
+}
+
+impl<T: Real, const D: usize> MpiHalo<T, D> {
+    pub(crate) fn new(exchange: Arc<Mutex<Exchange>>) -> Self {
+        Self {
+            exchange,
+            _state: PhantomData,
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Exchange> {
+        self.exchange.lock().expect("the exchange is not poisoned")
+    }
+}
 
 impl<T: Real, const D: usize> SphHalo<T, D> for MpiHalo<T, D> {
     fn sorted(&mut self, ids: &[u32]) {
-        let mut x = self.0.lock().expect("the exchange is not poisoned");
+        let mut x = self.lock();
         let solid = x.solid_count;
         x.index_of.clear();
         for (i, &id) in ids.iter().enumerate().skip(solid) {
@@ -255,7 +271,7 @@ impl<T: Real, const D: usize> SphHalo<T, D> for MpiHalo<T, D> {
         &mut self,
         local: Result<PassLimits<T>, SphError>,
     ) -> Result<PassLimits<T>, SphError> {
-        let mut x = self.0.lock().expect("the exchange is not poisoned");
+        let mut x = self.lock();
         let mine = match &local {
             Ok(l) => [
                 l.acceleration2.to_f64(),
@@ -281,7 +297,7 @@ impl<T: Real, const D: usize> SphHalo<T, D> for MpiHalo<T, D> {
         local: Result<(), SphError>,
         fields: GhostFields<'_, T, D>,
     ) -> Result<(), SphError> {
-        let mut guard = self.0.lock().expect("the exchange is not poisoned");
+        let mut guard = self.lock();
         let x = &mut *guard;
         x.agree(local, &[])?;
         let len = ghost_len(D);

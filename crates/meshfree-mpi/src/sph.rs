@@ -4,7 +4,7 @@
 
 use crate::decomposition::SlabDecomposition;
 use crate::error::MpiError;
-use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
+use crate::exchange::{displacements, Exchange, ExchangeStats, MpiHalo};
 use crate::pack::{push_record, read_record, record_len};
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::ParameterError;
@@ -64,7 +64,7 @@ impl Default for DecompositionSettings {
 /// With one rank, nothing is exchanged and the solver runs exactly as it does alone.
 pub struct DistributedSph<T: Real, const D: usize, K: SphKernel<T, D> = WendlandC2<T, D>> {
     solver: SphSolver<T, D, K, DynamicBoundary>,
-    exchange: Arc<Mutex<Exchange<T, D>>>,
+    exchange: Arc<Mutex<Exchange>>,
     settings: DecompositionSettings,
     lo: f64,
     hi: f64,
@@ -202,11 +202,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             }
             if size > 1 {
                 this.solver
-                    .set_halo(Box::new(MpiHalo(Arc::clone(&this.exchange))))?;
+                    .set_halo(Box::new(MpiHalo::new(Arc::clone(&this.exchange))))?;
             }
         } else if size > 1 {
             this.solver
-                .set_halo(Box::new(MpiHalo(Arc::clone(&this.exchange))))?;
+                .set_halo(Box::new(MpiHalo::new(Arc::clone(&this.exchange))))?;
             // Every rank holds the whole set: each keeps its part, no message needed.
             this.redistribute(false)?;
         }
@@ -262,7 +262,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         // and this rank's own fluid.
         let solid = self.solver.solid_count();
         let keep: Vec<usize> = (0..p.len())
-            .filter(|&i| i < solid || !ghosts.get(i).copied().unwrap_or(false))
+            .filter(|&i| i < solid || !is_ghost(ghosts, i))
             .collect();
         let mut kept = ParticleSet::with_capacity(keep.len());
         for &i in &keep {
@@ -302,7 +302,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         Self::build(comm, solver, settings, Some(record))
     }
 
-    fn exchange(&self) -> MutexGuard<'_, Exchange<T, D>> {
+    fn exchange(&self) -> MutexGuard<'_, Exchange> {
         self.exchange.lock().expect("the exchange is not poisoned")
     }
 
@@ -431,7 +431,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let p = self.solver.particles();
         let ghosts = self.solver.ghosts();
         (self.solver.solid_count()..p.len())
-            .filter(|&i| !ghosts.get(i).copied().unwrap_or(false))
+            .filter(|&i| !is_ghost(ghosts, i))
             .map(|i| p.velocities()[i].norm().to_f64())
             .fold(0.0, f64::max)
     }
@@ -451,7 +451,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
                         .owner(p.positions()[i][x.decomposition.axis()].to_f64())
                         == x.rank
             } else {
-                !ghosts.get(i).copied().unwrap_or(false)
+                !is_ghost(ghosts, i)
             };
             if owned {
                 push_record(&mut records, &p.state(i));
@@ -463,14 +463,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         if x.rank == root {
             let mut counts = vec![0 as Count; x.size];
             root_process.gather_into_root(&(records.len() as Count), &mut counts[..]);
-            let displs: Vec<Count> = counts
-                .iter()
-                .scan(0, |a, &c| {
-                    let d = *a;
-                    *a += c;
-                    Some(d)
-                })
-                .collect();
+            let displs = displacements(&counts);
             let mut all = vec![0.0; counts.iter().sum::<Count>() as usize];
             {
                 let mut partition =
@@ -505,7 +498,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let b = &mut self.buffers;
         b.owned.clear();
         b.owned
-            .extend((solid..p.len()).filter(|&i| !ghosts.get(i).copied().unwrap_or(false)));
+            .extend((solid..p.len()).filter(|&i| !is_ghost(ghosts, i)));
         let owned = &b.owned;
 
         // Rebalance when the fluid counts drift apart.
@@ -693,6 +686,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         }
         Ok(())
     }
+}
+
+/// Whether local particle `i` is a ghost by the solver's flags (empty: none is).
+fn is_ghost(ghosts: &[bool], i: usize) -> bool {
+    ghosts.get(i) == Some(&true)
 }
 
 /// Fluid particles per plane along `axis` (every rank holds the whole set at the start).

@@ -133,7 +133,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
     /// Replaces the fluid block with `fluid` (between steps: particles that arrived from other
     /// ranks, without those that left, and the renewed ghosts), and marks the ghosts: `ghost`
     /// has one flag for each solid (in [`particles`](Self::particles)' order) followed by one
-    /// for each particle of `fluid`. The fluid is re-sorted by cell at the next stage.
+    /// for each particle of `fluid`. The fluid is re-sorted by cell at the next stage; its
+    /// pressures are kept as given until the next stage's equation of state (a decomposed run
+    /// carries each particle's own).
     ///
     /// Errs, changing nothing, if `fluid` holds a solid particle, a flag count differs, or a
     /// particle is unusable ([`check_particles`](crate::check_particles)'s rules).
@@ -175,10 +177,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         self.fields.ghost.clear();
         self.fields.ghost.extend_from_slice(ghost);
         self.fields.idle.clear();
-        for i in solid..n {
-            let rho = self.particles.densities()[i];
-            self.particles.pressures_mut()[i] = self.params.pressure(rho);
-        }
         self.fresh = true;
         Ok(())
     }
