@@ -14,7 +14,7 @@
 //! | `probes` (yes) | [`probes`] | `meshfree-probes`: gauges, pressure sensors, forces |
 //! | `scene` (no) | [`scene`] | `meshfree-scene`: scenes (3D and 2D), TOML, outputs, the `meshfree` command |
 //! | `gpu` (no) | `gpu` | `meshfree-gpu`: the wgpu backend of SPH |
-//! | `mpi` (no) | `mpi` | `meshfree-mpi`: SPH decomposed over MPI (needs OpenMPI and libclang); `meshfree::mpi::rsmpi` is the `mpi` crate it uses |
+//! | `mpi` (no) | `mpi` | `meshfree-mpi`: SPH and MPS decomposed over MPI (needs OpenMPI and libclang); `meshfree::mpi::rsmpi` is the `mpi` crate it uses |
 //!
 //! Every crate's error converts into the facade's one [`Error`] with `?` (and it into
 //! `Box<dyn std::error::Error>` or `anyhow::Error`), so a program that uses several crates
@@ -45,7 +45,7 @@ pub use meshfree_gpu as gpu;
 pub use meshfree_kernels as kernels;
 #[cfg(feature = "mps")]
 pub use meshfree_mps as mps;
-/// SPH decomposed over MPI (`meshfree-mpi`), and `rsmpi`, the `mpi` crate it is built on.
+/// SPH and MPS decomposed over MPI (`meshfree-mpi`), and `rsmpi`, the `mpi` crate it is built on.
 #[cfg(feature = "mpi")]
 pub mod mpi {
     /// The `mpi` crate (rsmpi), for initialising MPI and naming communicators.

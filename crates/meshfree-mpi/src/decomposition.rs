@@ -229,6 +229,98 @@ impl SlabDecomposition {
     }
 }
 
+/// How the domain is cut and kept balanced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecompositionSettings {
+    /// The axis cut into slabs; `None`: the domain's longest.
+    pub axis: Option<usize>,
+    /// Halo depth beyond the interaction radius (SPH: the kernel support; MPS: the effective
+    /// radius `r_e`), as a fraction of it: the particles of two ranks may close this gap
+    /// during a step (checked after each step: twice the fastest particle's step displacement
+    /// must stay below it).
+    pub halo_skin: f64,
+    /// The cuts move, by the fluid's particle count per plane, when `max / mean − 1` of the
+    /// ranks' fluid counts passes this (checked before every step).
+    pub rebalance_threshold: f64,
+}
+
+impl DecompositionSettings {
+    /// The defaults for MPS: a skin of 30 % of `r_e`. At the paper's CFL number 0.2 a particle
+    /// moves up to 0.2 `l0` ≈ 0.1 `r_e` a step, two approaching particles twice that, and the
+    /// collision model and the correction add to it; 10 % would stop the run.
+    pub fn mps() -> Self {
+        Self {
+            halo_skin: 0.3,
+            ..Self::default()
+        }
+    }
+}
+
+impl Default for DecompositionSettings {
+    /// The longest axis, a skin of 10 % of the interaction radius (SPH's support), rebalancing
+    /// past 10 % imbalance.
+    fn default() -> Self {
+        Self {
+            axis: None,
+            halo_skin: 0.1,
+            rebalance_threshold: 0.1,
+        }
+    }
+}
+
+impl DecompositionSettings {
+    /// Errs, naming the setting, if the skin or the threshold is out of range.
+    pub(crate) fn check(&self) -> Result<(), MpiError> {
+        if !(self.halo_skin.is_finite() && self.halo_skin > 0.0) {
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "halo_skin",
+                self.halo_skin,
+                "a fraction of the interaction radius > 0",
+            )));
+        }
+        if !(self.rebalance_threshold.is_finite() && self.rebalance_threshold >= 0.0) {
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "rebalance_threshold",
+                self.rebalance_threshold,
+                "an imbalance ≥ 0",
+            )));
+        }
+        Ok(())
+    }
+
+    /// The axis to cut, for a domain of these extents (m): the chosen one, or the longest.
+    pub(crate) fn cut_axis(&self, extent: &[f64]) -> Result<usize, MpiError> {
+        match self.axis {
+            Some(a) if a < extent.len() => Ok(a),
+            Some(a) => Err(MpiError::Parameter(ParameterError::invalid(
+                "axis",
+                a as f64,
+                "an axis of the domain (0, 1 or 2)",
+            ))),
+            None => Ok((0..extent.len())
+                .max_by(|&a, &b| extent[a].total_cmp(&extent[b]))
+                .expect("a domain has an axis")),
+        }
+    }
+}
+
+/// The solver and its hook may move between threads (their MPI calls never overlap): MPI must
+/// run at `Threading::Serialized` or above.
+pub(crate) fn check_threading() -> Result<(), MpiError> {
+    if matches!(
+        mpi::environment::threading_support(),
+        mpi::Threading::Serialized | mpi::Threading::Multiple
+    ) {
+        Ok(())
+    } else {
+        Err(MpiError::Parameter(ParameterError::invalid(
+            "MPI threading level",
+            f64::NAN,
+            "Serialized or Multiple (initialise with mpi::initialize_with_threading)",
+        )))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,12 +1,13 @@
 //! Errors of a decomposed run.
 
 use meshfree_core::{ParameterError, StateError};
+use meshfree_mps::MpsError;
 use meshfree_sph::SphError;
 use std::fmt;
 
 /// Why a decomposed run could not be built or could not take a step. Every rank returns the
 /// same error at the same point (a rank's solver failure reaches the others as
-/// [`SphError::RankFailed`]).
+/// [`SphError::RankFailed`] or [`MpsError::RankFailed`]).
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum MpiError {
@@ -28,6 +29,8 @@ pub enum MpiError {
     State(StateError),
     /// The SPH solver of this rank failed, or another rank's did ([`SphError::RankFailed`]).
     Sph(SphError),
+    /// The MPS solver of this rank failed, or another rank's did ([`MpsError::RankFailed`]).
+    Mps(MpsError),
 }
 
 impl fmt::Display for MpiError {
@@ -42,6 +45,7 @@ impl fmt::Display for MpiError {
             ),
             Self::State(e) => e.fmt(f),
             Self::Sph(e) => e.fmt(f),
+            Self::Mps(e) => e.fmt(f),
         }
     }
 }
@@ -50,6 +54,7 @@ impl std::error::Error for MpiError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Sph(e) => e.source(),
+            Self::Mps(e) => e.source(),
             Self::Parameter(e) => Some(e),
             Self::State(e) => Some(e),
             _ => None,
@@ -72,5 +77,11 @@ impl From<StateError> for MpiError {
 impl From<SphError> for MpiError {
     fn from(e: SphError) -> Self {
         Self::Sph(e)
+    }
+}
+
+impl From<MpsError> for MpiError {
+    fn from(e: MpsError) -> Self {
+        Self::Mps(e)
     }
 }

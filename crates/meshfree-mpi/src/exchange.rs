@@ -2,7 +2,10 @@
 //! collective agreements on failures and criteria, and the counts of what crossed.
 
 use crate::decomposition::SlabDecomposition;
-use meshfree_core::{Real, Vector};
+use crate::error::MpiError;
+use crate::pack::{push_record, read_record, record_len};
+use meshfree_core::{ParticleSet, Real, Vector};
+use meshfree_mps::MpsError;
 use meshfree_sph::operators::PassLimits;
 use meshfree_sph::{GhostFields, SphError, SphHalo};
 use mpi::datatype::{Partition, PartitionMut};
@@ -35,6 +38,23 @@ pub struct ExchangeStats {
     pub migrated: u64,
 }
 
+/// An error a rank can stop with: its own, or the text of the lowest rank that failed.
+pub(crate) trait RankError: std::fmt::Display + std::fmt::Debug + Sized {
+    fn rank_failed(rank: usize, message: String) -> Self;
+}
+
+impl RankError for SphError {
+    fn rank_failed(rank: usize, message: String) -> Self {
+        Self::RankFailed { rank, message }
+    }
+}
+
+impl RankError for MpsError {
+    fn rank_failed(rank: usize, message: String) -> Self {
+        Self::RankFailed { rank, message }
+    }
+}
+
 /// The communicator. rsmpi's handle holds a raw pointer for derived communicators, hence no
 /// automatic `Send`/`Sync`.
 pub(crate) struct Comm(pub(crate) SimpleCommunicator);
@@ -65,8 +85,12 @@ pub(crate) struct Exchange {
     pub(crate) solid_receives: Vec<Vec<u32>>,
     /// The rank that owned each solid in the last step.
     pub(crate) solid_owner: Vec<u32>,
-    /// Memory index of each local fluid id, as the first stage sorted them.
+    /// Memory index of each local fluid id, as the first stage sorted them (MPS: of every
+    /// local particle, as the last neighbour refresh sorted them).
     pub(crate) index_of: HashMap<u32, u32>,
+    /// MPS: the plans by id in memory indices of the current order (`u32::MAX`: gone).
+    pub(crate) index_sends: Vec<Vec<u32>>,
+    pub(crate) index_receives: Vec<Vec<u32>>,
     pub(crate) send: Vec<f64>,
     pub(crate) receive: Vec<f64>,
     pub(crate) send_counts: Vec<Count>,
@@ -112,6 +136,8 @@ impl Exchange {
             solid_receives: vec![Vec::new(); size],
             solid_owner: Vec::new(),
             index_of: HashMap::new(),
+            index_sends: vec![Vec::new(); size],
+            index_receives: vec![Vec::new(); size],
             send: Vec::new(),
             receive: Vec::new(),
             send_counts: vec![0; size],
@@ -173,11 +199,11 @@ impl Exchange {
     /// The outcome of every rank: `Ok(payloads)` (each rank's `payload`, rank after rank) if
     /// all succeeded, else the error of the lowest rank that failed, on every rank (its own on
     /// that rank, [`SphError::RankFailed`] with its text on the others).
-    pub(crate) fn agree<X>(
+    pub(crate) fn agree<X, E: RankError>(
         &mut self,
-        local: Result<X, SphError>,
+        local: Result<X, E>,
         payload: &[f64],
-    ) -> Result<(X, Vec<f64>), SphError> {
+    ) -> Result<(X, Vec<f64>), E> {
         let mut mine = Vec::with_capacity(payload.len() + 1);
         mine.push(if local.is_err() { 1.0 } else { 0.0 });
         mine.extend_from_slice(payload);
@@ -202,13 +228,220 @@ impl Exchange {
                 self.timed(|c| c.process_at_rank(root as i32).broadcast_into(&mut text[..]));
                 match local {
                     Err(e) if root == self.rank => Err(e),
-                    _ => Err(SphError::RankFailed {
-                        rank: root,
-                        message: String::from_utf8_lossy(&text).into_owned(),
-                    }),
+                    _ => Err(E::rank_failed(
+                        root,
+                        String::from_utf8_lossy(&text).into_owned(),
+                    )),
                 }
             }
         }
+    }
+
+    /// Moves the cuts, by the fluid's count per plane, when the ranks' fluid counts drift
+    /// apart by more than `threshold` and the move lowers the imbalance by half of it (cuts
+    /// cannot split a plane, so an imbalance the planes cannot cure costs no move a step).
+    /// `fluid`: the coordinate along the cut axis of each fluid particle this rank owns.
+    /// Collective.
+    pub(crate) fn rebalance(
+        &mut self,
+        fluid: &[f64],
+        threshold: f64,
+        (lo, hi, width): (f64, f64, f64),
+    ) -> Result<(), MpiError> {
+        let counts = self.all_gather(&[fluid.len() as f64]);
+        let counts: Vec<u64> = counts.iter().map(|&c| c as u64).collect();
+        let now = SlabDecomposition::imbalance(&counts);
+        if now <= threshold {
+            return Ok(());
+        }
+        let mut histogram = vec![0.0; self.decomposition.planes()];
+        for &c in fluid {
+            histogram[self.decomposition.bin(c)] += 1.0;
+        }
+        let mut total = vec![0.0; histogram.len()];
+        self.timed(|c| {
+            c.all_reduce_into(
+                &histogram[..],
+                &mut total[..],
+                mpi::collective::SystemOperation::sum(),
+            )
+        });
+        let total: Vec<u64> = total.iter().map(|&c| c as u64).collect();
+        let axis = self.decomposition.axis();
+        let candidate = SlabDecomposition::balanced(axis, lo, hi, width, &total, self.size)?;
+        if candidate.imbalance_of(&total) < now - 0.5 * threshold {
+            self.decomposition = candidate;
+            self.stats.rebalances += 1;
+        }
+        Ok(())
+    }
+
+    /// Routes particles `sources` of `p`: each to the rank that owns its position, and a ghost
+    /// copy to every other rank within reach; fills `owned` and `ghosts` with what this rank
+    /// receives (sorted by nothing: the solver sorts by cell). `send`: exchange with the other
+    /// ranks (false at the start, where every rank holds every particle and keeps its own, no
+    /// message needed). `buckets`: one reused buffer per rank.
+    pub(crate) fn route<T: Real, const D: usize>(
+        &mut self,
+        p: &ParticleSet<T, D>,
+        sources: impl Iterator<Item = usize>,
+        send: bool,
+        buckets: &mut Vec<Vec<f64>>,
+        (owned, ghosts): (&mut ParticleSet<T, D>, &mut ParticleSet<T, D>),
+    ) {
+        let (rank, size, reach) = (self.rank, self.size, self.reach);
+        let d = &self.decomposition;
+        let axis = d.axis();
+        // A leading tag tells owned (0) from ghost (1) records.
+        let len = record_len(D) + 1;
+        buckets.resize_with(size, Vec::new);
+        buckets.iter_mut().for_each(Vec::clear);
+        let mut migrated = 0u64;
+        for i in sources {
+            let c = p.positions()[i][axis].to_f64();
+            let owner = d.owner(c);
+            if !send && owner != rank && !d.near(rank, c, reach) {
+                continue;
+            }
+            if owner != rank {
+                migrated += 1;
+            }
+            let state = p.state(i);
+            for r in d.ranks_within(c, reach) {
+                let tag = if r == owner {
+                    0.0
+                } else if d.near(r, c, reach) {
+                    1.0
+                } else {
+                    continue;
+                };
+                if !send && r != rank {
+                    continue;
+                }
+                buckets[r].push(tag);
+                push_record(&mut buckets[r], &state);
+            }
+        }
+        if send {
+            self.stats.epochs += 1;
+            self.stats.migrated += migrated;
+            self.send.clear();
+            for (r, b) in buckets.iter().enumerate() {
+                self.send.extend_from_slice(b);
+                self.send_counts[r] = b.len() as Count;
+            }
+            self.all_to_all(false);
+        } else {
+            std::mem::swap(&mut self.receive, &mut buckets[rank]);
+        }
+        owned.truncate(0);
+        ghosts.truncate(0);
+        for record in self.receive.chunks_exact(len) {
+            let state = read_record::<T, D>(&record[1..]);
+            if record[0] == 0.0 {
+                owned.push_state(state);
+            } else {
+                ghosts.push_state(state);
+            }
+        }
+    }
+
+    /// The halo plan by id of a new local block `set` (its first `owned` particles this rank's,
+    /// the rest ghosts): what each rank holds as ghosts of this one, and what this one holds of
+    /// each, sorted by id so that both sides agree on the order.
+    pub(crate) fn plan_by_id<T: Real, const D: usize>(
+        &mut self,
+        set: &ParticleSet<T, D>,
+        owned: usize,
+    ) {
+        let (rank, reach) = (self.rank, self.reach);
+        let d = &self.decomposition;
+        let axis = d.axis();
+        for r in 0..self.size {
+            self.fluid_sends[r].clear();
+            self.fluid_receives[r].clear();
+        }
+        for i in 0..set.len() {
+            let c = set.positions()[i][axis].to_f64();
+            let id = set.ids()[i];
+            if i < owned {
+                for r in d.ranks_within(c, reach) {
+                    if r != rank && d.near(r, c, reach) {
+                        self.fluid_sends[r].push(id);
+                    }
+                }
+            } else {
+                self.fluid_receives[d.owner(c)].push(id);
+            }
+        }
+        for r in 0..self.size {
+            self.fluid_sends[r].sort_unstable();
+            self.fluid_receives[r].sort_unstable();
+        }
+    }
+
+    /// The particles of `p` for which `owned` holds, from every rank, sorted by id, on `root`;
+    /// `None` elsewhere. Collective.
+    pub(crate) fn gather_owned<T: Real, const D: usize>(
+        &self,
+        p: &ParticleSet<T, D>,
+        owned: impl Fn(usize) -> bool,
+        root: usize,
+    ) -> Option<ParticleSet<T, D>> {
+        let mut records = Vec::new();
+        for i in (0..p.len()).filter(|&i| owned(i)) {
+            push_record(&mut records, &p.state(i));
+        }
+        let comm = &self.comm.0;
+        let root_process = comm.process_at_rank(root as i32);
+        let len = record_len(D);
+        if self.rank != root {
+            root_process.gather_into(&(records.len() as Count));
+            root_process.gather_varcount_into(&records[..]);
+            return None;
+        }
+        let mut counts = vec![0 as Count; self.size];
+        root_process.gather_into_root(&(records.len() as Count), &mut counts[..]);
+        let displs = displacements(&counts);
+        let mut all = vec![0.0; counts.iter().sum::<Count>() as usize];
+        {
+            let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+            root_process.gather_varcount_into_root(&records[..], &mut partition);
+        }
+        let mut states: Vec<_> = all.chunks_exact(len).map(read_record::<T, D>).collect();
+        states.sort_by_key(|s| s.id);
+        let mut set = ParticleSet::with_capacity(states.len());
+        for s in states {
+            set.push_state(s);
+        }
+        Some(set)
+    }
+
+    /// [`ExchangeStats`] over all ranks: counts summed, the time in MPI the largest rank's.
+    /// Collective.
+    pub(crate) fn total_stats(&mut self) -> ExchangeStats {
+        let s = self.stats;
+        let mine = [
+            s.messages as f64,
+            s.bytes as f64,
+            s.collectives as f64,
+            s.seconds,
+            s.migrated as f64,
+        ];
+        let all = self.all_gather(&mine);
+        let mut total = ExchangeStats {
+            epochs: s.epochs,
+            rebalances: s.rebalances,
+            ..ExchangeStats::default()
+        };
+        for r in all.chunks_exact(5) {
+            total.messages += r[0] as u64;
+            total.bytes += r[1] as u64;
+            total.collectives += r[2] as u64;
+            total.seconds = total.seconds.max(r[3]);
+            total.migrated += r[4] as u64;
+        }
+        total
     }
 
     /// Before the first stage of a step: the solids' densities from the ranks in `sends` /

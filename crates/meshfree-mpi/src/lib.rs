@@ -6,11 +6,14 @@
 //! | --- | --- |
 //! | slabs along cell planes of the longest axis, balanced by fluid count, rebalanced past a threshold | [`SlabDecomposition`], [`DecompositionSettings`] |
 //! | SPH (DBC, symplectic, both pair schedules): migration and ghosts before each step, the time step from the global maxima of its criteria, ghosts refreshed before the corrector's pass, failures agreed | [`DistributedSph`] |
-//! | each rank's part of a checkpoint, resumed with the same rank count | [`DistributedSph::save_state`], [`DistributedSph::resume`] |
+//! | MPS (the paper's defaults, CG): migration and ghosts (fluid and solids) before each step, the time step from the fastest particle of all ranks, ghosts refreshed after the prediction and the collisions, the free-surface flags and the pressures from their owners, failures agreed | [`DistributedMps`] |
+//! | the pressure Poisson equation as one system over all ranks: rows of own unknowns, a halo exchange per matrix–vector product, global dot products, each rank's multigrid / IC(0) / Jacobi as a block preconditioner | [`meshfree_mps::ppe::PressureSolver::solve_decomposed`] |
+//! | each rank's part of a checkpoint, resumed with the same rank count | [`DistributedSph::save_state`], [`DistributedSph::resume`], [`DistributedMps::save_state`], [`DistributedMps::resume`] |
 //! | what crossed, and the time spent in MPI | [`ExchangeStats`] |
 //!
-//! Not yet decomposed: MPS and its pressure Poisson equation, mDBC, the Verlet integrator,
-//! the scene layer (`meshfree run` under `mpirun`, its outputs and `meshfree resume`). See
+//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB), moving solids or removal of escaped
+//! particles; mDBC; the Verlet integrator; a global coarse level for the pressure solve; the
+//! scene layer (`meshfree run` under `mpirun`, its outputs and `meshfree resume`). See
 //! `docs/scale-out.md` in the repository.
 //!
 //! ```no_run
@@ -44,10 +47,12 @@
 mod decomposition;
 mod error;
 mod exchange;
+mod mps;
 mod pack;
 mod sph;
 
-pub use decomposition::SlabDecomposition;
+pub use decomposition::{DecompositionSettings, SlabDecomposition};
 pub use error::MpiError;
 pub use exchange::ExchangeStats;
-pub use sph::{DecompositionSettings, DistributedSph};
+pub use mps::DistributedMps;
+pub use sph::DistributedSph;

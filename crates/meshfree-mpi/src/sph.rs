@@ -2,10 +2,9 @@
 //! within the kernel's reach, renewed before each step and refreshed before the corrector's
 //! pass.
 
-use crate::decomposition::SlabDecomposition;
+use crate::decomposition::{check_threading, DecompositionSettings, SlabDecomposition};
 use crate::error::MpiError;
-use crate::exchange::{displacements, Exchange, ExchangeStats, MpiHalo};
-use crate::pack::{push_record, read_record, record_len};
+use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
 use meshfree_boundary::DynamicBoundary;
 use meshfree_core::ParameterError;
 use meshfree_core::{
@@ -15,33 +14,7 @@ use meshfree_kernels::WendlandC2;
 use meshfree_sph::{FreeSurfacePressure, SphSolver};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use mpi::Count;
 use std::sync::{Arc, Mutex, MutexGuard};
-
-/// How the domain is cut and kept balanced.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DecompositionSettings {
-    /// The axis cut into slabs; `None`: the domain's longest.
-    pub axis: Option<usize>,
-    /// Halo depth beyond the kernel support, as a fraction of it: the particles of two ranks
-    /// may close this gap during a step (checked after each step: twice the fastest particle's
-    /// step displacement must stay below it).
-    pub halo_skin: f64,
-    /// The cuts move, by the fluid's particle count per plane, when `max / mean − 1` of the
-    /// ranks' fluid counts passes this (checked before every step).
-    pub rebalance_threshold: f64,
-}
-
-impl Default for DecompositionSettings {
-    /// The longest axis, a skin of 10 % of the support, rebalancing past 10 % imbalance.
-    fn default() -> Self {
-        Self {
-            axis: None,
-            halo_skin: 0.1,
-            rebalance_threshold: 0.1,
-        }
-    }
-}
 
 /// One rank of an SPH run decomposed over MPI: the [`SphSolver`] of this rank's slab (its fluid,
 /// ghost copies of the fluid within reach, and every solid, replicated), with the exchanges
@@ -77,6 +50,8 @@ pub struct DistributedSph<T: Real, const D: usize, K: SphKernel<T, D> = Wendland
 /// grows with the particles once the sizes have settled.
 struct EpochBuffers<T: Real, const D: usize> {
     owned: Vec<usize>,
+    /// Each owned fluid particle's coordinate along the cut axis.
+    coordinates: Vec<f64>,
     buckets: Vec<Vec<f64>>,
     fluid: ParticleSet<T, D>,
     ghost_fluid: ParticleSet<T, D>,
@@ -107,31 +82,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         settings: DecompositionSettings,
         checkpoint: Option<&StateRecord>,
     ) -> Result<Self, MpiError> {
-        // The solver (and its hook) may move between threads; its MPI calls never overlap.
-        if !matches!(
-            mpi::environment::threading_support(),
-            mpi::Threading::Serialized | mpi::Threading::Multiple
-        ) {
-            return Err(MpiError::Parameter(ParameterError::invalid(
-                "MPI threading level",
-                f64::NAN,
-                "Serialized or Multiple (initialise with mpi::initialize_with_threading)",
-            )));
-        }
-        if !(settings.halo_skin.is_finite() && settings.halo_skin > 0.0) {
-            return Err(MpiError::Parameter(ParameterError::invalid(
-                "halo_skin",
-                settings.halo_skin,
-                "a fraction of the kernel support > 0",
-            )));
-        }
-        if !(settings.rebalance_threshold.is_finite() && settings.rebalance_threshold >= 0.0) {
-            return Err(MpiError::Parameter(ParameterError::invalid(
-                "rebalance_threshold",
-                settings.rebalance_threshold,
-                "an imbalance ≥ 0",
-            )));
-        }
+        check_threading()?;
+        settings.check()?;
         let params = solver.parameters();
         if params.free_surface_pressure != FreeSurfacePressure::Unbounded {
             // A ghost's surface flag comes from its own neighbourhood, which the halo cuts.
@@ -142,23 +94,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             )));
         }
         let (dmin, dmax) = (params.domain_min, params.domain_max);
-        let axis = match settings.axis {
-            Some(a) if a < D => a,
-            Some(a) => {
-                return Err(MpiError::Parameter(ParameterError::invalid(
-                    "axis",
-                    a as f64,
-                    "an axis of the domain (0, 1 or 2)",
-                )))
-            }
-            None => (0..D)
-                .max_by(|&a, &b| {
-                    (dmax[a] - dmin[a])
-                        .to_f64()
-                        .total_cmp(&(dmax[b] - dmin[b]).to_f64())
-                })
-                .expect("D > 0"),
-        };
+        let extent: Vec<f64> = (0..D).map(|k| (dmax[k] - dmin[k]).to_f64()).collect();
+        let axis = settings.cut_axis(&extent)?;
         let support = solver.kernel().support_radius().to_f64();
         let (lo, hi) = (dmin[axis].to_f64(), dmax[axis].to_f64());
         let size = comm.size() as usize;
@@ -178,6 +115,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             width: support,
             buffers: EpochBuffers {
                 owned: Vec::new(),
+                coordinates: Vec::new(),
                 buckets: Vec::new(),
                 fluid: ParticleSet::new(),
                 ghost_fluid: ParticleSet::new(),
@@ -354,29 +292,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
     /// [`stats`](Self::stats) over all ranks: counts summed, the time in MPI the largest
     /// rank's. Collective.
     pub fn total_stats(&self) -> ExchangeStats {
-        let mut x = self.exchange();
-        let s = x.stats;
-        let mine = [
-            s.messages as f64,
-            s.bytes as f64,
-            s.collectives as f64,
-            s.seconds,
-            s.migrated as f64,
-        ];
-        let all = x.all_gather(&mine);
-        let mut total = ExchangeStats {
-            epochs: s.epochs,
-            rebalances: s.rebalances,
-            ..ExchangeStats::default()
-        };
-        for r in all.chunks_exact(5) {
-            total.messages += r[0] as u64;
-            total.bytes += r[1] as u64;
-            total.collectives += r[2] as u64;
-            total.seconds = total.seconds.max(r[3]);
-            total.migrated += r[4] as u64;
-        }
-        total
+        self.exchange().total_stats()
     }
 
     /// Simulated time (s).
@@ -443,45 +359,15 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let ghosts = self.solver.ghosts();
         let solid = self.solver.solid_count();
         let x = self.exchange();
-        let mut records = Vec::new();
-        for i in 0..p.len() {
-            let owned = if i < solid {
-                x.size == 1
-                    || x.decomposition
-                        .owner(p.positions()[i][x.decomposition.axis()].to_f64())
-                        == x.rank
+        let d = &x.decomposition;
+        let owned = |i: usize| {
+            if i < solid {
+                x.size == 1 || d.owner(p.positions()[i][d.axis()].to_f64()) == x.rank
             } else {
                 !is_ghost(ghosts, i)
-            };
-            if owned {
-                push_record(&mut records, &p.state(i));
             }
-        }
-        let comm = &x.comm.0;
-        let root_process = comm.process_at_rank(root as i32);
-        let len = record_len(D);
-        if x.rank == root {
-            let mut counts = vec![0 as Count; x.size];
-            root_process.gather_into_root(&(records.len() as Count), &mut counts[..]);
-            let displs = displacements(&counts);
-            let mut all = vec![0.0; counts.iter().sum::<Count>() as usize];
-            {
-                let mut partition =
-                    mpi::datatype::PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
-                root_process.gather_varcount_into_root(&records[..], &mut partition);
-            }
-            let mut states: Vec<_> = all.chunks_exact(len).map(read_record::<T, D>).collect();
-            states.sort_by_key(|s| s.id);
-            let mut set = ParticleSet::with_capacity(states.len());
-            for s in states {
-                set.push_state(s);
-            }
-            Some(set)
-        } else {
-            root_process.gather_into(&(records.len() as Count));
-            root_process.gather_varcount_into(&records[..]);
-            None
-        }
+        };
+        x.gather_owned(p, owned, root)
     }
 
     /// Moves the fluid to the ranks that own it, renews the ghosts and the halo plan, and
@@ -503,97 +389,28 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
 
         // Rebalance when the fluid counts drift apart.
         if send {
-            let counts = x.all_gather(&[owned.len() as f64]);
-            let counts: Vec<u64> = counts.iter().map(|&c| c as u64).collect();
-            if SlabDecomposition::imbalance(&counts) > self.settings.rebalance_threshold {
-                let mut histogram = vec![0.0; x.decomposition.planes()];
-                for &i in owned {
-                    histogram[x.decomposition.bin(p.positions()[i][axis].to_f64())] += 1.0;
-                }
-                let mut total = vec![0.0; histogram.len()];
-                let start = std::time::Instant::now();
-                x.comm.0.all_reduce_into(
-                    &histogram[..],
-                    &mut total[..],
-                    mpi::collective::SystemOperation::sum(),
-                );
-                x.stats.seconds += start.elapsed().as_secs_f64();
-                x.stats.collectives += 1;
-                let total: Vec<u64> = total.iter().map(|&c| c as u64).collect();
-                let candidate =
-                    SlabDecomposition::balanced(axis, self.lo, self.hi, self.width, &total, size)?;
-                // Cuts cannot split a plane: move them only where that measurably helps (by half
-                // the threshold), so an imbalance the planes cannot cure costs no move a step.
-                let now = SlabDecomposition::imbalance(&counts);
-                if candidate.imbalance_of(&total) < now - 0.5 * self.settings.rebalance_threshold {
-                    x.decomposition = candidate;
-                    x.stats.rebalances += 1;
-                }
-            }
+            b.coordinates.clear();
+            b.coordinates
+                .extend(owned.iter().map(|&i| p.positions()[i][axis].to_f64()));
+            let bounds = (self.lo, self.hi, self.width);
+            x.rebalance(&b.coordinates, self.settings.rebalance_threshold, bounds)?;
         }
 
-        // Route: each owned particle to its owner, and a ghost copy to each other rank within
-        // reach. A leading tag tells them apart (0: owned, 1: ghost).
-        let len = record_len(D) + 1;
-        let d = x.decomposition.clone();
-        b.buckets.resize_with(size, Vec::new);
-        b.buckets.iter_mut().for_each(Vec::clear);
-        let buckets = &mut b.buckets;
         // At the start every rank holds every particle and looks at all of them.
         let (mut from_owned, mut from_all) = (owned.iter().copied(), solid..p.len());
         let sources: &mut dyn Iterator<Item = usize> =
             if send { &mut from_owned } else { &mut from_all };
-        let mut migrated = 0u64;
-        for i in sources {
-            let c = p.positions()[i][axis].to_f64();
-            let owner = d.owner(c);
-            let state = p.state(i);
-            if !send && owner != rank && !d.near(rank, c, reach) {
-                continue;
-            }
-            if owner != rank {
-                migrated += 1;
-            }
-            for r in d.ranks_within(c, reach) {
-                let tag = if r == owner {
-                    0.0
-                } else if d.near(r, c, reach) {
-                    1.0
-                } else {
-                    continue;
-                };
-                if !send && r != rank {
-                    continue;
-                }
-                buckets[r].push(tag);
-                push_record(&mut buckets[r], &state);
-            }
-        }
-        if send {
-            x.stats.epochs += 1;
-            x.stats.migrated += migrated;
-            x.send.clear();
-            for (r, b) in buckets.iter().enumerate() {
-                x.send.extend_from_slice(b);
-                x.send_counts[r] = b.len() as Count;
-            }
-            x.all_to_all(false);
-        } else {
-            std::mem::swap(&mut x.receive, &mut buckets[rank]);
-        }
+        let (fluid, ghost_fluid) = (&mut b.fluid, &mut b.ghost_fluid);
+        x.route(
+            p,
+            sources,
+            send,
+            &mut b.buckets,
+            (&mut *fluid, &mut *ghost_fluid),
+        );
+        let d = x.decomposition.clone();
 
         // The new fluid block: owned, then ghosts.
-        let (fluid, ghost_fluid) = (&mut b.fluid, &mut b.ghost_fluid);
-        fluid.truncate(0);
-        ghost_fluid.truncate(0);
-        for record in x.receive.chunks_exact(len) {
-            let state = read_record::<T, D>(&record[1..]);
-            if record[0] == 0.0 {
-                fluid.push_state(state);
-            } else {
-                ghost_fluid.push_state(state);
-            }
-        }
         let owned_count = fluid.len();
         fluid.extend_from(ghost_fluid);
         let flags = &mut b.flags;
@@ -608,24 +425,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
 
         // The halo plan of the step: by id for the fluid (sorted, so both sides agree on the
         // order), by index for the solids (one order on every rank).
+        x.plan_by_id(fluid, owned_count);
         for r in 0..size {
-            x.fluid_sends[r].clear();
-            x.fluid_receives[r].clear();
             x.solid_sends[r].clear();
             x.solid_receives[r].clear();
-        }
-        for i in 0..fluid.len() {
-            let c = fluid.positions()[i][axis].to_f64();
-            let id = fluid.ids()[i];
-            if i < owned_count {
-                for r in d.ranks_within(c, reach) {
-                    if r != rank && d.near(r, c, reach) {
-                        x.fluid_sends[r].push(id);
-                    }
-                }
-            } else {
-                x.fluid_receives[d.owner(c)].push(id);
-            }
         }
         // A solid's density is right on the rank that owned it in the last step (which held
         // all the fluid around it): the step's first refresh comes from there, even where the
@@ -663,10 +466,6 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
                 }
             }
             x.solid_owner[i] = owner as u32;
-        }
-        for r in 0..size {
-            x.fluid_sends[r].sort_unstable();
-            x.fluid_receives[r].sort_unstable();
         }
         self.owned_fluid = owned_count;
         self.solver.replace_fluid(&b.fluid, &b.flags)?;

@@ -91,12 +91,21 @@ pub enum MpsError {
     },
     /// The neighbour search failed for another reason.
     Neighbour(NeighbourError),
+    /// Another rank of a decomposed run ([`MpsHalo`](crate::MpsHalo)) failed in the same step;
+    /// every rank stops with its error's text.
+    RankFailed {
+        /// The rank that failed (the lowest, if several did).
+        rank: usize,
+        /// Its error, as it printed it (names the global particle id, the step and the time).
+        message: String,
+    },
 }
 
 impl fmt::Display for MpsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Parameter(e) => e.fmt(f),
+            Self::RankFailed { rank, message } => write!(f, "rank {rank} failed: {message}"),
             Self::NoFluid => write!(f, "the particle set has no fluid particle"),
             Self::InvalidParticle { particle, reason } => {
                 write!(f, "particle {particle}: {reason}")

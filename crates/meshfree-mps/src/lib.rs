@@ -30,4 +30,4 @@ pub use params::{
     Collision, FreeSurface, LaplacianLambda, MpsParameters, MpsSetup, Preconditioner,
     PressureGradient, SourceTerm, SurfacePressure, TimeStep,
 };
-pub use solver::{MpsCpuBackend, MpsSolver, MpsStepInfo};
+pub use solver::{MpsCpuBackend, MpsHalo, MpsSolver, MpsStepInfo};

@@ -363,6 +363,35 @@ pub struct PressureSolver {
     cholesky: IncompleteCholesky,
     multigrid: AlgebraicMultigrid,
     workspace: Option<(MemBuffer, StackReq)>,
+    /// The owned–owned block of a decomposed solve, and its CG vectors.
+    block: CsrMatrix,
+    decomposed: CgVectors,
+}
+
+/// What a pressure solve split over ranks needs from the others
+/// ([`PressureSolver::solve_decomposed`]): each rank holds the rows of its own unknowns, whose
+/// columns reach the unknowns of the other ranks' particles that it holds as ghosts.
+pub trait SolveHalo {
+    /// Overwrites the ghost entries of `x` (those past this rank's own unknowns) with the
+    /// values their owners hold. Collective.
+    fn exchange(&self, x: &mut [f64]);
+    /// Replaces each entry of `values` by its sum over all ranks, the same bits on every
+    /// rank (so that every rank takes the same decisions). Collective.
+    fn sum(&self, values: &mut [f64]);
+}
+
+/// The vectors of the decomposed CG, kept between solves.
+#[derive(Default)]
+struct CgVectors {
+    residual: Vec<f64>,
+    preconditioned: Vec<f64>,
+    direction: Vec<f64>,
+    product: Vec<f64>,
+}
+
+/// `Σ a_i b_i` in one fixed order (the results do not depend on the thread count).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 impl std::fmt::Debug for PressureSolver {
@@ -423,6 +452,140 @@ impl PressureSolver {
             converged,
             fell_back_to_jacobi: fell_back,
         }
+    }
+}
+
+impl PressureSolver {
+    /// Solves one rank's part of `A x = b` split over ranks, with preconditioned conjugate
+    /// gradients (the matrix must be symmetric positive definite, i.e. assembled with
+    /// [`LaplacianLambda::Initial`](crate::LaplacianLambda::Initial)): `a` holds this rank's
+    /// rows (one per own unknown, `m = a.dim()` of them) with columns numbered over `x`, whose
+    /// first `m` entries are the own unknowns (initial guess in, solution out) and the rest the
+    /// ghosts' unknowns (filled by `halo`).
+    ///
+    /// The preconditioner is `settings.preconditioner` applied to the owned–owned block of `a`
+    /// (block Jacobi over ranks: IC(0) or the multigrid of each rank's block, Jacobi where
+    /// their setup breaks down); the couplings across ranks are left to CG, so the iterations
+    /// grow with the rank count (measured in docs/scale-out.md). Every dot product
+    /// is a global sum, so the tolerance means what it means on one rank: the relative residual
+    /// `‖b − A x‖ / ‖b‖` over all rows of all ranks. All ranks make the same iterations and
+    /// return the same report.
+    pub fn solve_decomposed(
+        &mut self,
+        a: &CsrMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        settings: SolveSettings,
+        halo: &dyn SolveHalo,
+    ) -> SolveReport {
+        let m = a.dim();
+        let block = &mut self.block;
+        block.row_start.clear();
+        block.column.clear();
+        block.value.clear();
+        block.row_start.push(0);
+        for i in 0..m {
+            for k in a.row_start[i]..a.row_start[i + 1] {
+                if (a.column[k] as usize) < m {
+                    block.column.push(a.column[k]);
+                    block.value.push(a.value[k]);
+                }
+            }
+            block.row_start.push(block.column.len());
+        }
+        let ready = m == 0
+            || match settings.preconditioner {
+                Preconditioner::Jacobi => true,
+                Preconditioner::IncompleteCholesky { blocks } => {
+                    self.cholesky.factor(block, blocks)
+                }
+                Preconditioner::Multigrid { sweeps } => self.multigrid.setup(block, sweeps),
+            };
+        let chosen = if ready {
+            settings.preconditioner
+        } else {
+            Preconditioner::Jacobi
+        };
+        if chosen == Preconditioner::Jacobi {
+            self.jacobi.factor(block);
+        }
+        let (jacobi, cholesky, multigrid) = (&self.jacobi, &self.cholesky, &self.multigrid);
+        let block = &self.block;
+        let precondition = |r: &[f64], z: &mut [f64]| {
+            if m > 0 {
+                match chosen {
+                    Preconditioner::Jacobi => jacobi.solve(r, z),
+                    Preconditioner::IncompleteCholesky { .. } => cholesky.solve(r, z),
+                    Preconditioner::Multigrid { .. } => multigrid.solve(block, r, z),
+                }
+            }
+        };
+        let v = &mut self.decomposed;
+        v.residual.resize(m, 0.0);
+        v.preconditioned.resize(m, 0.0);
+        v.product.resize(m, 0.0);
+        v.direction.resize(x.len(), 0.0);
+        let (r, z, p, q) = (
+            &mut v.residual,
+            &mut v.preconditioned,
+            &mut v.direction,
+            &mut v.product,
+        );
+
+        halo.exchange(x);
+        a.multiply(x, r);
+        r.iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+        precondition(r, z);
+        let mut sums = [dot(b, b), dot(r, r), dot(r, z)];
+        halo.sum(&mut sums);
+        let [bb, mut rr, mut rz] = sums;
+        let report = |iterations, residual: f64, converged| SolveReport {
+            iterations,
+            residual,
+            converged,
+            fell_back_to_jacobi: !ready,
+        };
+        if bb == 0.0 {
+            x[..m].fill(0.0);
+            return report(0, 0.0, true);
+        }
+        let mut residual = (rr / bb).sqrt();
+        p[..m].copy_from_slice(z);
+        let mut iterations = 0;
+        while residual > settings.tolerance && iterations < settings.max_iterations {
+            halo.exchange(p);
+            a.multiply(p, q);
+            let mut pq = [dot(&p[..m], q)];
+            halo.sum(&mut pq);
+            let alpha = rz / pq[0];
+            if !(pq[0] > 0.0 && alpha.is_finite()) {
+                // Breakdown: the matrix is not positive definite on this direction.
+                return report(iterations, f64::NAN, false);
+            }
+            x[..m]
+                .iter_mut()
+                .zip(&p[..m])
+                .for_each(|(x, p)| *x += alpha * p);
+            r.iter_mut()
+                .zip(q.iter())
+                .for_each(|(r, q)| *r -= alpha * q);
+            precondition(r, z);
+            let mut sums = [dot(r, r), dot(r, z)];
+            halo.sum(&mut sums);
+            let beta = sums[1] / rz;
+            (rr, rz) = (sums[0], sums[1]);
+            iterations += 1;
+            residual = (rr / bb).sqrt();
+            p[..m]
+                .iter_mut()
+                .zip(z.iter())
+                .for_each(|(p, z)| *p = z + beta * *p);
+        }
+        report(
+            iterations,
+            residual,
+            residual <= settings.tolerance && residual.is_finite(),
+        )
     }
 }
 

@@ -39,7 +39,14 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             ids.sort_unstable();
             ids
         };
-        if n > self.particles.len() || solid_ids(&particles) != solid_ids(&self.particles) {
+        // A rank of a decomposed run restores its part: some of the solids.
+        let (saved, here) = (solid_ids(&particles), solid_ids(&self.particles));
+        let solids_fit = if self.halo.is_some() {
+            saved.iter().all(|id| here.binary_search(id).is_ok())
+        } else {
+            saved == here
+        };
+        if n > self.particles.len() || !solids_fit {
             return Err(StateError::Mismatch {
                 reason: format!(
                     "{n} particles saved, {} here, or other solids",
@@ -58,6 +65,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         f.surface.extend(surface.iter().map(|&s| s != 0));
         f.velocity_change.clear();
         f.velocity_change.resize(n, Vector::zeros());
+        f.ghost.clear();
         if !f.body.is_empty() {
             f.body = record.u32s("body")?.to_vec();
             state::check_length("body", n, f.body.len())?;

@@ -23,6 +23,9 @@ pub(super) struct Fields<const D: usize> {
     /// The Dirichlet value of each surface particle ([`SurfacePressure::HalfSpacingHydrostatic`]
     /// only; empty otherwise). Recomputed before every solve, never reordered.
     pub(super) surface_pressure: Vec<f64>,
+    /// Whether each particle is a ghost (a copy of another rank's, [`MpsHalo`]); empty in a
+    /// run of one process.
+    pub(super) ghost: Vec<bool>,
 }
 
 impl<const D: usize> Reorder for Fields<D> {
@@ -30,6 +33,9 @@ impl<const D: usize> Reorder for Fields<D> {
         perm.apply(&mut self.number_density, &mut self.scratch_scalar);
         perm.apply(&mut self.surface, &mut self.scratch_flag);
         perm.apply(&mut self.velocity_change, &mut self.scratch_vector);
+        if !self.ghost.is_empty() {
+            perm.apply(&mut self.ghost, &mut self.scratch_flag);
+        }
         if !self.body.is_empty() {
             perm.apply(&mut self.body, &mut self.scratch_body);
             perm.apply(&mut self.origin, &mut self.scratch_vector);

@@ -28,12 +28,14 @@ mod blocks;
 mod checkpoint;
 mod fields;
 mod guards;
+mod halo;
 mod prediction;
 mod pressure;
 mod step;
 
 pub use backend::MpsCpuBackend;
 use fields::Fields;
+pub use halo::MpsHalo;
 
 /// Marks a particle that is not an unknown of the pressure Poisson equation.
 pub(super) const NOT_UNKNOWN: u32 = u32::MAX;
@@ -91,6 +93,8 @@ pub struct MpsSolver<
     /// Particle of each unknown, and each unknown's row size (assembly buffers).
     row_particle: Vec<usize>,
     row_size: Vec<usize>,
+    /// Particle of each ghost unknown of a decomposed run (columns past the own unknowns).
+    ghost_rows: Vec<usize>,
     matrix: CsrMatrix,
     rhs: Vec<f64>,
     solution: Vec<f64>,
@@ -113,6 +117,8 @@ pub struct MpsSolver<
     wall_surface: Option<Box<dyn WallSurface<D>>>,
     /// No step passes this time ([`MpsSolver::set_end_time`]).
     end_time: Option<f64>,
+    /// The other ranks of a decomposed run (none unless [`MpsSolver::set_halo`] was called).
+    halo: Option<Box<dyn MpsHalo<D>>>,
 }
 
 impl<const D: usize> MpsSolver<D> {
@@ -178,23 +184,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         if particles.count_of(ParticleKind::Fluid) == 0 {
             return Err(MpsError::NoFluid);
         }
-        for i in 0..particles.len() {
-            let kind = particles.kinds()[i];
-            if kind == ParticleKind::Boundary {
-                return Err(MpsError::InvalidParticle {
-                    particle: particles.ids()[i],
-                    reason: "kind `boundary` is SPH's; MPS solids are `wall` or `dummy`".into(),
-                });
-            }
-            if !particles.positions()[i].iter().all(|c| c.is_finite())
-                || !particles.velocities()[i].iter().all(|c| c.is_finite())
-            {
-                return Err(MpsError::InvalidParticle {
-                    particle: particles.ids()[i],
-                    reason: "non-finite position or velocity".into(),
-                });
-            }
-        }
+        halo::check_particles(&particles)?;
         let operators = MpsOperators::new(weight, params.l0)?;
         let n = particles.len();
         let rho = params.rho;
@@ -214,6 +204,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             unknown: Vec::with_capacity(n),
             row_particle: Vec::with_capacity(n),
             row_size: Vec::with_capacity(n),
+            ghost_rows: Vec::new(),
             matrix: CsrMatrix::default(),
             rhs: Vec::with_capacity(n),
             solution: Vec::with_capacity(n),
@@ -229,6 +220,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             warnings: Vec::new(),
             wall_surface: None,
             end_time: None,
+            halo: None,
         };
         solver.build_wall_guard();
         solver.refresh_neighbours()?;
@@ -275,13 +267,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
     pub fn advance_to(&mut self, target: f64) -> Result<u64, MpsError> {
         let (end, start) = (self.end_time, self.steps);
         while self.time < target {
-            let (remaining, dt) = (target - self.time, self.time_step());
-            let split = dt < remaining && remaining < 2.0 * dt;
-            self.end_time = Some(if split {
-                self.time + 0.5 * remaining
-            } else {
-                target
-            });
+            self.end_time = Some(self.landing_towards(target));
             if let Err(e) = self.step() {
                 self.end_time = end;
                 return Err(e);
@@ -289,6 +275,18 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         }
         self.end_time = end;
         Ok(self.steps - start)
+    }
+
+    /// Where the next step of [`advance_to`](Self::advance_to)`(target)` ends: `target`, or
+    /// halfway there where what is left lies between one and two time steps. Collective in a
+    /// decomposed run (the time step is the fastest particle's of all ranks).
+    pub fn landing_towards(&self, target: f64) -> f64 {
+        let (remaining, dt) = (target - self.time, self.time_step());
+        if dt < remaining && remaining < 2.0 * dt {
+            self.time + 0.5 * remaining
+        } else {
+            target
+        }
     }
 
     /// The particles, in the solver's current (cell-sorted) order.

@@ -11,11 +11,13 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             TimeStep::Fixed(dt) => dt,
             TimeStep::Cfl { cfl, max_dt } => {
                 let p = &self.particles;
+                let ghost = &self.fields.ghost;
                 let fastest = (0..p.len())
                     .into_par_iter()
-                    .filter(|&i| p.kinds()[i].is_fluid())
+                    .filter(|&i| p.kinds()[i].is_fluid() && ghost.get(i) != Some(&true))
                     .map(|i| p.velocities()[i].norm())
                     .reduce(|| 0.0, f64::max);
+                let fastest = self.global_maximum(fastest);
                 if fastest > 0.0 {
                     (cfl * self.params.l0 / fastest).min(max_dt)
                 } else {
@@ -60,13 +62,15 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             &self.operators,
         );
         let laplacian = 2.0 * D as f64 / (ops.lambda0() * ops.n0());
+        let ghost = &self.fields.ghost;
         self.fields
             .velocity_change
             .par_iter_mut()
             .enumerate()
             .with_min_len(256)
             .for_each(|(i, dv)| {
-                if !kinds[i].is_fluid() {
+                // A ghost's prediction is its owner's (the halo brings it).
+                if !kinds[i].is_fluid() || ghost.get(i) == Some(&true) {
                     *dv = Vector::zeros();
                     return;
                 }
@@ -101,6 +105,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         let search = &self.search;
         let surface = self.wall_surface.as_deref();
         let surface_reach = distance - 0.5 * self.params.l0;
+        let ghost = &self.fields.ghost;
         self.fields
             .velocity_change
             .par_iter_mut()
@@ -108,7 +113,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             .with_min_len(256)
             .for_each(|(i, dv)| {
                 *dv = Vector::zeros();
-                if !kinds[i].is_fluid() {
+                if !kinds[i].is_fluid() || ghost.get(i) == Some(&true) {
                     return;
                 }
                 if let Some(surface) = surface {

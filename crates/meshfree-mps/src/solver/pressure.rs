@@ -65,6 +65,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         let (search, ops, boundary) = (&self.search, &self.operators, self.boundary);
         let (n0, l0) = (ops.n0(), self.params.l0);
         let rule = self.params.free_surface;
+        let ghost = &self.fields.ghost;
         self.fields
             .number_density
             .par_iter_mut()
@@ -72,7 +73,8 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             .enumerate()
             .with_min_len(256)
             .for_each(|(i, (n, surface))| {
-                if !boundary.solves_pressure(kinds[i]) {
+                // A ghost's flag is its owner's (the halo brings it below).
+                if !boundary.solves_pressure(kinds[i]) || ghost.get(i) == Some(&true) {
                     *n = 0.0;
                     *surface = false;
                     return;
@@ -93,6 +95,18 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                     }
                 };
             });
+        if let Some(halo) = self.halo.as_deref() {
+            let f = &mut self.fields;
+            f.scratch_scalar.clear();
+            f.scratch_scalar
+                .extend(f.surface.iter().map(|&s| if s { 1.0 } else { 0.0 }));
+            halo.refresh_values(&mut f.scratch_scalar);
+            for (i, s) in f.surface.iter_mut().enumerate() {
+                if f.ghost.get(i) == Some(&true) {
+                    *s = f.scratch_scalar[i] != 0.0;
+                }
+            }
+        }
     }
 
     /// Step 4: assembles Eq. (13) (negated, so that the matrix is positive definite) for the
@@ -104,18 +118,28 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         let boundary = self.boundary;
         let surface = &self.fields.surface;
 
-        // Unknown numbering: fluid and wall particles off the surface.
+        // Unknown numbering: fluid and wall particles off the surface, this rank's own first
+        // (the rows), then the ghosts' (columns only) in a decomposed run.
         self.unknown.clear();
+        self.ghost_rows.clear();
+        let ghost = &self.fields.ghost;
         let mut count = 0u32;
         for i in 0..n {
-            if boundary.solves_pressure(kinds[i]) && !surface[i] {
+            let is_unknown = boundary.solves_pressure(kinds[i]) && !surface[i];
+            if is_unknown && ghost.get(i) != Some(&true) {
                 self.unknown.push(count);
                 count += 1;
             } else {
+                if is_unknown {
+                    self.ghost_rows.push(i);
+                }
                 self.unknown.push(NOT_UNKNOWN);
             }
         }
         let m = count as usize;
+        for (g, &i) in self.ghost_rows.iter().enumerate() {
+            self.unknown[i] = (m + g) as u32;
+        }
         let unknown = &self.unknown;
         let (search, ops) = (&self.search, &self.operators);
         let rho_dt2 = self.params.rho / (dt * dt);
@@ -158,13 +182,16 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                         }
                     }
                 });
+            if let Some(halo) = self.halo.as_deref() {
+                halo.refresh_values(values);
+            }
         }
         let surface_values = &self.fields.surface_pressure;
 
         // Row sizes: the unknown neighbours plus the diagonal.
         self.row_particle.clear();
         self.row_particle
-            .extend((0..n).filter(|&i| unknown[i] != NOT_UNKNOWN));
+            .extend((0..n).filter(|&i| (unknown[i] as usize) < m));
         let row_of = &self.row_particle;
         self.row_size.clear();
         self.row_size.resize(m, 0);
@@ -270,6 +297,8 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         self.solution.clear();
         let pressures = self.particles.pressures();
         self.solution.extend(row_of.iter().map(|&i| pressures[i]));
+        self.solution
+            .extend(self.ghost_rows.iter().map(|&i| pressures[i]));
         let method = match self.params.lambda {
             LaplacianLambda::Initial => Method::ConjugateGradient,
             LaplacianLambda::PerParticle => Method::BiCgStab,
@@ -280,9 +309,28 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             tolerance: self.params.tolerance,
             max_iterations: self.params.max_iterations,
         };
-        let report =
-            self.pressure_solver
-                .solve(&self.matrix, &self.rhs, &mut self.solution, settings);
+        let report = match self.halo.as_deref() {
+            None => {
+                self.pressure_solver
+                    .solve(&self.matrix, &self.rhs, &mut self.solution, settings)
+            }
+            Some(halo) => {
+                let unknowns = halo::UnknownHalo {
+                    halo,
+                    unknown: &self.unknown,
+                    ghost_rows: &self.ghost_rows,
+                    own_rows: &self.row_particle,
+                    scratch: std::sync::Mutex::new(&mut self.fields.scratch_scalar),
+                };
+                self.pressure_solver.solve_decomposed(
+                    &self.matrix,
+                    &self.rhs,
+                    &mut self.solution,
+                    settings,
+                    &unknowns,
+                )
+            }
+        };
         if !report.converged || !report.residual.is_finite() {
             return Err(MpsError::PressureSolveFailed {
                 step: self.steps + 1,
@@ -302,13 +350,16 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             .enumerate()
             .with_min_len(1024)
             .for_each(|(i, pressure)| {
-                let solved = if unknown[i] != NOT_UNKNOWN {
+                let solved = if (unknown[i] as usize) < m {
                     solution[unknown[i] as usize]
                 } else {
                     surface_values.get(i).copied().unwrap_or(0.0)
                 };
                 *pressure = if clamp { solved.max(0.0) } else { solved };
             });
+        if let Some(halo) = self.halo.as_deref() {
+            halo.refresh_values(self.particles.pressures_mut());
+        }
         self.info.unknowns = m;
         Ok(report)
     }
@@ -333,15 +384,19 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                 .for_each(|(i, m)| {
                     *m = ops.neighbourhood_minimum(search, positions, pressures, i, with_pressure);
                 });
+            if let Some(halo) = self.halo.as_deref() {
+                halo.refresh_values(minimum);
+            }
         }
         let minima = &self.fields.minimum_pressure;
+        let ghost = &self.fields.ghost;
         self.fields
             .velocity_change
             .par_iter_mut()
             .enumerate()
             .with_min_len(256)
             .for_each(|(i, dv)| {
-                if !kinds[i].is_fluid() {
+                if !kinds[i].is_fluid() || ghost.get(i) == Some(&true) {
                     *dv = Vector::zeros();
                     return;
                 }

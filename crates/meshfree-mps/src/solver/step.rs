@@ -22,14 +22,20 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
             _ => (dt, None),
         };
         self.apply_motion(self.time + dt);
-        self.refresh_neighbours()?;
+        let refreshed = self.refresh_neighbours();
+        self.after_sort(refreshed)?;
         self.viscous_and_gravity(dt);
         let predicted_move = self.apply_velocity_change(dt, true);
+        self.refresh_ghost_motion();
         if let Some(collision) = self.params.collision {
+            // A ghost may have moved farther than any particle here.
+            let predicted_move = self.global_maximum(predicted_move);
             self.collisions(collision, predicted_move);
             self.apply_velocity_change(dt, false);
+            self.refresh_ghost_motion();
         }
-        self.refresh_neighbours()?;
+        let refreshed = self.refresh_neighbours();
+        self.after_sort(refreshed)?;
         // Positions stay fixed until the pressure gradient is applied: the five passes in
         // between (number density and NPCD, surface pressure, row sizes, assembly, gradient)
         // read stored neighbour lists instead of searching.
@@ -42,12 +48,14 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         self.pressure_gradient(dt);
         self.search.clear_cache();
         self.apply_velocity_change(dt, false);
-        self.check_state()?;
-        self.check_guards()?;
+        let checked = self.check_state().and_then(|()| self.check_guards());
+        self.agree(checked)?;
         self.info = MpsStepInfo {
             iterations: report.iterations,
             residual: report.residual,
-            surface_particles: self.fields.surface.iter().filter(|&&s| s).count(),
+            surface_particles: (0..self.fields.surface.len())
+                .filter(|&i| self.fields.surface[i] && !self.is_ghost(i))
+                .count(),
             unknowns: self.info.unknowns,
             fell_back_to_jacobi: report.fell_back_to_jacobi,
         };

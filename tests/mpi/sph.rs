@@ -1,25 +1,18 @@
-//! SPH decomposed over MPI against the same run in one process (issue 33). Each test starts
-//! `mpirun -np N` on this test binary's own `rank_entry` (ignored in a plain `cargo test`), which
-//! runs one case on every rank and writes what rank 0 gathered; the test compares it with the
-//! case run here, without MPI.
-//!
-//! Needs OpenMPI's `mpirun` on the PATH (`scripts/test` installs it).
+//! SPH decomposed over MPI against the same run in one process.
 
 use meshfree::cases::DamBreak2d;
-use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, Real, StateRecord, Vector};
+use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, StateRecord, Vector};
 use meshfree::mpi::rsmpi;
 use meshfree::mpi::{DecompositionSettings, DistributedSph, MpiError};
 use meshfree::sph::{DynamicBoundary, PairEvaluation, SphParameters, SphSolver};
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
-const CASE: &str = "MESHFREE_MPI_CASE";
+use crate::launch::{describe, largest_differences, mpirun, mpirun_status};
+
 /// Steps of the 2D runs: 0.2 s of the collapse, the surge 0.6 m along the floor and the
 /// column's top 0.2 m down, so particles cross a cut in either direction.
 const STEPS_2D: usize = 1200;
-const OUT: &str = "MESHFREE_MPI_OUT";
 
 /// The 2D dam break of Koshizuka & Oka at dp 0.05 m (800 fluid particles in a 4 m tank).
 fn dam_break_2d(pairs: PairEvaluation) -> SphSolver<f64, 2> {
@@ -94,54 +87,9 @@ fn small_column_2d() -> SphSolver<f64, 2> {
 /// Steps of the small column's runs.
 const STEPS_SMALL: usize = 400;
 
-/// Every particle, sorted by id: `id kind x… v… ρ`, full precision.
-fn describe<T: Real, const D: usize>(p: &ParticleSet<T, D>) -> String {
-    let mut order: Vec<usize> = (0..p.len()).collect();
-    order.sort_by_key(|&i| p.ids()[i]);
-    let mut out = String::new();
-    for i in order {
-        write!(out, "{} {}", p.ids()[i], p.kinds()[i] as u8).unwrap();
-        for c in p.positions()[i].iter().chain(p.velocities()[i].iter()) {
-            write!(out, " {:?}", c.to_f64()).unwrap();
-        }
-        writeln!(
-            out,
-            " {:?} {:?}",
-            p.densities()[i].to_f64(),
-            p.masses()[i].to_f64()
-        )
-        .unwrap();
-    }
-    out
-}
-
-struct Parsed {
-    ids: Vec<u32>,
-    kinds: Vec<u8>,
-    values: Vec<Vec<f64>>,
-}
-
-fn parse(text: &str) -> Parsed {
-    let mut parsed = Parsed {
-        ids: Vec::new(),
-        kinds: Vec::new(),
-        values: Vec::new(),
-    };
-    for line in text.lines() {
-        let mut words = line.split_whitespace();
-        parsed.ids.push(words.next().unwrap().parse().unwrap());
-        parsed.kinds.push(words.next().unwrap().parse().unwrap());
-        parsed
-            .values
-            .push(words.map(|w| w.parse::<f64>().unwrap()).collect());
-    }
-    parsed
-}
-
 /// The case's run on every rank of this process's MPI world; rank 0 writes what it gathered,
 /// then the exchange counts, to `OUT`.
-fn run_case(case: &str, out: &Path) {
-    let (universe, _) = rsmpi::initialize_with_threading(rsmpi::Threading::Serialized).unwrap();
+pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path) {
     let world = universe.world();
     let rank = rsmpi::traits::Communicator::rank(&world);
     let steps = |n: usize, run: &mut dyn FnMut() -> Result<(), MpiError>| {
@@ -270,105 +218,6 @@ fn run_case(case: &str, out: &Path) {
     }
 }
 
-/// Runs on every rank under `mpirun` (see the file's header); ignored otherwise.
-#[test]
-#[ignore = "run by the other tests under mpirun"]
-fn rank_entry() {
-    let case = std::env::var(CASE).expect("started by a test, which names the case");
-    let out = PathBuf::from(std::env::var(OUT).expect("started by a test, which names the file"));
-    run_case(&case, &out);
-}
-
-/// `mpirun -np ranks` on `rank_entry` with `case`, writing rank 0's file to `out`; its exit
-/// status and the ranks' output. Fails the test if the ranks have not all ended within `limit`.
-fn spawn_ranks(
-    ranks: usize,
-    case: &str,
-    out: &Path,
-    limit: Duration,
-) -> (std::process::ExitStatus, String) {
-    let exe = std::env::current_exe().unwrap();
-    let mut child = Command::new("mpirun")
-        .args(["--allow-run-as-root", "--oversubscribe", "-np"])
-        .arg(ranks.to_string())
-        .arg(&exe)
-        .args([
-            "--ignored",
-            "--exact",
-            "rank_entry",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env(CASE, case)
-        .env(OUT, out)
-        .env("RAYON_NUM_THREADS", "1")
-        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("mpirun (OpenMPI) on the PATH: scripts/test installs it");
-    let started = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        if started.elapsed() > limit {
-            child.kill().unwrap();
-            panic!("{ranks} ranks of `{case}` still running after {limit:?}: a hang");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let output = child.wait_with_output().unwrap();
-    let log = format!(
-        "{}{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    (output.status, log)
-}
-
-fn case_dir(ranks: usize, case: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "meshfree-mpi-{}-{case}-{ranks}",
-        std::process::id()
-    ));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// [`spawn_ranks`] for a case that ends: rank 0's file, its exchange counts, the ranks' output.
-fn mpirun(ranks: usize, case: &str, limit: Duration) -> (String, String, String) {
-    let out = case_dir(ranks, case).join("rank0.txt");
-    let _ = std::fs::remove_file(&out);
-    let (_, log) = spawn_ranks(ranks, case, &out, limit);
-    let text = std::fs::read_to_string(&out).unwrap_or_else(|_| panic!("no output:\n{log}"));
-    let stats = std::fs::read_to_string(out.with_extension("stats")).unwrap_or_default();
-    (text, stats, log)
-}
-
-/// [`spawn_ranks`] for a case whose status is what counts.
-fn mpirun_status(ranks: usize, case: &str, limit: Duration) -> (std::process::ExitStatus, String) {
-    let out = case_dir(ranks, case).join("rank0.txt");
-    spawn_ranks(ranks, case, &out, limit)
-}
-
-/// Largest difference of each value column between two descriptions, after checking that they
-/// hold the same particles with the same kinds and masses.
-fn largest_differences(reference: &str, decomposed: &str) -> Vec<f64> {
-    let (a, b) = (parse(reference), parse(decomposed));
-    assert_eq!(a.ids, b.ids, "the same particles, each once");
-    assert_eq!(a.kinds, b.kinds);
-    let columns = a.values[0].len();
-    let mut worst = vec![0.0f64; columns];
-    for (x, y) in a.values.iter().zip(&b.values) {
-        assert_eq!(x[columns - 1], y[columns - 1], "mass travels exactly");
-        for k in 0..columns - 1 {
-            worst[k] = worst[k].max((x[k] - y[k]).abs());
-        }
-    }
-    worst
-}
-
 fn reference_2d(pairs: PairEvaluation) -> String {
     let mut solver = dam_break_2d(pairs);
     for _ in 0..STEPS_2D {
@@ -400,7 +249,7 @@ fn assert_close(worst: &[f64], dims: usize, what: &str) {
 #[test]
 fn one_rank_under_mpirun_is_the_single_process_run_to_the_bit() {
     let reference = reference_2d(PairEvaluation::Once);
-    let (text, _, log) = mpirun(1, "2d-once", Duration::from_secs(120));
+    let (text, _, log) = mpirun(1, "sph:2d-once", Duration::from_secs(120));
     assert!(
         text == reference,
         "one rank differs from one process\n{log}"
@@ -418,7 +267,8 @@ fn two_and_three_ranks_reproduce_one_process_in_2d() {
     ] {
         let reference = reference_2d(pairs);
         for &ranks in rank_counts {
-            let (text, stats, log) = mpirun(ranks, case, Duration::from_secs(180));
+            let (text, stats, log) =
+                mpirun(ranks, &format!("sph:{case}"), Duration::from_secs(180));
             let worst = largest_differences(&reference, &text);
             assert_close(&worst, 2, &format!("{case}, {ranks} ranks"));
             // The collapse carries particles across the cuts (down across a cut in height,
@@ -440,7 +290,7 @@ fn two_ranks_reproduce_one_process_in_3d() {
         solver.step().unwrap();
     }
     let reference = describe(solver.particles());
-    let (text, stats, _) = mpirun(2, "3d", Duration::from_secs(240));
+    let (text, stats, _) = mpirun(2, "sph:3d", Duration::from_secs(240));
     let worst = largest_differences(&reference, &text);
     assert_close(&worst, 3, "3d, 2 ranks");
     println!("3d, 2 ranks, rank 0: {stats}");
@@ -453,7 +303,7 @@ fn a_rank_with_no_fluid_takes_part_in_every_step() {
         solver.step().unwrap();
     }
     let reference = describe(solver.particles());
-    let (text, stats, log) = mpirun(3, "2d-empty", Duration::from_secs(120));
+    let (text, stats, log) = mpirun(3, "sph:2d-empty", Duration::from_secs(120));
     let owned: Vec<usize> = log
         .lines()
         .filter_map(|l| l.split("owned at the start: ").nth(1))
@@ -472,7 +322,7 @@ fn a_rank_with_no_fluid_takes_part_in_every_step() {
 
 #[test]
 fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
-    let (text, _, log) = mpirun(3, "escape", Duration::from_secs(120));
+    let (text, _, log) = mpirun(3, "sph:escape", Duration::from_secs(120));
     // Rank 0 holds none of the flung particle's neighbours: it reports the other rank's error.
     assert!(text.contains("RankFailed"), "{text}\n{log}");
     assert!(text.contains("left the domain"), "{text}\n{log}");
@@ -496,7 +346,7 @@ fn a_decomposed_run_resumes_from_its_checkpoint_to_the_bit() {
         solver.step().unwrap();
     }
     let reference = describe(solver.particles());
-    let (text, _, log) = mpirun(2, "checkpoint", Duration::from_secs(120));
+    let (text, _, log) = mpirun(2, "sph:checkpoint", Duration::from_secs(120));
     let parts: Vec<&str> = text.split("---\n").collect();
     assert_eq!(parts.len(), 3, "{text}\n{log}");
     assert!(
@@ -523,7 +373,7 @@ fn a_decomposed_run_resumes_from_its_checkpoint_to_the_bit() {
 #[test]
 fn a_killed_rank_ends_the_run_within_seconds() {
     let started = Instant::now();
-    let (status, log) = mpirun_status(2, "kill", Duration::from_secs(60));
+    let (status, log) = mpirun_status(2, "sph:kill", Duration::from_secs(60));
     let took = started.elapsed();
     assert!(!status.success(), "the run ends with an error:\n{log}");
     // mpirun's own start takes about a second; the survivor is stopped by OpenMPI when its
@@ -534,6 +384,6 @@ fn a_killed_rank_ends_the_run_within_seconds() {
 
 #[test]
 fn ranks_given_different_particles_refuse_to_start() {
-    let (text, _, log) = mpirun(2, "disagree", Duration::from_secs(60));
+    let (text, _, log) = mpirun(2, "sph:disagree", Duration::from_secs(60));
     assert!(text.contains("Disagree"), "{text}\n{log}");
 }
