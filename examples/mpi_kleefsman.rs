@@ -1,13 +1,16 @@
-//! Throughput of SPH decomposed over MPI on the Kleefsman dam break (issue 33's measurement):
-//! the scene's particles and SPH parameters at `--dp`, with DBC walls (the decomposed boundary
-//! model; the scene's default is mDBC), stepped `--steps` times after `--warm-up` steps.
-//! Rank 0 prints particles, steps, wall time, particle-steps/s, the share of the wall time the
-//! slowest rank spent inside MPI, and the halo's bytes and messages per step.
+//! Throughput of SPH or MPS decomposed over MPI on the Kleefsman dam break (issue 33's
+//! measurement): the scene's particles and parameters at `--dp`, stepped `--steps` times after
+//! `--warm-up` steps. SPH runs with DBC walls (the decomposed boundary model; the scene's
+//! default is mDBC); MPS with the scene's solver as it is (walls, dummies, the wall surface's
+//! collision). Rank 0 prints particles, steps, wall time, particle-steps/s, the share of the
+//! wall time the slowest rank spent inside MPI, the halo's bytes and messages per step, and for
+//! MPS the CG iterations per step.
 //!
 //! ```text
 //! cargo build --release --features scene,mpi --example mpi_kleefsman
 //! RAYON_NUM_THREADS=2 mpirun -np 1 target/release/examples/mpi_kleefsman --dp 0.025
 //! RAYON_NUM_THREADS=1 mpirun -np 2 target/release/examples/mpi_kleefsman --dp 0.025
+//! RAYON_NUM_THREADS=1 mpirun -np 2 target/release/examples/mpi_kleefsman --method mps --steps 10
 //! ```
 //!
 //! `--start T` first runs to T s on every rank (the same run as one process), so that the
@@ -17,7 +20,7 @@ use meshfree::core::ParticleKind;
 use meshfree::kernels::WendlandC2;
 use meshfree::mpi::rsmpi;
 use meshfree::mpi::rsmpi::traits::Communicator;
-use meshfree::mpi::{DecompositionSettings, DistributedSph};
+use meshfree::mpi::{DecompositionSettings, DistributedMps, DistributedSph, ExchangeStats};
 use meshfree::scene::{cases, Method};
 use meshfree::sph::{DynamicBoundary, SphSolver};
 use std::error::Error;
@@ -25,11 +28,21 @@ use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn Error>> {
     let (mut dp, mut steps, mut warm_up, mut start) = (0.025, 40u64, 5u64, 0.0);
+    let mut method = Method::Sph;
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
-        let value: f64 = it
+        let text = it
             .next()
-            .ok_or_else(|| format!("missing value after {flag}"))?
+            .ok_or_else(|| format!("missing value after {flag}"))?;
+        if flag == "--method" {
+            method = match text.as_str() {
+                "sph" => Method::Sph,
+                "mps" => Method::Mps,
+                other => return Err(format!("--method: sph or mps, not {other}").into()),
+            };
+            continue;
+        }
+        let value: f64 = text
             .parse()
             .map_err(|_| format!("{flag}: expected a number"))?;
         match flag.as_str() {
@@ -39,7 +52,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             "--start" => start = value,
             _ => {
                 return Err(format!(
-                    "unknown argument {flag} (expected --dp, --steps, --warm-up, --start)"
+                    "unknown argument {flag} (expected --method, --dp, --steps, --warm-up, --start)"
                 )
                 .into())
             }
@@ -50,40 +63,65 @@ fn main() -> Result<(), Box<dyn Error>> {
     let world = universe.world();
     let (rank, ranks) = (world.rank(), world.size());
 
-    let scene = cases::kleefsman(Method::Sph, dp, 6.0)?;
-    let particles = scene.initial_particles()?.particles;
-    let total = particles.len();
-    let fluid = particles.count_of(ParticleKind::Fluid);
-    let params = scene.sph_parameters();
-    let kernel = WendlandC2::new(params.smoothing_length())?;
-    let solver = SphSolver::with_kernel_and_boundary(particles, params, kernel, DynamicBoundary)?;
-    let mut run = DistributedSph::new(world, solver, DecompositionSettings::default())?;
+    let scene = cases::kleefsman(method, dp, 6.0)?;
+    let initial = scene.initial_particles()?;
+    let total = initial.particles.len();
+    let fluid = initial.particles.count_of(ParticleKind::Fluid);
+    let threads = rayon::current_num_threads();
+    let name = match method {
+        Method::Sph => "SPH (DBC)",
+        Method::Mps => "MPS",
+    };
+    let mut run: Box<dyn Decomposed> = match method {
+        Method::Sph => {
+            let params = scene.sph_parameters();
+            let kernel = WendlandC2::new(params.smoothing_length())?;
+            let solver = SphSolver::with_kernel_and_boundary(
+                initial.particles,
+                params,
+                kernel,
+                DynamicBoundary,
+            )?;
+            Box::new(DistributedSph::new(
+                world,
+                solver,
+                DecompositionSettings::default(),
+            )?)
+        }
+        Method::Mps => {
+            let solver = scene.mps_solver(&initial)?;
+            Box::new(DistributedMps::new(
+                world,
+                solver,
+                DecompositionSettings::mps(),
+            )?)
+        }
+    };
     if start > 0.0 {
-        run.advance_to(start)?;
+        run.advance(start)?;
     }
     for _ in 0..warm_up {
         run.step()?;
     }
-    let before = run.total_stats();
+    let before = run.stats();
     let started = Instant::now();
+    let mut iterations = 0;
     for _ in 0..steps {
-        run.step()?;
+        iterations += run.step()?;
     }
     let wall = started.elapsed().as_secs_f64();
-    let after = run.total_stats();
-    let owned = run.owned_fluid();
-    let threads = rayon::current_num_threads();
+    let after = run.stats();
     if rank == 0 {
         let per_step = |a: u64, b: u64| (a - b) as f64 / steps as f64;
         println!(
-            "Kleefsman SPH (DBC), dp = {dp} m: {total} particles ({fluid} fluid), {ranks} rank(s) \
+            "Kleefsman {name}, dp = {dp} m: {total} particles ({fluid} fluid), {ranks} rank(s) \
              x {threads} thread(s), t = {:.4} s",
             run.time()
         );
         println!(
             "{steps} steps in {wall:.2} s: {:.3e} particle-steps/s; slowest rank in MPI {:.1} % of \
              the wall time; {:.0} bytes and {:.1} messages a step (all ranks), {:.1} collectives \
-             a step (a rank), {} rebalance(s), {} migrations in all; rank 0 owns {owned} fluid",
+             a step (a rank), {} rebalance(s), {} migrations in all; {:.1} CG iterations a step",
             total as f64 * steps as f64 / wall,
             100.0 * (after.seconds - before.seconds) / wall,
             per_step(after.bytes, before.bytes),
@@ -91,7 +129,51 @@ fn main() -> Result<(), Box<dyn Error>> {
             per_step(after.collectives, before.collectives) / ranks as f64,
             after.rebalances,
             after.migrated,
+            iterations as f64 / steps as f64,
         );
     }
     Ok(())
+}
+
+/// The two decomposed runs behind one face: a step (returning the pressure solve's iterations,
+/// 0 for SPH), a run to a time, the exchange counts over all ranks, the clock.
+trait Decomposed {
+    fn step(&mut self) -> Result<usize, Box<dyn Error>>;
+    fn advance(&mut self, end: f64) -> Result<(), Box<dyn Error>>;
+    fn stats(&self) -> ExchangeStats;
+    fn time(&self) -> f64;
+}
+
+impl Decomposed for DistributedSph<f64, 3> {
+    fn step(&mut self) -> Result<usize, Box<dyn Error>> {
+        DistributedSph::step(self)?;
+        Ok(0)
+    }
+    fn advance(&mut self, end: f64) -> Result<(), Box<dyn Error>> {
+        self.advance_to(end)?;
+        Ok(())
+    }
+    fn stats(&self) -> ExchangeStats {
+        self.total_stats()
+    }
+    fn time(&self) -> f64 {
+        DistributedSph::time(self)
+    }
+}
+
+impl Decomposed for DistributedMps<3> {
+    fn step(&mut self) -> Result<usize, Box<dyn Error>> {
+        DistributedMps::step(self)?;
+        Ok(self.solver().last_step_info().iterations)
+    }
+    fn advance(&mut self, end: f64) -> Result<(), Box<dyn Error>> {
+        self.advance_to(end)?;
+        Ok(())
+    }
+    fn stats(&self) -> ExchangeStats {
+        self.total_stats()
+    }
+    fn time(&self) -> f64 {
+        DistributedMps::time(self)
+    }
 }

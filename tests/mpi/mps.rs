@@ -50,6 +50,30 @@ fn dam_break_3d() -> MpsSolver<3> {
     MpsSolver::new(particles, params).unwrap()
 }
 
+/// The 2D dam break with its last fluid particle flung up out of the domain at 20 m/s over the
+/// far end of the tank (the last rank's slab along x); `remove`: removal of escaped particles.
+fn flung(remove: bool) -> MpsSolver<2> {
+    let solver = dam_break_2d(Preconditioner::Jacobi);
+    let mut particles = solver.particles().clone();
+    let fluid = (0..particles.len())
+        .filter(|&i| particles.kinds()[i].is_fluid())
+        .max_by_key(|&i| particles.ids()[i])
+        .unwrap();
+    let top = solver.parameters().domain_max;
+    particles.positions_mut()[fluid] = Vector::from([top.x - 0.05, top.y - 1e-3]);
+    particles.velocities_mut()[fluid] = Vector::from([0.0, 20.0]);
+    let mut params = solver.parameters().clone();
+    params.remove_escaped = remove;
+    MpsSolver::new(particles, params).unwrap()
+}
+
+fn cut_along_x(settings: DecompositionSettings) -> DecompositionSettings {
+    DecompositionSettings {
+        axis: Some(0),
+        ..settings
+    }
+}
+
 /// The case's run on every rank; rank 0 writes what it gathered (and the solve's iterations,
 /// summed over the steps) to `out`.
 pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path) {
@@ -140,23 +164,18 @@ pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path)
                 std::fs::write(out, format!("{lines:?}")).unwrap();
             }
         }
+        "removed" => {
+            // The flung particle of `escape` with removal on: it goes, from its owner and from
+            // every copy, and the run goes on as one process's does.
+            let mut run = DistributedMps::new(world, flung(true), cut_along_x(settings)).unwrap();
+            steps(&mut run, 20).unwrap();
+            write(run.gather(0).map(|p| describe(&p)), String::new());
+        }
         "escape" => {
             // A fluid particle flung up out of the domain over the far end of the tank (the
             // last rank's slab): every rank stops at the same step with that rank's error.
-            let solver = dam_break_2d(Preconditioner::Jacobi);
-            let mut particles = solver.particles().clone();
-            let fluid = (0..particles.len())
-                .filter(|&i| particles.kinds()[i].is_fluid())
-                .max_by_key(|&i| particles.ids()[i])
-                .unwrap();
-            let top = solver.parameters().domain_max;
-            particles.positions_mut()[fluid] = Vector::from([top.x - 0.05, top.y - 1e-3]);
-            particles.velocities_mut()[fluid] = Vector::from([0.0, 20.0]);
-            let params = solver.parameters().clone();
-            let solver = MpsSolver::new(particles, params).unwrap();
-            let mut settings = settings;
-            settings.axis = Some(0);
-            let mut run = DistributedMps::new(world, solver, settings).unwrap();
+            let solver = flung(false);
+            let mut run = DistributedMps::new(world, solver, cut_along_x(settings)).unwrap();
             let result = steps(&mut run, 50);
             println!(
                 "rank {rank}: {:?}",
@@ -323,5 +342,21 @@ fn an_mps_failure_on_one_rank_stops_every_rank_with_its_error() {
             .count(),
         0,
         "no error wrapped twice:\n{log}"
+    );
+}
+
+#[test]
+fn an_escaped_particle_is_removed_on_every_rank_that_holds_it() {
+    let mut solver = flung(true);
+    for _ in 0..20 {
+        solver.step().unwrap();
+    }
+    assert_eq!(solver.escaped(), 1);
+    let reference = describe(solver.particles());
+    let (text, _, _) = mpirun(3, "mps:removed", Duration::from_secs(120));
+    assert_close(
+        &largest_differences(&reference, &text),
+        2,
+        "removed, 3 ranks",
     );
 }

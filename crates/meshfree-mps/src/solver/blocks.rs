@@ -75,7 +75,12 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         let (mut kept, removed): (Vec<u32>, Vec<u32>) =
             (0..positions.len() as u32).partition(|&i| inside(&positions[i as usize]));
         let n = kept.len();
-        self.escaped += removed.len();
+        // A ghost's removal is its owner's to count.
+        let ghost = &self.fields.ghost;
+        self.escaped += removed
+            .iter()
+            .filter(|&&i| ghost.get(i as usize) != Some(&true))
+            .count();
         kept.extend(removed);
         let perm = Permutation::from_order(kept).expect("a partition of 0..n is a permutation");
         self.particles.reorder(&perm);
@@ -87,6 +92,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         f.velocity_change.truncate(n);
         f.body.truncate(n.min(f.body.len()));
         f.origin.truncate(n.min(f.origin.len()));
+        f.ghost.truncate(n.min(f.ghost.len()));
     }
 
     pub(super) fn refresh_neighbours(&mut self) -> Result<(), MpsError> {
@@ -99,7 +105,8 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                 }
                 Err(NeighbourError::OutsideGrid { .. }) if self.params.remove_escaped => {
                     self.remove_outside_domain();
-                    if self.particles.count_of(ParticleKind::Fluid) == 0 {
+                    // A rank of a decomposed run may hold no fluid.
+                    if self.halo.is_none() && self.particles.count_of(ParticleKind::Fluid) == 0 {
                         return Err(MpsError::NoFluid);
                     }
                 }

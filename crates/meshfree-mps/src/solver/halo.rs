@@ -126,8 +126,9 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
 {
     /// Makes the solver one rank of a decomposed run: `halo` is called at the step's
     /// collective points ([`MpsHalo`]). Refused, by name: per-particle λ (its BiCGSTAB is not
-    /// decomposed), removing escaped particles and imposed motions (their bookkeeping does not
-    /// travel between ranks yet).
+    /// decomposed) and imposed motions (their bookkeeping does not travel between ranks yet).
+    /// A particle that leaves the domain is removed (with [`MpsParameters::remove_escaped`])
+    /// on its owner and, at the same position, on every rank that holds a copy.
     pub fn set_halo(&mut self, halo: Box<dyn MpsHalo<D>>) -> Result<(), MpsError> {
         let refuse = |name, expected| {
             Err(MpsError::Parameter(
@@ -143,9 +144,6 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                 "lambda",
                 "Initial in a decomposed run (CG is decomposed, BiCGSTAB not)",
             );
-        }
-        if self.params.remove_escaped {
-            return refuse("remove_escaped", "false in a decomposed run");
         }
         if !self.motions.is_empty() {
             return refuse(
