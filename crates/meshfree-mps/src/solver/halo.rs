@@ -260,3 +260,101 @@ pub(super) fn check_particles<const D: usize>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::{MpsError, MpsHalo, MpsParameters, MpsSolver};
+    use meshfree_core::{ParticleKind, ParticleSet, Vector};
+
+    /// One rank alone: every exchange is the identity.
+    struct Alone;
+
+    impl MpsHalo<2> for Alone {
+        fn sorted(&self, _ids: &[u32]) {}
+        fn maximum(&self, local: f64) -> f64 {
+            local
+        }
+        fn agree(&self, local: Result<(), MpsError>) -> Result<(), MpsError> {
+            local
+        }
+        fn refresh_motion(&self, _: &mut [Vector<f64, 2>], _: &mut [Vector<f64, 2>]) {}
+        fn refresh_values(&self, _values: &mut [f64]) {}
+        fn sum(&self, _values: &mut [f64]) {}
+    }
+
+    /// A 0.4 × 0.3 m column in a tank of wall and dummy layers, l0 = 0.025 m (192 fluid).
+    fn tank() -> MpsSolver<2> {
+        let l0 = 0.025;
+        let (lo, hi) = (Vector::from([0.0, 0.0]), Vector::from([0.4, 0.3]));
+        let mut particles = ParticleSet::<f64, 2>::new();
+        particles
+            .fill_box(ParticleKind::Fluid, lo, hi, l0, 1000.0)
+            .unwrap();
+        let layers = [ParticleKind::Wall, ParticleKind::Dummy, ParticleKind::Dummy];
+        particles
+            .fill_tank_walls(&layers, lo, Vector::from([0.4, 0.4]), l0, true, 1000.0)
+            .unwrap();
+        let margin = Vector::repeat(0.2);
+        MpsSolver::new(
+            particles,
+            MpsParameters::new(l0, 0.3, lo - margin, hi + margin),
+        )
+        .unwrap()
+    }
+
+    /// With a halo that exchanges nothing, the pressure equation goes through the decomposed
+    /// CG (own dot products, the multigrid as its one block) instead of faer's: the same
+    /// system to the tolerance 1e-8, so after 20 steps the pressures agree to 1e-4 of the
+    /// bottom's (3 kPa; the flow at rest amplifies nothing) and positions to 1e-9 m.
+    #[test]
+    fn the_decomposed_solve_on_one_rank_is_the_plain_solve_to_its_tolerance() {
+        let (mut plain, mut hooked) = (tank(), tank());
+        hooked.set_halo(Box::new(Alone)).unwrap();
+        for _ in 0..20 {
+            plain.step().unwrap();
+            hooked.step().unwrap();
+        }
+        let (a, b) = (plain.particles(), hooked.particles());
+        assert_eq!(a.ids(), b.ids());
+        let bottom = a.pressures().iter().fold(0.0f64, |m, &p| m.max(p));
+        assert!(bottom > 2000.0, "hydrostatic at the bottom: {bottom}");
+        for i in 0..a.len() {
+            let dp = (a.pressures()[i] - b.pressures()[i]).abs();
+            assert!(dp < 1e-4 * bottom, "particle {}: Δp = {dp}", a.ids()[i]);
+            let dx = (a.positions()[i] - b.positions()[i]).norm();
+            assert!(dx < 1e-9, "particle {}: Δx = {dx}", a.ids()[i]);
+        }
+    }
+
+    /// A ghost's own terms are skipped (its owner's values come through the halo): a fluid
+    /// particle flagged as a ghost keeps its velocity through a step, gravity included, while
+    /// every other fluid particle gains some.
+    #[test]
+    fn a_ghost_takes_no_terms_of_its_own_and_flags_are_checked() {
+        let mut solver = tank();
+        solver.set_halo(Box::new(Alone)).unwrap();
+        let set = solver.particles().clone();
+        let ghost = (0..set.len())
+            .filter(|&i| set.kinds()[i].is_fluid())
+            .max_by_key(|&i| set.ids()[i])
+            .unwrap();
+        let id = set.ids()[ghost];
+        let too_few = vec![false; set.len() - 1];
+        assert!(matches!(
+            solver.replace_particles(&set, &too_few),
+            Err(MpsError::Parameter(_))
+        ));
+        let mut flags = vec![false; set.len()];
+        flags[ghost] = true;
+        solver.replace_particles(&set, &flags).unwrap();
+        solver.step().unwrap();
+        let p = solver.particles();
+        let at = p.ids().iter().position(|&i| i == id).unwrap();
+        assert!(solver.ghosts()[at]);
+        assert_eq!(p.velocities()[at], Vector::<f64, 2>::zeros());
+        let moved = (0..p.len())
+            .filter(|&i| p.kinds()[i].is_fluid() && i != at)
+            .all(|i| p.velocities()[i] != Vector::<f64, 2>::zeros());
+        assert!(moved, "the other fluid particles fall");
+    }
+}
