@@ -337,6 +337,10 @@ fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
         lines.iter().all(|l| message(l) == message(lines[0])),
         "the same error on every rank:\n{log}"
     );
+    assert!(
+        lines.iter().all(|l| !l.contains("failed: rank")),
+        "no error relayed twice:\n{log}"
+    );
 }
 
 #[test]

@@ -41,17 +41,25 @@ pub struct ExchangeStats {
 /// An error a rank can stop with: its own, or the text of the lowest rank that failed.
 pub(crate) trait RankError: std::fmt::Display + std::fmt::Debug + Sized {
     fn rank_failed(rank: usize, message: String) -> Self;
+    /// Whether this is another rank's error, relayed by an earlier agreement.
+    fn is_relayed(&self) -> bool;
 }
 
 impl RankError for SphError {
     fn rank_failed(rank: usize, message: String) -> Self {
         Self::RankFailed { rank, message }
     }
+    fn is_relayed(&self) -> bool {
+        matches!(self, Self::RankFailed { .. })
+    }
 }
 
 impl RankError for MpsError {
     fn rank_failed(rank: usize, message: String) -> Self {
         Self::RankFailed { rank, message }
+    }
+    fn is_relayed(&self) -> bool {
+        matches!(self, Self::RankFailed { .. })
     }
 }
 
@@ -197,19 +205,29 @@ impl Exchange {
     }
 
     /// The outcome of every rank: `Ok(payloads)` (each rank's `payload`, rank after rank) if
-    /// all succeeded, else the error of the lowest rank that failed, on every rank (its own on
-    /// that rank, [`SphError::RankFailed`] with its text on the others).
+    /// all succeeded, else the error of the lowest rank that failed of its own (an error an
+    /// earlier agreement relayed counts only where no rank has one of its own, so a text is
+    /// never wrapped twice), on every rank: its own on that rank, `RankFailed` with its text on
+    /// the others.
     pub(crate) fn agree<X, E: RankError>(
         &mut self,
         local: Result<X, E>,
         payload: &[f64],
     ) -> Result<(X, Vec<f64>), E> {
+        // 2: an error of this rank's own; 1: another rank's, relayed by an earlier agreement
+        // (all ranks hold one then, and the text to keep is the rank's own).
         let mut mine = Vec::with_capacity(payload.len() + 1);
-        mine.push(if local.is_err() { 1.0 } else { 0.0 });
+        mine.push(match &local {
+            Ok(_) => 0.0,
+            Err(e) if e.is_relayed() => 1.0,
+            Err(_) => 2.0,
+        });
         mine.extend_from_slice(payload);
         let all = self.all_gather(&mine);
         let stride = payload.len() + 1;
-        let failed = (0..self.size).find(|&r| all[r * stride] != 0.0);
+        let failed = (0..self.size)
+            .find(|&r| all[r * stride] == 2.0)
+            .or_else(|| (0..self.size).find(|&r| all[r * stride] != 0.0));
         match failed {
             None => {
                 let payloads = (0..self.size)
