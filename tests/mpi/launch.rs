@@ -149,3 +149,34 @@ pub fn largest_differences(reference: &str, decomposed: &str) -> Vec<f64> {
     }
     worst
 }
+
+/// The largest position and velocity differences among [`largest_differences`]' columns
+/// (positions first, then velocities, `dims` each).
+pub fn motion_differences(worst: &[f64], dims: usize) -> (f64, f64) {
+    let largest = |c: &[f64]| c.iter().fold(0.0f64, |a, &b| a.max(b));
+    (largest(&worst[..dims]), largest(&worst[dims..2 * dims]))
+}
+
+/// The ranks' output lines that report the error containing `marker` ("rank N: …"): one a
+/// rank, the same text after `marker` on each, and none relayed twice ("failed: rank").
+pub fn assert_every_rank_stopped_with_one_error(log: &str, ranks: usize, marker: &str) {
+    let lines: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains(marker))
+        .filter_map(|l| l.find("rank ").map(|k| &l[k..]))
+        .collect();
+    assert_eq!(
+        lines.len(),
+        ranks,
+        "every rank stopped with an error:\n{log}"
+    );
+    let message = |l: &str| l.split_once(marker).map(|(_, m)| m.to_string());
+    assert!(
+        lines.iter().all(|l| message(l) == message(lines[0])),
+        "the same error on every rank:\n{log}"
+    );
+    assert!(
+        lines.iter().all(|l| !l.contains("failed: rank")),
+        "no error relayed twice:\n{log}"
+    );
+}

@@ -9,7 +9,10 @@ use meshfree::mps::{LaplacianLambda, MpsParameters, MpsSolver, Preconditioner, W
 use std::path::Path;
 use std::time::Duration;
 
-use crate::launch::{describe, largest_differences, mpirun};
+use crate::launch::{
+    assert_every_rank_stopped_with_one_error, describe, largest_differences, motion_differences,
+    mpirun,
+};
 
 /// Steps of the 2D runs: the first 0.1 s of the collapse (the column's foot moves out 0.1 m).
 const STEPS_2D: usize = 150;
@@ -210,8 +213,7 @@ const POSITION_TOLERANCE: f64 = 1e-5;
 const PRESSURE_TOLERANCE: f64 = 60.0;
 
 fn assert_close(worst: &[f64], dims: usize, what: &str) {
-    let position = worst[..dims].iter().fold(0.0f64, |a, &b| a.max(b));
-    let velocity = worst[dims..2 * dims].iter().fold(0.0f64, |a, &b| a.max(b));
+    let (position, velocity) = motion_differences(worst, dims);
     let pressure = worst[2 * dims + 1];
     println!("{what}: |Δx| ≤ {position:e} m, |Δv| ≤ {velocity:e} m/s, |Δp| ≤ {pressure:e} Pa");
     assert!(position < POSITION_TOLERANCE, "{what}: |Δx| = {position:e}");
@@ -319,30 +321,8 @@ fn a_decomposed_mps_run_refuses_what_it_cannot_decompose_by_name() {
 fn an_mps_failure_on_one_rank_stops_every_rank_with_its_error() {
     let (text, _, log) = mpirun(3, "mps:escape", Duration::from_secs(120));
     assert!(text.contains("left the domain"), "{text}\n{log}");
-    let stopped = log
-        .lines()
-        .filter(|l| l.contains("left the domain"))
-        .filter_map(|l| l.split_once("rank ").map(|(_, rest)| rest.to_string()))
-        .collect::<Vec<_>>();
-    assert_eq!(
-        stopped.len(),
-        3,
-        "every rank stopped with the error:\n{log}"
-    );
     // Its own error on the failing rank, "rank N failed: " and the same text on the others.
-    let text_of = |l: &str| l.split_once("left the domain").map(|(_, m)| m.to_string());
-    assert!(
-        stopped.iter().all(|l| text_of(l) == text_of(&stopped[0])),
-        "the same error on every rank:\n{log}"
-    );
-    assert_eq!(
-        stopped
-            .iter()
-            .filter(|l| l.contains("failed: rank"))
-            .count(),
-        0,
-        "no error wrapped twice:\n{log}"
-    );
+    assert_every_rank_stopped_with_one_error(&log, 3, "left the domain");
 }
 
 #[test]

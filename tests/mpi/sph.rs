@@ -8,7 +8,10 @@ use meshfree::sph::{DynamicBoundary, PairEvaluation, SphParameters, SphSolver};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use crate::launch::{describe, largest_differences, mpirun, mpirun_status};
+use crate::launch::{
+    assert_every_rank_stopped_with_one_error, describe, largest_differences, motion_differences,
+    mpirun, mpirun_status,
+};
 
 /// Steps of the 2D runs: 0.2 s of the collapse, the surge 0.6 m along the floor and the
 /// column's top 0.2 m down, so particles cross a cut in either direction.
@@ -234,8 +237,7 @@ const POSITION_TOLERANCE: f64 = 1e-8;
 const DENSITY_TOLERANCE: f64 = 1e-5;
 
 fn assert_close(worst: &[f64], dims: usize, what: &str) {
-    let position = worst[..dims].iter().fold(0.0f64, |a, &b| a.max(b));
-    let velocity = worst[dims..2 * dims].iter().fold(0.0f64, |a, &b| a.max(b));
+    let (position, velocity) = motion_differences(worst, dims);
     let density = worst[2 * dims];
     println!("{what}: |Δx| ≤ {position:e} m, |Δv| ≤ {velocity:e} m/s, |Δρ| ≤ {density:e} kg/m³");
     assert!(position < POSITION_TOLERANCE, "{what}: |Δx| = {position:e}");
@@ -326,21 +328,7 @@ fn a_failure_on_one_rank_stops_every_rank_with_its_error() {
     // Rank 0 holds none of the flung particle's neighbours: it reports the other rank's error.
     assert!(text.contains("RankFailed"), "{text}\n{log}");
     assert!(text.contains("left the domain"), "{text}\n{log}");
-    let lines: Vec<&str> = log
-        .lines()
-        .filter(|l| l.contains("left the domain"))
-        .filter_map(|l| l.find("rank ").map(|k| &l[k..]))
-        .collect();
-    assert_eq!(lines.len(), 3, "every rank stopped with an error:\n{log}");
-    let message = |l: &str| l.split_once("left the domain").map(|(_, m)| m.to_string());
-    assert!(
-        lines.iter().all(|l| message(l) == message(lines[0])),
-        "the same error on every rank:\n{log}"
-    );
-    assert!(
-        lines.iter().all(|l| !l.contains("failed: rank")),
-        "no error relayed twice:\n{log}"
-    );
+    assert_every_rank_stopped_with_one_error(&log, 3, "left the domain");
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use crate::decomposition::SlabDecomposition;
 use crate::error::MpiError;
 use crate::pack::{push_record, read_record, record_len};
-use meshfree_core::{ParticleSet, Real, Vector};
+use meshfree_core::{ParameterError, ParticleSet, Real, StateError, StateRecord, Vector};
 use meshfree_mps::MpsError;
 use meshfree_sph::operators::PassLimits;
 use meshfree_sph::{GhostFields, SphError, SphHalo};
@@ -433,6 +433,77 @@ impl Exchange {
             set.push_state(s);
         }
         Some(set)
+    }
+
+    /// After a step: every rank's outcome ([`agree`](Self::agree)), then the check that the halo
+    /// was deep enough: twice the farthest move of a step over all ranks (`moved`: this rank's)
+    /// must stay within the skin, the reach beyond the interaction radius `width`.
+    pub(crate) fn after_step<X, E: RankError>(
+        &mut self,
+        report: Result<X, E>,
+        moved: f64,
+        width: f64,
+        skin: f64,
+    ) -> Result<X, MpiError>
+    where
+        MpiError: From<E>,
+    {
+        let (report, moves) = self.agree(report, &[moved])?;
+        let gap = 2.0 * moves.iter().fold(0.0f64, |a, &b| a.max(b));
+        if gap > self.reach - width {
+            return Err(MpiError::Parameter(ParameterError::invalid(
+                "halo_skin",
+                skin,
+                "a skin wider than twice the fastest particle's step (raise halo_skin)",
+            )));
+        }
+        Ok(report)
+    }
+
+    /// This rank's entries of its part of a checkpoint: the rank count, the rank, the cuts.
+    pub(crate) fn write_part(&self, record: &mut StateRecord) {
+        record.put_u64("mpi_ranks", self.size as u64);
+        record.put_u64("mpi_rank", self.rank as u64);
+        record.put_u64s(
+            "mpi_slab_starts",
+            (0..=self.size)
+                .map(|r| self.decomposition.start_plane(r) as u64)
+                .collect(),
+        );
+    }
+
+    /// The cuts of this rank's part of a checkpoint ([`write_part`](Self::write_part)); refuses
+    /// a part written by another rank count or by another rank.
+    pub(crate) fn read_part(&self, record: &StateRecord) -> Result<SlabDecomposition, MpiError> {
+        let saved = record.u64("mpi_ranks")? as usize;
+        if saved != self.size {
+            return Err(MpiError::RankCount {
+                saved,
+                running: self.size,
+            });
+        }
+        let saved_rank = record.u64("mpi_rank")? as usize;
+        if saved_rank != self.rank {
+            return Err(MpiError::State(StateError::Mismatch {
+                reason: format!("rank {} was given the part of rank {saved_rank}", self.rank),
+            }));
+        }
+        let starts = record.u64s("mpi_slab_starts")?;
+        self.decomposition
+            .with_starts(starts.iter().map(|&s| s as usize).collect())
+    }
+
+    /// Every rank's outcome of reading its part of a checkpoint: this rank's error, or
+    /// `Disagree` where another rank could not read its own. Collective.
+    pub(crate) fn all_read(&mut self, local: Result<(), MpiError>) -> Result<(), MpiError> {
+        let failed = self.all_gather(&[if local.is_err() { 1.0 } else { 0.0 }]);
+        local?;
+        if failed.iter().any(|&f| f != 0.0) {
+            return Err(MpiError::Disagree {
+                what: "another rank could not read its part of the checkpoint".into(),
+            });
+        }
+        Ok(())
     }
 
     /// [`ExchangeStats`] over all ranks: counts summed, the time in MPI the largest rank's.

@@ -153,15 +153,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
             Some(record) => {
                 // Every rank reads its part; all stop if any could not.
                 let local = this.restore_part(record);
-                let failed = this
-                    .exchange()
-                    .all_gather(&[if local.is_err() { 1.0 } else { 0.0 }]);
-                local?;
-                if failed.iter().any(|&f| f != 0.0) {
-                    return Err(MpiError::Disagree {
-                        what: "another rank could not read its part of the checkpoint".into(),
-                    });
-                }
+                this.exchange().all_read(local)?;
             }
             // Every rank holds the whole set: each keeps its part, no message needed.
             None if size > 1 => this.redistribute(false)?,
@@ -188,26 +180,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
 
     /// This rank's part of a checkpoint into the solver: its particles, the clock, the cuts.
     fn restore_part(&mut self, record: &StateRecord) -> Result<(), MpiError> {
-        let (rank, size) = self.rank();
-        let saved = record.u64("mpi_ranks")? as usize;
-        if saved != size {
-            return Err(MpiError::RankCount {
-                saved,
-                running: size,
-            });
-        }
-        let saved_rank = record.u64("mpi_rank")? as usize;
-        if saved_rank != rank {
-            return Err(MpiError::State(StateError::Mismatch {
-                reason: format!("rank {rank} was given the part of rank {saved_rank}"),
-            }));
-        }
-        let starts: Vec<usize> = record
-            .u64s("mpi_slab_starts")?
-            .iter()
-            .map(|&s| s as usize)
-            .collect();
-        let decomposition = self.exchange().decomposition.with_starts(starts)?;
+        let decomposition = self.exchange().read_part(record)?;
         self.solver.restore_state(record)?;
         self.owned = self.solver.particles().len();
         self.exchange().decomposition = decomposition;
@@ -235,15 +208,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
         let surface = record.bytes("surface")?;
         let surface: Vec<u8> = keep.iter().map(|&i| surface[i]).collect();
         record.put_bytes("surface", surface);
-        let x = self.exchange();
-        record.put_u64("mpi_ranks", x.size as u64);
-        record.put_u64("mpi_rank", x.rank as u64);
-        record.put_u64s(
-            "mpi_slab_starts",
-            (0..=x.size)
-                .map(|r| x.decomposition.start_plane(r) as u64)
-                .collect(),
-        );
+        self.exchange().write_part(record);
         Ok(())
     }
 
@@ -295,19 +260,10 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
             return Ok(self.solver.step()?);
         }
         self.redistribute(true)?;
-        // Every failure inside the step is agreed there: all ranks return it together.
-        let report = self.solver.step()?;
-        let moved = self.fastest_owned() * report.dt;
-        let moves = self.exchange().all_gather(&[moved]);
-        let gap = 2.0 * moves.iter().fold(0.0f64, |a, &b| a.max(b));
-        if gap > self.exchange().reach - self.width {
-            return Err(MpiError::Parameter(ParameterError::invalid(
-                "halo_skin",
-                self.settings.halo_skin,
-                "a skin wider than twice the fastest particle's step (raise halo_skin)",
-            )));
-        }
-        Ok(report)
+        let report = self.solver.step();
+        let moved = self.fastest_owned() * report.as_ref().map_or(0.0, |r| r.dt);
+        let (width, skin) = (self.width, self.settings.halo_skin);
+        self.exchange().after_step(report, moved, width, skin)
     }
 
     /// Steps until the time reaches `end`, never past it, the last two steps sharing what is

@@ -129,15 +129,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         if let Some(record) = checkpoint {
             // Every rank reads its part; all stop if any could not.
             let local = this.restore_part(record);
-            let failed = this
-                .exchange()
-                .all_gather(&[if local.is_err() { 1.0 } else { 0.0 }]);
-            local?;
-            if failed.iter().any(|&f| f != 0.0) {
-                return Err(MpiError::Disagree {
-                    what: "another rank could not read its part of the checkpoint".into(),
-                });
-            }
+            this.exchange().all_read(local)?;
             if size > 1 {
                 this.solver
                     .set_halo(Box::new(MpiHalo::new(Arc::clone(&this.exchange))))?;
@@ -154,26 +146,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
     /// This rank's part of a checkpoint into the whole solver: its fluid, the solids' state, the
     /// clock, the cuts.
     fn restore_part(&mut self, record: &StateRecord) -> Result<(), MpiError> {
-        let (rank, size) = self.rank();
-        let saved = record.u64("mpi_ranks")? as usize;
-        if saved != size {
-            return Err(MpiError::RankCount {
-                saved,
-                running: size,
-            });
-        }
-        let saved_rank = record.u64("mpi_rank")? as usize;
-        if saved_rank != rank {
-            return Err(MpiError::State(StateError::Mismatch {
-                reason: format!("rank {rank} was given the part of rank {saved_rank}"),
-            }));
-        }
-        let starts: Vec<usize> = record
-            .u64s("mpi_slab_starts")?
-            .iter()
-            .map(|&s| s as usize)
-            .collect();
-        let decomposition = self.exchange().decomposition.with_starts(starts)?;
+        let decomposition = self.exchange().read_part(record)?;
         self.solver.restore_state(record)?;
         let solid = self.solver.solid_count();
         self.owned_fluid = self.solver.particles().len() - solid;
@@ -214,15 +187,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             let origin: Vec<_> = keep.iter().map(|&i| origin[i]).collect();
             record.put_vectors("origin", &origin);
         }
-        let x = self.exchange();
-        record.put_u64("mpi_ranks", x.size as u64);
-        record.put_u64("mpi_rank", x.rank as u64);
-        record.put_u64s(
-            "mpi_slab_starts",
-            (0..=x.size)
-                .map(|r| x.decomposition.start_plane(r) as u64)
-                .collect(),
-        );
+        self.exchange().write_part(record);
         Ok(())
     }
 
@@ -309,20 +274,9 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         }
         self.redistribute(true)?;
         let report = self.solver.step();
-        let speed = self.fastest_owned();
-        let dt = report.as_ref().map_or(0.0, |r| r.dt.to_f64());
-        let (report, speeds) = self.exchange().agree(report, &[speed * dt])?;
-        let gap = 2.0 * speeds.iter().fold(0.0f64, |a, &b| a.max(b));
-        let (reach, support) = (self.exchange().reach, self.width);
-        if gap > reach - support {
-            return Err(MpiError::Parameter(ParameterError::invalid(
-                "halo_skin",
-                self.settings.halo_skin,
-                "a skin wider than twice the fastest particle's step \
-                           (raise halo_skin)",
-            )));
-        }
-        Ok(report)
+        let moved = self.fastest_owned() * report.as_ref().map_or(0.0, |r| r.dt.to_f64());
+        let (width, skin) = (self.width, self.settings.halo_skin);
+        self.exchange().after_step(report, moved, width, skin)
     }
 
     /// Steps until the time reaches `end` (no step passes it).

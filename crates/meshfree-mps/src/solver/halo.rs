@@ -99,12 +99,12 @@ pub(super) struct UnknownHalo<'a, const D: usize> {
     /// Particle of each own unknown.
     pub(super) own_rows: &'a [usize],
     /// One value a particle, for the exchange.
-    pub(super) scratch: std::sync::Mutex<&'a mut Vec<f64>>,
+    pub(super) scratch: std::cell::RefCell<&'a mut Vec<f64>>,
 }
 
 impl<const D: usize> crate::ppe::SolveHalo for UnknownHalo<'_, D> {
     fn exchange(&self, x: &mut [f64]) {
-        let mut scratch = self.scratch.lock().expect("not poisoned");
+        let mut scratch = self.scratch.borrow_mut();
         scratch.resize(self.unknown.len(), 0.0);
         for (u, &i) in self.own_rows.iter().enumerate() {
             scratch[i] = x[u];

@@ -320,7 +320,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
                     unknown: &self.unknown,
                     ghost_rows: &self.ghost_rows,
                     own_rows: &self.row_particle,
-                    scratch: std::sync::Mutex::new(&mut self.fields.scratch_scalar),
+                    scratch: std::cell::RefCell::new(&mut self.fields.scratch_scalar),
                 };
                 self.pressure_solver.solve_decomposed(
                     &self.matrix,
