@@ -12,8 +12,12 @@
 //! the run after its current step with every output written; further signals within
 //! [`GRACE_S`] of the first are ignored (GNU `timeout` signals the process and then its whole
 //! group at once), a signal after that ends the process at once. Exit status: 0 done, 1 an
-//! error (or outputs that could not be written), 130 interrupted. Started as one of several MPI
-//! ranks it refuses (scenes are not decomposed yet; `meshfree::mpi` decomposes SPH).
+//! error (or outputs that could not be written), 130 interrupted.
+//!
+//! Under `mpirun -np N` (a build with the `mpi` feature), `run` and `resume` decompose the
+//! scene over the N ranks (`meshfree_scene::decomposed`): rank 0 prints and writes the run's
+//! files, every rank its snapshot pieces and checkpoint parts. A build without the feature
+//! refuses to start as one of several ranks.
 
 use meshfree::scene::{resume, run, Method, RunOptions, RunSummary, Scene, SceneError};
 use std::io::Write;
@@ -222,17 +226,112 @@ fn mpi_job_size() -> Option<(usize, &'static str)> {
         })
 }
 
-fn main() -> ExitCode {
-    if let Some((size, variable)) = mpi_job_size() {
-        // Each rank would run the whole scene into the same output folder.
-        eprintln!(
-            "error: started as one of {size} MPI ranks ({variable} = {size}): `meshfree run` does \
-             not decompose a scene yet, and every rank would run all of it into the same output \
-             folder; run it without mpirun, or decompose SPH from a program with \
-             meshfree::mpi::DistributedSph (docs/scale-out.md)"
-        );
-        return ExitCode::FAILURE;
+/// The MPI world of a decomposed run, when started under a launcher (`None` for one process).
+#[cfg(feature = "mpi")]
+type World = Option<(
+    mpi::environment::Universe,
+    mpi::topology::SimpleCommunicator,
+)>;
+#[cfg(not(feature = "mpi"))]
+type World = Option<std::convert::Infallible>;
+
+/// Joins the MPI job this process was started in, if any (only a build with `mpi` can).
+#[cfg(feature = "mpi")]
+fn join_mpi_job() -> Result<World, String> {
+    if mpi_job_size().is_none() {
+        return Ok(None);
     }
+    let (universe, level) = mpi::initialize_with_threading(mpi::Threading::Serialized)
+        .ok_or("MPI could not be initialised")?;
+    if level < mpi::Threading::Serialized {
+        return Err(format!(
+            "this MPI gives thread level {level:?}; a decomposed run needs Serialized"
+        ));
+    }
+    let world = universe.world();
+    Ok(Some((universe, world)))
+}
+
+#[cfg(not(feature = "mpi"))]
+fn join_mpi_job() -> Result<World, String> {
+    match mpi_job_size() {
+        // Each rank would run the whole scene into the same output folder.
+        Some((size, variable)) => Err(format!(
+            "started as one of {size} MPI ranks ({variable} = {size}), but this build of \
+             `meshfree` cannot decompose a scene and every rank would run all of it into the \
+             same output folder: rebuild with `--features scene,mpi` (docs/scale-out.md), or \
+             run it without mpirun"
+        )),
+        None => Ok(None),
+    }
+}
+
+/// Whether this process prints (rank 0 of a decomposed run, or the only process).
+#[cfg(feature = "mpi")]
+fn prints(world: &World) -> bool {
+    use mpi::traits::Communicator;
+    world.as_ref().is_none_or(|(_, w)| w.rank() == 0)
+}
+
+#[cfg(not(feature = "mpi"))]
+fn prints(_: &World) -> bool {
+    true
+}
+
+#[cfg(feature = "mpi")]
+fn run_scene(world: &World, scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError> {
+    use mpi::traits::Communicator;
+    match world {
+        Some((_, w)) => meshfree::scene::run_decomposed(scene, options, w.duplicate()),
+        None => run(scene, options),
+    }
+}
+
+#[cfg(not(feature = "mpi"))]
+fn run_scene(_: &World, scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError> {
+    run(scene, options)
+}
+
+#[cfg(feature = "mpi")]
+fn resume_run(
+    world: &World,
+    dir: &std::path::Path,
+    t_end: Option<f64>,
+    options: &RunOptions,
+) -> Result<RunSummary, SceneError> {
+    use mpi::traits::Communicator;
+    match world {
+        Some((_, w)) => meshfree::scene::resume_decomposed(dir, t_end, options, w.duplicate()),
+        None => resume(dir, t_end, options),
+    }
+}
+
+#[cfg(not(feature = "mpi"))]
+fn resume_run(
+    _: &World,
+    dir: &std::path::Path,
+    t_end: Option<f64>,
+    options: &RunOptions,
+) -> Result<RunSummary, SceneError> {
+    resume(dir, t_end, options)
+}
+
+fn main() -> ExitCode {
+    let world = match join_mpi_job() {
+        Ok(world) => world,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let code = run_command(&world);
+    // The universe is finalised here, after every rank has returned.
+    drop(world);
+    code
+}
+
+fn run_command(world: &World) -> ExitCode {
+    let root = prints(world);
     let command = match parse() {
         Ok(c) => c,
         Err(message) => {
@@ -247,23 +346,34 @@ fn main() -> ExitCode {
         }
         Command::Run(scene, mut options) => {
             // The run refuses what exceeds the limits (with this estimate in the message).
-            eprintln!("estimate: {}", scene.estimate().describe());
+            if root {
+                eprintln!("estimate: {}", scene.estimate().describe());
+            }
+            options.progress &= root;
             options.stop = Some(stop_flag());
-            (run(&scene, &options), scene.output_dir())
+            (run_scene(world, &scene, &options), scene.output_dir())
         }
         Command::Resume(dir, t_end, mut options) => {
+            options.progress &= root;
             options.stop = Some(stop_flag());
-            (resume(&dir, t_end, &options), dir)
+            (resume_run(world, &dir, t_end, &options), dir)
         }
     };
+    // Every rank ends with the same outcome; rank 0 says it (the others' errors name it).
     match result {
+        Ok(_) if !root => ExitCode::SUCCESS,
         Ok(summary) => report(&summary, &dir),
         Err(e @ SceneError::Interrupted { .. }) => {
-            eprintln!("{e}");
+            if root {
+                eprintln!("{e}");
+            }
             ExitCode::from(130)
         }
         Err(e) => {
-            eprintln!("error: {e}");
+            // Rank 0's message carries the failing rank's (`rank R failed: …`).
+            if root {
+                eprintln!("error: {e}");
+            }
             ExitCode::FAILURE
         }
     }

@@ -237,6 +237,13 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
         self.owned
     }
 
+    /// The particles (fluid, wall, dummy) all ranks own together (a run's count less the particles removed after
+    /// leaving the domain). Collective.
+    pub fn owned_total(&self) -> usize {
+        let mine = self.owned as f64;
+        self.exchange().all_gather(&[mine]).iter().sum::<f64>() as usize
+    }
+
     /// What this rank sent and how long it spent in MPI, so far.
     pub fn stats(&self) -> ExchangeStats {
         self.exchange().stats
@@ -303,6 +310,18 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
             |i| ghosts.get(i) != Some(&true),
             root,
         )
+    }
+
+    /// This rank's own particles (fluid, wall and dummy, no ghosts), in memory order: the
+    /// rank's piece of a snapshot. Not collective.
+    pub fn owned_particles(&self) -> ParticleSet<f64, D> {
+        let ghosts = self.solver.ghosts();
+        let p = self.solver.particles();
+        let mut set = ParticleSet::with_capacity(self.owned);
+        for i in (0..p.len()).filter(|&i| ghosts.get(i) != Some(&true)) {
+            set.push_state(p.state(i));
+        }
+        set
     }
 
     /// Moves the particles to the ranks that own them and renews the ghosts and the halo plan.

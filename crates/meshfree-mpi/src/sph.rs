@@ -249,6 +249,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         self.owned_fluid
     }
 
+    /// The fluid particles all ranks own together (a run's count less the particles removed after
+    /// leaving the domain). Collective.
+    pub fn owned_total(&self) -> usize {
+        let mine = self.owned_fluid as f64;
+        self.exchange().all_gather(&[mine]).iter().sum::<f64>() as usize
+    }
+
     /// What this rank sent and how long it spent in MPI, so far.
     pub fn stats(&self) -> ExchangeStats {
         self.exchange().stats
@@ -309,19 +316,37 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
     /// Every rank's owned particles (fluid and solids), sorted by id, on `root`; `None`
     /// elsewhere. Collective.
     pub fn gather(&self, root: usize) -> Option<ParticleSet<T, D>> {
+        let x = self.exchange();
+        x.gather_owned(self.solver.particles(), self.owned_by(&x), root)
+    }
+
+    /// This rank's own particles (its fluid, and the solids in its slab), in memory order: the
+    /// rank's piece of a snapshot. Not collective.
+    pub fn owned_particles(&self) -> ParticleSet<T, D> {
+        let x = self.exchange();
+        let owned = self.owned_by(&x);
+        let p = self.solver.particles();
+        let mut set = ParticleSet::with_capacity(self.owned_fluid);
+        for i in (0..p.len()).filter(|&i| owned(i)) {
+            set.push_state(p.state(i));
+        }
+        set
+    }
+
+    /// Whether the particle at memory index `i` is this rank's: a fluid particle that is not a
+    /// ghost, a solid in this rank's slab (every solid with one rank).
+    fn owned_by<'a>(&'a self, x: &'a Exchange) -> impl Fn(usize) -> bool + 'a {
         let p = self.solver.particles();
         let ghosts = self.solver.ghosts();
         let solid = self.solver.solid_count();
-        let x = self.exchange();
         let d = &x.decomposition;
-        let owned = |i: usize| {
+        move |i: usize| {
             if i < solid {
                 x.size == 1 || d.owner(p.positions()[i][d.axis()].to_f64()) == x.rank
             } else {
                 !is_ghost(ghosts, i)
             }
-        };
-        x.gather_owned(p, owned, root)
+        }
     }
 
     /// Moves the fluid to the ranks that own it, renews the ghosts and the halo plan, and

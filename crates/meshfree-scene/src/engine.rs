@@ -360,6 +360,29 @@ impl<const D: usize> Engine<D> {
         self.solver.probe_context().map_err(solver_error)
     }
 
+    /// The solver's particles into `out` ([`Solver::read_state`](meshfree_core::Solver::read_state);
+    /// a rank of a decomposed run gives its own).
+    pub(crate) fn read_state(&mut self, out: &mut ParticleSet<f64, D>) -> Result<(), SceneError> {
+        self.solver.read_state(out).map_err(solver_error)
+    }
+
+    /// An engine of the scene layer around `solver` (a rank of a decomposed run).
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    pub(crate) fn from_parts(
+        solver: Box<dyn DynSolver<f64, D>>,
+        whole_steps_only: bool,
+        description: String,
+        parameters: String,
+    ) -> Self {
+        Self {
+            solver,
+            backend: Some(ComputeBackend::Cpu),
+            whole_steps_only,
+            description,
+            parameters,
+        }
+    }
+
     /// The current particles (the GPU backend downloads them first).
     pub fn particles(&mut self) -> Result<&ParticleSet<f64, D>, SceneError> {
         Ok(self.probe_context()?.particles)
@@ -428,7 +451,7 @@ fn gpu_solver<const D: usize>(
 
 /// A solver's failure as a scene error: the built-in solvers' own variants, anything else as
 /// [`SceneError::Solver`].
-fn solver_error(e: meshfree_core::SolverError) -> SceneError {
+pub(crate) fn solver_error(e: meshfree_core::SolverError) -> SceneError {
     let e = match e.downcast::<meshfree_sph::SphError>() {
         Ok(e) => return SceneError::Sph(e),
         Err(e) => e,

@@ -91,6 +91,15 @@ pub enum SceneError {
         /// `layers × dp`, m.
         thickness: f64,
     },
+    /// Another rank of a run decomposed over MPI failed (an output it could not write, a
+    /// checkpoint part it could not read); every other rank stops at the same point with this
+    /// error, the failing one with its own.
+    RankFailed {
+        /// The lowest rank that failed.
+        rank: usize,
+        /// Its error, as it reads there.
+        message: String,
+    },
     /// A failure after the run had started writing: the outputs so far and `summary.json` are
     /// in `dir`.
     Run {
@@ -170,6 +179,7 @@ impl std::fmt::Display for SceneError {
                  kernel (`Scene::initial_particles_with`) or use a kernel of support \
                  ≤ {thickness} m"
             ),
+            Self::RankFailed { rank, message } => write!(f, "rank {rank} failed: {message}"),
             Self::Run { error, dir } => write!(
                 f,
                 "{error} (files written before the failure are in {dir}; summary.json says how far it got)"

@@ -31,6 +31,8 @@
 #![warn(missing_docs)]
 
 pub mod cases;
+#[cfg(feature = "mpi")]
+pub mod decomposed;
 mod dims;
 mod engine;
 mod error;
@@ -49,6 +51,8 @@ mod settings;
 mod spec;
 mod validate;
 
+#[cfg(feature = "mpi")]
+pub use decomposed::{resume_decomposed, run_decomposed};
 pub use engine::{ComputeBackend, Engine, SceneSphSolver};
 pub use error::SceneError;
 pub use estimate::{Limits, ResourceEstimate};

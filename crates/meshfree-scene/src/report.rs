@@ -44,6 +44,8 @@ pub struct RunSummary {
     pub wall_s_per_simulated_s: f64,
     /// rayon threads (of the CPU solver, or of the host side of the GPU backend).
     pub threads: usize,
+    /// MPI ranks (1 for one process); `threads` is each rank's.
+    pub ranks: usize,
     /// The backend and its device, e.g. "cpu" or "gpu: NVIDIA H100 (DiscreteGpu, Vulkan)".
     pub backend: String,
     /// What the scene was estimated to need before it started.

@@ -81,6 +81,40 @@ pub fn resume(
     t_end: Option<f64>,
     options: &RunOptions,
 ) -> Result<RunSummary, SceneError> {
+    let (scene, record) = open_checkpoint(dir, t_end)?;
+    if let Ok(ranks) = record.u64("run.ranks") {
+        return Err(SceneError::Checkpoint {
+            path: dir.join(CHECKPOINT_FILE).display().to_string(),
+            problem: format!(
+                "written by a run decomposed over {ranks} MPI ranks: resume it with \
+                 `mpirun -np {ranks} meshfree resume {}`",
+                dir.display()
+            ),
+        });
+    }
+    let mut options = options.clone();
+    // Checkpoints written before the backend was recorded are all of the CPU backend.
+    options.backend = match record.text("run.backend") {
+        Err(meshfree_core::StateError::Missing { .. }) => ComputeBackend::Cpu,
+        Ok(CUSTOM_BACKEND) => {
+            return Err(SceneError::field(
+                "run.backend",
+                "the checkpoint is of a user's solver (`Engine::from_solver`), which `resume` \
+                 cannot rebuild: build it again and call `Engine::restore_state`",
+            ))
+        }
+        backend => backend?.parse()?,
+    };
+    execute(&scene, &options, Some(record))
+}
+
+/// The scene and the record of the checkpoint in `dir`, checked (its checksum, its identity
+/// against the folder's run), with the folder as its output and `t_end` if given (not before
+/// the checkpoint's time).
+pub(crate) fn open_checkpoint(
+    dir: &Path,
+    t_end: Option<f64>,
+) -> Result<(Scene, StateRecord), SceneError> {
     let path = dir.join(CHECKPOINT_FILE);
     let bytes = std::fs::read(&path).map_err(|e| SceneError::io(&path, e))?;
     let refused = |problem: String| SceneError::Checkpoint {
@@ -109,20 +143,7 @@ pub fn resume(
             ),
         ));
     }
-    let mut options = options.clone();
-    // Checkpoints written before the backend was recorded are all of the CPU backend.
-    options.backend = match record.text("run.backend") {
-        Err(meshfree_core::StateError::Missing { .. }) => ComputeBackend::Cpu,
-        Ok(CUSTOM_BACKEND) => {
-            return Err(SceneError::field(
-                "run.backend",
-                "the checkpoint is of a user's solver (`Engine::from_solver`), which `resume` \
-                 cannot rebuild: build it again and call `Engine::restore_state`",
-            ))
-        }
-        backend => backend?.parse()?,
-    };
-    execute(&scene, &options, Some(record))
+    Ok((scene, record))
 }
 
 fn execute(
@@ -154,7 +175,9 @@ fn execute_in<const D: usize>(
             probes,
             resume_from,
             estimate,
-            _lock: lock,
+            lock: Some(lock),
+            ranks: None,
+            restored: false,
         },
     )
 }
@@ -185,7 +208,9 @@ pub fn run_engine<const D: usize>(
             probes,
             resume_from: None,
             estimate,
-            _lock: lock,
+            lock: Some(lock),
+            ranks: None,
+            restored: false,
         },
     )
 }
@@ -244,7 +269,7 @@ fn check_solver_matches<const D: usize>(
 }
 
 /// Before anything is built: the resources checked, the output folder made and locked.
-fn claim_output(scene: &Scene) -> Result<(ResourceEstimate, OutputLock), SceneError> {
+pub(crate) fn claim_output(scene: &Scene) -> Result<(ResourceEstimate, OutputLock), SceneError> {
     let estimate = scene.check_resources()?;
     let dir = scene.output_dir();
     std::fs::create_dir_all(&dir).map_err(|e| SceneError::io(&dir, e))?;
@@ -252,23 +277,67 @@ fn claim_output(scene: &Scene) -> Result<(ResourceEstimate, OutputLock), SceneEr
 }
 
 /// What a run starts with.
-struct Drive<const D: usize> {
-    engine: Engine<D>,
-    generated: SceneParticles<D>,
-    probes: ProbeSet<D>,
-    resume_from: Option<StateRecord>,
-    estimate: ResourceEstimate,
-    _lock: OutputLock,
+pub(crate) struct Drive<'r, const D: usize> {
+    pub(crate) engine: Engine<D>,
+    pub(crate) generated: SceneParticles<D>,
+    pub(crate) probes: ProbeSet<D>,
+    pub(crate) resume_from: Option<StateRecord>,
+    pub(crate) estimate: ResourceEstimate,
+    /// Rank 0's lock of the output folder (`None` on the other ranks of a decomposed run).
+    pub(crate) lock: Option<OutputLock>,
+    /// The other ranks of a run decomposed over MPI; `None` for one process.
+    pub(crate) ranks: Option<&'r dyn Ranks>,
+    /// The solver was built from `resume_from` already (a decomposed run's ranks resume from
+    /// their own parts).
+    pub(crate) restored: bool,
+}
+
+/// The processes of a run decomposed over MPI, as the run loop sees them
+/// (`crate::decomposed`). Every rank runs the same loop and must make the same collective
+/// calls in the same order, so whatever rests on the wall clock, a signal or a file write is
+/// rank 0's decision or agreed: the length of a chunk of steps, a checkpoint's age, a stop
+/// request, a failed write.
+pub(crate) trait Ranks {
+    /// This process's rank.
+    fn rank(&self) -> usize;
+    /// How many ranks run.
+    fn size(&self) -> usize;
+    /// Rank 0's `value`, on every rank.
+    fn root_value(&self, value: f64) -> f64;
+    /// The lowest rank's failure and its message, on every rank, if any rank has one.
+    fn first_failure(&self, mine: Option<String>) -> Option<(usize, String)>;
+    /// Every rank's `mine`, in rank order, on every rank.
+    fn all_values(&self, mine: u64) -> Vec<u64>;
+
+    /// Rank 0's `flag`, on every rank.
+    fn root_flag(&self, flag: bool) -> bool {
+        self.root_value(if flag { 1.0 } else { 0.0 }) != 0.0
+    }
+}
+
+/// Rank 0's decision for every rank (one process decides alone).
+fn decided(ranks: Option<&dyn Ranks>, flag: bool) -> bool {
+    ranks.map_or(flag, |r| r.root_flag(flag))
+}
+
+/// After a stretch in which a rank may have failed on its own (a write): every rank takes
+/// the lowest failing rank's error, the failing rank its own.
+fn agree_failure(ranks: Option<&dyn Ranks>, failure: &mut Option<SceneError>) {
+    let Some(ranks) = ranks else { return };
+    let first = ranks.first_failure(failure.as_ref().map(ToString::to_string));
+    if let (None, Some((rank, message))) = (failure.as_ref(), first) {
+        *failure = Some(SceneError::RankFailed { rank, message });
+    }
 }
 
 /// Wall seconds an [`Engine::advance_past`] call aims at, so that a stop request, a summary or
 /// the progress bar waits no longer than about this (or one step).
 const CHUNK_WALL_S: f64 = 0.2;
 
-fn drive<const D: usize>(
+pub(crate) fn drive<const D: usize>(
     scene: &Scene,
     options: &RunOptions,
-    start: Drive<D>,
+    start: Drive<'_, D>,
 ) -> Result<RunSummary, SceneError> {
     let Drive {
         mut engine,
@@ -276,15 +345,20 @@ fn drive<const D: usize>(
         mut probes,
         resume_from,
         estimate,
-        _lock,
+        lock: _lock,
+        ranks,
+        restored,
     } = start;
+    // Rank 0 writes the probe rows, the summary, the plots and the run's part of each
+    // checkpoint; every rank writes its piece of each snapshot and its part of each checkpoint.
+    let root = ranks.is_none_or(|r| r.rank() == 0);
     let dir = scene.output_dir();
     engine.set_end_time(scene.t_end);
     let total = generated.particles.len();
     let generated_water = generated.water.clone();
     let mut scene_warnings = scene.warnings();
     scene_warnings.extend(generated.warnings());
-    for w in &scene_warnings {
+    for w in scene_warnings.iter().filter(|_| root) {
         eprintln!("warning: {w}");
     }
     let fluid = generated
@@ -306,6 +380,7 @@ fn drive<const D: usize>(
             .snapshot_interval
             .map(|every| (Snapshots::new(&dir), Schedule::new(every))),
         checkpoint_times: scene.output.checkpoint_interval.map(Schedule::new),
+        checkpoint_generation: 0,
         particle_steps: 0.0,
         wall_before: 0.0,
         resumed_from: Vec::new(),
@@ -317,10 +392,13 @@ fn drive<const D: usize>(
         None => {
             // A checkpoint left by an earlier run in this folder does not belong to this one.
             let stale = dir.join(CHECKPOINT_FILE);
-            if stale.exists() {
+            if root && stale.exists() {
                 std::fs::remove_file(&stale).map_err(|e| SceneError::io(&stale, e))?;
             }
-            if !probes.columns().is_empty() {
+            if root {
+                remove_checkpoint_parts(&dir)?;
+            }
+            if root && !probes.columns().is_empty() {
                 // A file that cannot be created is a failed run with a summary, as a row that
                 // cannot be written is.
                 match ProbeCsv::create(&csv_path, probes.columns()) {
@@ -337,8 +415,11 @@ fn drive<const D: usize>(
             }
         }
         Some(record) => {
-            engine.restore_state(record)?;
-            state.restore_from(record, &dir, probes.columns(), engine.time())?;
+            if !restored {
+                engine.restore_state(record)?;
+            }
+            let columns = if root { probes.columns() } else { &[] };
+            state.restore_from(record, &dir, columns, engine.time())?;
         }
     }
     if state.csv.is_some() {
@@ -359,7 +440,7 @@ fn drive<const D: usize>(
         })
         .collect();
     let mut kept: Vec<Vec<(f64, f64)>> = vec![Vec::new(); compared.len()];
-    if resume_from.is_some() {
+    if root && resume_from.is_some() {
         for (series, &p) in kept.iter_mut().zip(&compared) {
             *series = read_csv_columns(&csv_path, "time_s", &probes.columns()[p])?;
         }
@@ -367,7 +448,10 @@ fn drive<const D: usize>(
     let mut values = vec![0.0; probes.columns().len()];
     let mut row = values.clone();
 
-    let bar = progress_bar(scene, options);
+    let bar = progress_bar(scene, options).filter(|_| root);
+    // Whether the run samples probes: on rank 0 whether it has its file, elsewhere whether
+    // rank 0 has one (a file that could not be made has failed the run before the loop).
+    let sampling = state.csv.is_some() || (!root && !probes.columns().is_empty());
     let started = Instant::now();
     let mut last_summary = Instant::now();
     let mut interrupted = false;
@@ -393,6 +477,7 @@ fn drive<const D: usize>(
             particle_steps_per_s: state.particle_steps / wall.max(1e-9),
             wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
             threads: rayon::current_num_threads(),
+            ranks: ranks.map_or(1, |r| r.size()),
             backend: engine.backend_description().to_string(),
             estimate: estimate.clone(),
             resumed_from_s: state.resumed_from.clone(),
@@ -406,9 +491,12 @@ fn drive<const D: usize>(
             files: state.files.clone(),
         }
     };
+    // A decomposed run's snapshot piece: this rank's own particles.
+    let mut local = meshfree_core::ParticleSet::<f64, D>::new();
+    agree_failure(ranks, &mut failure);
     while failure.is_none() {
         let t = engine.time();
-        let sample_due = state.csv.is_some() && state.samples.due(t);
+        let sample_due = sampling && state.samples.due(t);
         let snapshot_due = state.snapshots.as_ref().is_some_and(|(_, s)| s.due(t));
         // At most one checkpoint a step, and a scheduled one at most every
         // MIN_CHECKPOINT_WALL_S of wall time.
@@ -418,18 +506,25 @@ fn drive<const D: usize>(
                 at.elapsed().as_secs_f64() >= MIN_CHECKPOINT_WALL_S,
             )
         });
-        let checkpoint_due = state.checkpoint_times.is_some_and(|s| s.due(t)) && stepped && aged;
-        if sample_due || snapshot_due {
+        let checkpoint_due =
+            state.checkpoint_times.is_some_and(|s| s.due(t)) && stepped && decided(ranks, aged);
+        // A write that fails on one rank ends this block there; the ranks agree after it.
+        'outputs: {
+            if !(sample_due || snapshot_due) {
+                break 'outputs;
+            }
+            // Collective in a decomposed run: rank 0's context holds every rank's particles.
             let ctx = match engine.probe_context() {
                 Ok(ctx) => ctx,
                 Err(e) => {
                     failure = Some(e);
-                    break;
+                    break 'outputs;
                 }
             };
             if sample_due {
-                probes.sample(&ctx, &mut values);
-                let csv = state.csv.as_mut().expect("due only with a csv");
+                if root {
+                    probes.sample(&ctx, &mut values);
+                }
                 // A row at every sample time reached: the values there, interpolated linearly
                 // between the last state sampled before it and this one.
                 let mut written = Ok(());
@@ -448,40 +543,60 @@ fn drive<const D: usize>(
                         }
                         _ => row.copy_from_slice(&values),
                     }
-                    written = csv.row(ts, &row);
-                    for (series, &p) in kept.iter_mut().zip(&compared) {
-                        series.push((ts, row[p]));
+                    if let Some(csv) = state.csv.as_mut() {
+                        written = csv.row(ts, &row);
+                        for (series, &p) in kept.iter_mut().zip(&compared) {
+                            series.push((ts, row[p]));
+                        }
                     }
                     state.samples.next += 1;
                 }
                 if let Err(e) = written {
                     state.write_errors.push(e.to_string());
                     failure = Some(e);
-                    break;
+                    break 'outputs;
                 }
                 state.remember_sample(t, &values);
             }
             if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
-                if let Err(e) = series.write(t, ctx.particles) {
+                let written = match ranks {
+                    None => series.write(t, ctx.particles),
+                    Some(r) => {
+                        let _ = ctx;
+                        write_snapshot_piece(&mut engine, series, &mut local, r, t)
+                    }
+                };
+                if let Err(e) = written {
                     state.write_errors.push(e.to_string());
                     failure = Some(e);
-                    break;
+                    break 'outputs;
                 }
                 times.passed(t);
             }
         }
+        agree_failure(ranks, &mut failure);
+        if failure.is_some() {
+            break;
+        }
         let finished = engine.time() >= scene.t_end;
-        let stop_asked = options
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(Ordering::Relaxed));
+        let stop_asked = decided(
+            ranks,
+            options
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(Ordering::Relaxed)),
+        );
         let stop_checkpoint =
             stop_asked && !finished && state.checkpoint_times.is_some() && stepped;
         if checkpoint_due || stop_checkpoint {
             if let Some(c) = state.checkpoint_times.as_mut() {
                 c.passed(t);
             }
-            if let Err(e) = write_checkpoint(scene, &dir, &mut engine, &mut state, started) {
+            let written = match ranks {
+                None => write_checkpoint(scene, &dir, &mut engine, &mut state, started),
+                Some(r) => write_checkpoint_parts(scene, &dir, &mut engine, &mut state, started, r),
+            };
+            if let Err(e) = written {
                 // A missed checkpoint costs a restart point, not the run.
                 state.write_errors.push(e.to_string());
             }
@@ -494,7 +609,7 @@ fn drive<const D: usize>(
             interrupted = true;
             break;
         }
-        if last_summary.elapsed().as_secs_f64() >= options.summary_interval_s {
+        if root && last_summary.elapsed().as_secs_f64() >= options.summary_interval_s {
             last_summary = Instant::now();
             let summary = summary_of(&engine, &state, "running".into());
             if let Err(e) = write_summary(&dir, &summary) {
@@ -509,7 +624,7 @@ fn drive<const D: usize>(
         // (the last one before the sample time is its interpolation's lower end) and the
         // solver goes one step at a time.
         let mut near_sample = false;
-        if state.csv.is_some() {
+        if sampling {
             // About a step and a half before the next sample time (the time itself before
             // the first step).
             let approach = state.samples.time() - 1.5 * state.recent_dt;
@@ -537,7 +652,9 @@ fn drive<const D: usize>(
                             .previous
                             .take()
                             .map_or_else(|| values.clone(), |(_, v)| v);
-                        probes.sample(&ctx, &mut before);
+                        if root {
+                            probes.sample(&ctx, &mut before);
+                        }
                         state.previous = Some((t, before));
                     }
                     Err(e) => {
@@ -567,7 +684,7 @@ fn drive<const D: usize>(
             let advanced = if batched {
                 engine.advance_past(target)
             } else {
-                step_towards(&mut engine, target, call, &mut state.recent_dt)
+                step_towards(&mut engine, target, call, &mut state.recent_dt, ranks)
             };
             match advanced {
                 Ok(steps) => {
@@ -580,6 +697,9 @@ fn drive<const D: usize>(
                         // Grow at most tenfold a call, so a slow stretch is met within one call.
                         chunk = (CHUNK_WALL_S * advanced / wall.max(1e-9))
                             .min(10.0 * chunk.max(advanced));
+                    }
+                    if let Some(r) = ranks {
+                        chunk = r.root_value(chunk);
                     }
                 }
                 Err(e) => {
@@ -610,6 +730,8 @@ fn drive<const D: usize>(
             failure.get_or_insert(e);
         }
     }
+    // Rank 0's failed flush fails the run on every rank.
+    agree_failure(ranks, &mut failure);
     if state.snapshots.is_some() {
         state.files.push("snapshots.pvd".to_string());
     }
@@ -618,7 +740,7 @@ fn drive<const D: usize>(
         state.files.push(CHECKPOINT_FILE.to_string());
     }
     let time = engine.time();
-    if failure.is_none() && !interrupted {
+    if root && failure.is_none() && !interrupted {
         let (files, errors) = comparison_plots(scene, &dir, &kept, &compared, time);
         state.files.extend(files);
         state.write_errors.extend(errors);
@@ -630,7 +752,11 @@ fn drive<const D: usize>(
         (None, false) => "completed".into(),
     };
     let summary = summary_of(&engine, &state, status);
-    let written = write_summary(&dir, &summary);
+    let written = if root {
+        write_summary(&dir, &summary)
+    } else {
+        Ok(())
+    };
     let dir_name = dir.display().to_string();
     match (failure, interrupted) {
         (Some(e), _) => Err(SceneError::Run {
@@ -655,12 +781,15 @@ fn step_towards<const D: usize>(
     target: f64,
     call: Instant,
     recent_dt: &mut f64,
+    ranks: Option<&dyn Ranks>,
 ) -> Result<u64, SceneError> {
     let mut steps = 0;
     loop {
         *recent_dt = engine.step()?.dt;
         steps += 1;
-        if engine.time() >= target || call.elapsed().as_secs_f64() >= CHUNK_WALL_S {
+        let at_target = engine.time() >= target;
+        // Rank 0's clock decides for every rank (the target is the same everywhere).
+        if at_target || decided(ranks, call.elapsed().as_secs_f64() >= CHUNK_WALL_S) {
             return Ok(steps);
         }
     }
@@ -690,6 +819,153 @@ fn write_checkpoint<const D: usize>(
     write_atomic(&dir.join(CHECKPOINT_FILE), &seal(record.to_bytes()))?;
     state.last_checkpoint = Some(engine.time());
     Ok(())
+}
+
+/// The file of rank `rank`'s part of a checkpoint of a run over `ranks` ranks, in the set
+/// `generation` (0 or 1).
+pub(crate) fn checkpoint_part_file(rank: usize, ranks: usize, generation: u64) -> String {
+    format!("checkpoint.rank{rank}-of-{ranks}.{generation}.state")
+}
+
+/// Removes the checkpoint parts an earlier decomposed run left in `dir`.
+fn remove_checkpoint_parts(dir: &Path) -> Result<(), SceneError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with("checkpoint.rank") && name.ends_with(".state") {
+            let path = entry.path();
+            std::fs::remove_file(&path).map_err(|e| SceneError::io(&path, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// A decomposed run's checkpoint. Each rank writes its part (its solver's state, sealed) to
+/// [`checkpoint_part_file`] of the current set; once every rank has, rank 0 writes
+/// `checkpoint.state` with the run's own state, the rank count, the set and every part's
+/// hash. The parts alternate between two sets, so the checkpoint that `checkpoint.state`
+/// names stays whole while the next one is written (a rank killed in between leaves the last
+/// complete one). A part that cannot be written skips the checkpoint on every rank.
+fn write_checkpoint_parts<const D: usize>(
+    scene: &Scene,
+    dir: &Path,
+    engine: &mut Engine<D>,
+    state: &mut RunState,
+    started: Instant,
+    ranks: &dyn Ranks,
+) -> Result<(), SceneError> {
+    let (rank, size) = (ranks.rank(), ranks.size());
+    let generation = state.checkpoint_generation;
+    let mut part = StateRecord::new();
+    let written = engine.save_state(&mut part).and_then(|()| {
+        let bytes = seal(part.to_bytes());
+        let path = dir.join(checkpoint_part_file(rank, size, generation));
+        write_atomic(&path, &bytes).map(|()| Fnv64::of(&bytes))
+    });
+    let failed = ranks.first_failure(written.as_ref().err().map(ToString::to_string));
+    let hashes = ranks.all_values(*written.as_ref().unwrap_or(&0));
+    let hash = match (written, failed) {
+        (Err(e), _) => return Err(e),
+        (Ok(_), Some((rank, message))) => return Err(SceneError::RankFailed { rank, message }),
+        (Ok(hash), None) => hash,
+    };
+    debug_assert_eq!(hashes[rank], hash);
+    state.checkpoint_generation = 1 - generation;
+    if rank == 0 {
+        let mut record = StateRecord::new();
+        record.put_f64("time", engine.time());
+        record.put_u64("steps", engine.steps());
+        record.put_text("run.scene", scene.to_toml()?);
+        record.put_text("run.backend", ComputeBackend::Cpu.name());
+        record.put_u64("run.ranks", size as u64);
+        record.put_u64("run.parts_generation", generation);
+        let lines: Vec<String> = hashes.iter().map(|h| format!("{h:016x}")).collect();
+        record.put_lines("run.part_hashes", &lines);
+        state.save_into(
+            &mut record,
+            state.wall_before + started.elapsed().as_secs_f64(),
+        )?;
+        record.put_text("run.identity", identity(scene, &record)?);
+        write_atomic(&dir.join(CHECKPOINT_FILE), &seal(record.to_bytes()))?;
+    }
+    state.last_checkpoint = Some(engine.time());
+    Ok(())
+}
+
+#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+/// This rank's part of a checkpoint that `record` (the run's `checkpoint.state`, read on every
+/// rank) names: the part's record, after its hash was checked against the one recorded.
+pub(crate) fn read_checkpoint_part(
+    dir: &Path,
+    record: &StateRecord,
+    rank: usize,
+    size: usize,
+) -> Result<StateRecord, SceneError> {
+    let checkpoint = dir.join(CHECKPOINT_FILE).display().to_string();
+    let refused = |problem: String| SceneError::Checkpoint {
+        path: checkpoint.clone(),
+        problem,
+    };
+    let ranks = match record.u64("run.ranks") {
+        Ok(n) => n as usize,
+        Err(meshfree_core::StateError::Missing { .. }) => {
+            return Err(refused(format!(
+                "written by one process, not by a run over MPI ranks: resume it without mpirun \
+                 (`meshfree resume {}`)",
+                dir.display()
+            )))
+        }
+        Err(e) => return Err(e.into()),
+    };
+    if ranks != size {
+        return Err(refused(format!(
+            "written by {ranks} MPI ranks, {size} are running: resume it with `mpirun -np \
+             {ranks} meshfree resume {}` (repartitioning a checkpoint is not built)",
+            dir.display()
+        )));
+    }
+    let generation = record.u64("run.parts_generation")?;
+    let hashes = record.lines("run.part_hashes")?;
+    let path = dir.join(checkpoint_part_file(rank, size, generation));
+    let bytes = std::fs::read(&path).map_err(|e| SceneError::io(&path, e))?;
+    let actual = format!("{:016x}", Fnv64::of(&bytes));
+    if hashes.get(rank) != Some(&actual) {
+        return Err(SceneError::Checkpoint {
+            path: path.display().to_string(),
+            problem: format!(
+                "its hash ({actual}) is not the one {CHECKPOINT_FILE} recorded for rank {rank} \
+                 ({}): a part of another checkpoint, or damaged; refused",
+                hashes.get(rank).map_or("none", String::as_str)
+            ),
+        });
+    }
+    let part = unseal(&bytes).map_err(|problem| SceneError::Checkpoint {
+        path: path.display().to_string(),
+        problem,
+    })?;
+    Ok(StateRecord::from_bytes(part)?)
+}
+
+/// This rank's piece of a decomposed run's snapshot (its own particles) and, on rank 0, the
+/// `.pvtu` file that joins the pieces and the series with it.
+fn write_snapshot_piece<const D: usize>(
+    engine: &mut Engine<D>,
+    series: &mut Snapshots,
+    local: &mut meshfree_core::ParticleSet<f64, D>,
+    ranks: &dyn Ranks,
+    time: f64,
+) -> Result<(), SceneError> {
+    engine.read_state(local)?;
+    series.write_piece(ranks.rank(), local)?;
+    if ranks.rank() == 0 {
+        series.write_parallel(time, ranks.size())
+    } else {
+        series.passed_parallel(time);
+        Ok(())
+    }
 }
 
 /// The last bytes of a checkpoint: this marker and the [`Fnv64`] hash of everything before it.

@@ -68,6 +68,9 @@ pub(crate) struct RunState {
     /// The snapshot series and its times (when the scene asks for snapshots).
     pub(crate) snapshots: Option<(Snapshots, Schedule)>,
     pub(crate) checkpoint_times: Option<Schedule>,
+    /// Which of the two alternating sets of part files a decomposed run's next checkpoint
+    /// goes to (0 or 1), so that the set the last `checkpoint.state` names stays whole.
+    pub(crate) checkpoint_generation: u64,
     pub(crate) particle_steps: f64,
     /// Wall seconds of earlier parts of a resumed run.
     pub(crate) wall_before: f64,
@@ -166,6 +169,12 @@ impl RunState {
         if let Some(times) = self.checkpoint_times.as_mut() {
             times.next = record.u64("run.next_checkpoint")?;
         }
+        // A decomposed run's checkpoint: the next one goes to the other set of parts.
+        self.checkpoint_generation = match record.u64("run.parts_generation") {
+            Ok(g) => 1 - g.min(1),
+            Err(meshfree_core::StateError::Missing { .. }) => 0,
+            Err(e) => return Err(e.into()),
+        };
         self.particle_steps = record.f64("run.particle_steps")?;
         self.wall_before = record.f64("run.wall_s")?;
         self.resumed_from = record.f64s("run.resumed_from")?.to_vec();
