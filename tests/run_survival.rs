@@ -414,6 +414,8 @@ fn coarse_water_runs_with_a_warning_kept_in_the_summary() {
     );
 }
 
+/// A build without `mpi` cannot decompose a scene (with it, `tests/mpi/scene.rs` runs one).
+#[cfg(not(feature = "mpi"))]
 #[test]
 fn started_as_one_of_several_mpi_ranks_it_refuses_by_name() {
     // What mpirun -np 2 sets for each rank (OpenMPI); a one-rank job runs as usual.
@@ -428,7 +430,7 @@ fn started_as_one_of_several_mpi_ranks_it_refuses_by_name() {
         message.contains("one of 2 MPI ranks (OMPI_COMM_WORLD_SIZE = 2)"),
         "{message}"
     );
-    assert!(message.contains("DistributedSph"), "{message}");
+    assert!(message.contains("--features scene,mpi"), "{message}");
     let one = Command::new(BINARY)
         .args(["--help"])
         .env("OMPI_COMM_WORLD_SIZE", "1")

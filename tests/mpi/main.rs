@@ -7,6 +7,8 @@
 
 mod launch;
 mod mps;
+#[cfg(feature = "scene")]
+mod scene;
 mod sph;
 
 use meshfree::mpi::rsmpi;
