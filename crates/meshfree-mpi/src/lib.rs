@@ -11,10 +11,14 @@
 //! | each rank's part of a checkpoint, resumed with the same rank count | [`DistributedSph::save_state`], [`DistributedSph::resume`], [`DistributedMps::save_state`], [`DistributedMps::resume`] |
 //! | what crossed, and the time spent in MPI | [`ExchangeStats`] |
 //!
-//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB), moving solids or removal of escaped
-//! particles; mDBC; the Verlet integrator; a global coarse level for the pressure solve; the
-//! scene layer (`meshfree run` under `mpirun`, its outputs and `meshfree resume`). See
-//! `docs/scale-out.md` in the repository.
+//! Scenes run decomposed through `meshfree_scene::run_decomposed` (`mpirun -np N meshfree run
+//! scene.toml`: probes on rank 0 from the gathered particles, a VTU piece a rank, checkpoint
+//! parts), built on [`DistributedSph::owned_particles`], [`DistributedSph::gather`] and the
+//! parts above.
+//!
+//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB) or moving solids; mDBC; the Verlet
+//! integrator; a global coarse level for the pressure solve. See `docs/scale-out.md` in the
+//! repository.
 //!
 //! ```no_run
 //! use meshfree_core::{ParticleKind, ParticleSet, Vector};

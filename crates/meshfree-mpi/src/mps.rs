@@ -36,8 +36,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 /// * a failure on any rank stops every rank at the same step with that rank's error
 ///   ([`MpsError::RankFailed`] on the others), never a hang.
 ///
-/// Refused by name ([`MpsSolver::set_halo`]): per-particle λ (BiCGSTAB), removal of escaped
-/// particles, imposed motions. The answers differ from one process's by the solve's tolerance
+/// Refused by name ([`MpsSolver::set_halo`]): per-particle λ (BiCGSTAB), imposed motions (a
+/// particle leaving the domain is removed on its owner and on every rank holding a copy). The
+/// answers differ from one process's by the solve's tolerance
 /// (the block preconditioner takes other iterates) and the order of sums; with one rank,
 /// nothing is exchanged and the solver runs exactly as it does alone.
 pub struct DistributedMps<

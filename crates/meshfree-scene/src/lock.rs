@@ -89,7 +89,10 @@ mod tests {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         std::fs::write(&lock, pid.to_string()).unwrap();
-        assert!(OutputLock::acquire(&dir).is_ok(), "a zombie's lock is stale");
+        assert!(
+            OutputLock::acquire(&dir).is_ok(),
+            "a zombie's lock is stale"
+        );
         std::fs::write(&lock, std::process::id().to_string()).unwrap();
         assert!(matches!(
             OutputLock::acquire(&dir),
