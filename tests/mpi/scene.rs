@@ -113,17 +113,18 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-/// The probe rows of a decomposed run are those of one process: MPS on 3 ranks, SPH (DBC) on
-/// 2. Tolerance 1e-6 m on the front and the gauge: the ranks sum the same terms in another
-/// order, so the rows may differ by rounding, amplified by the flow over the run's 157 (MPS)
-/// and ~770 (SPH) steps; a lost or doubled halo particle moves the front by centimetres.
-/// Measured 2026-12-24: equal to the CSV's seven digits.
+/// The probe rows of a decomposed run are those of one process: MPS on 3 ranks, SPH (mDBC, the
+/// scene's walls) on 2. Tolerance 1e-5 m (a quarter of a thousandth of dp) on the front and the
+/// gauge: rank 0 sums each probe's particles in another order than one process, so a row may
+/// differ by rounding, which the gauge's search for the surface can turn into a few units of the
+/// CSV's seventh digit; a lost or doubled halo particle moves the front by centimetres.
+/// Measured 2026-12-24: MPS equal to the seventh digit, SPH 2e-6 m.
 #[test]
 fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
     let dir = fresh_dir("rows");
     let scene = scene_file(&dir, None);
     let scene = scene.to_str().unwrap();
-    for (method, ranks, t_end, boundary) in [("mps", 3, "0.2", "mdbc"), ("sph", 2, "0.1", "dbc")] {
+    for (method, ranks, t_end, boundary) in [("mps", 3, "0.2", "mdbc"), ("sph", 2, "0.1", "mdbc")] {
         let one = dir.join(format!("{method}-one"));
         let many = dir.join(format!("{method}-{ranks}"));
         let args = |out: &Path| {
@@ -158,7 +159,8 @@ fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
         // Rank 0 alone reports.
         assert_eq!(log.matches("particle-steps/s").count(), 1, "{log}");
         let difference = largest_row_difference(&one.join("probes.csv"), &many.join("probes.csv"));
-        assert!(difference <= 1e-6, "{method}: rows differ by {difference}");
+        println!("{method} on {ranks} ranks: rows within {difference:e}");
+        assert!(difference <= 1e-5, "{method}: rows differ by {difference}");
         let (a, b) = (summary(&one), summary(&many));
         for key in ["particles", "fluid_particles", "escaped", "steps"] {
             assert_eq!(a[key], b[key], "{method}: {key}");
@@ -168,24 +170,25 @@ fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
         assert!(many.join("front.png").exists(), "rank 0 plots");
     }
     // What is not decomposed is refused by name on every rank, before anything runs.
+    let refused = dir.join("gpu");
     let (ok, log) = meshfree(
         Some(2),
         &[
             "run",
             scene,
-            "--t-end",
-            "0.01",
+            "--backend",
+            "gpu",
             "--out",
-            dir.join("mdbc").to_str().unwrap(),
+            refused.to_str().unwrap(),
         ],
         Duration::from_secs(60),
     );
     assert!(!ok);
     assert!(
-        log.contains("`mdbc` is not decomposed over MPI ranks yet"),
+        log.contains("a run over MPI ranks runs on the CPU"),
         "{log}"
     );
-    assert!(!dir.join("mdbc").join("summary.json").exists());
+    assert!(!refused.join("summary.json").exists());
 }
 
 /// A checkpointed run resumed on its rank count ends as the straight run (the same bytes of

@@ -90,6 +90,22 @@ fn small_column_2d() -> SphSolver<f64, 2> {
 /// Steps of the small column's runs.
 const STEPS_SMALL: usize = 400;
 
+/// Steps of the mDBC runs (0.1 s of the collapse: the surge runs along the floor's ghost nodes).
+#[cfg(feature = "scene")]
+const STEPS_MDBC: usize = 600;
+
+/// `scenes/dambreak_2d.toml` at dp 0.05 as its scene builds it: mDBC walls (the scene's
+/// default, ghost nodes mirrored up to 2.5 dp into the fluid), Wendland C2.
+#[cfg(feature = "scene")]
+fn dam_break_2d_mdbc() -> meshfree::scene::SceneSphSolver<2> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/dambreak_2d.toml");
+    let mut scene = meshfree::scene::Scene::from_file(path).unwrap();
+    scene.dp = 0.05;
+    assert_eq!(scene.sph_boundary_name(), "mdbc");
+    let particles = scene.initial_particles_in::<2>().unwrap();
+    scene.sph_solver(&particles).unwrap()
+}
+
 /// The case's run on every rank of this process's MPI world; rank 0 writes what it gathered,
 /// then the exchange counts, to `OUT`.
 pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path) {
@@ -118,6 +134,12 @@ pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path)
             }
             let mut run = DistributedSph::new(world, dam_break_2d(pairs), settings).unwrap();
             steps(STEPS_2D, &mut || run.step().map(|_| ())).unwrap();
+            (run.gather(0).map(|p| describe(&p)), run.total_stats())
+        }
+        #[cfg(feature = "scene")]
+        "2d-mdbc" => {
+            let mut run = DistributedSph::new(world, dam_break_2d_mdbc(), settings).unwrap();
+            steps(STEPS_MDBC, &mut || run.step().map(|_| ())).unwrap();
             (run.gather(0).map(|p| describe(&p)), run.total_stats())
         }
         "2d-empty" => {
@@ -282,6 +304,24 @@ fn two_and_three_ranks_reproduce_one_process_in_2d() {
                 .and_then(|m| m.trim_end_matches([' ', '}']).parse::<u64>().ok());
             assert!(migrated.is_some_and(|m| m > 0), "{stats}\n{log}");
         }
+    }
+}
+
+/// mDBC decomposed: each rank's fluid ghosts reach past the ghost nodes of the solids near
+/// its slab, so it sets their densities as one process does.
+#[cfg(feature = "scene")]
+#[test]
+fn mdbc_walls_on_two_and_three_ranks_reproduce_one_process() {
+    let mut solver = dam_break_2d_mdbc();
+    for _ in 0..STEPS_MDBC {
+        solver.step().unwrap();
+    }
+    let reference = describe(solver.particles());
+    for ranks in [2, 3] {
+        let (text, stats, _) = mpirun(ranks, "sph:2d-mdbc", Duration::from_secs(240));
+        let worst = largest_differences(&reference, &text);
+        assert_close(&worst, 2, &format!("mDBC, {ranks} ranks"));
+        println!("mDBC, {ranks} ranks, all ranks: {stats}");
     }
 }
 

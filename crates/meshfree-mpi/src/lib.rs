@@ -5,7 +5,7 @@
 //! | what | where |
 //! | --- | --- |
 //! | slabs along cell planes of the longest axis, balanced by fluid count, rebalanced past a threshold | [`SlabDecomposition`], [`DecompositionSettings`] |
-//! | SPH (DBC, symplectic, both pair schedules): migration and ghosts before each step, the time step from the global maxima of its criteria, ghosts refreshed before the corrector's pass, failures agreed | [`DistributedSph`] |
+//! | SPH (DBC or mDBC walls, symplectic, both pair schedules): migration and ghosts before each step, the time step from the global maxima of its criteria, ghosts refreshed before the corrector's pass, failures agreed | [`DistributedSph`] |
 //! | MPS (the paper's defaults, CG): migration and ghosts (fluid and solids) before each step, the time step from the fastest particle of all ranks, ghosts refreshed after the prediction and the collisions, the free-surface flags and the pressures from their owners, failures agreed | [`DistributedMps`] |
 //! | the pressure Poisson equation as one system over all ranks: rows of own unknowns, a halo exchange per matrix–vector product, global dot products, each rank's multigrid / IC(0) / Jacobi as a block preconditioner | [`meshfree_mps::ppe::PressureSolver::solve_decomposed`] |
 //! | each rank's part of a checkpoint, resumed with the same rank count | [`DistributedSph::save_state`], [`DistributedSph::resume`], [`DistributedMps::save_state`], [`DistributedMps::resume`] |
@@ -16,7 +16,7 @@
 //! parts), built on [`DistributedSph::owned_particles`], [`DistributedSph::gather`] and the
 //! parts above.
 //!
-//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB) or moving solids; mDBC; the Verlet
+//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB) or moving solids; the Verlet
 //! integrator; a global coarse level for the pressure solve. See `docs/scale-out.md` in the
 //! repository.
 //!
@@ -59,4 +59,4 @@ pub use decomposition::{DecompositionSettings, SlabDecomposition};
 pub use error::MpiError;
 pub use exchange::ExchangeStats;
 pub use mps::DistributedMps;
-pub use sph::DistributedSph;
+pub use sph::{DistributedSph, HaloBoundary};

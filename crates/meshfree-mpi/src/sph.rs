@@ -5,10 +5,10 @@
 use crate::decomposition::{check_threading, DecompositionSettings, SlabDecomposition};
 use crate::error::MpiError;
 use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
-use meshfree_boundary::DynamicBoundary;
+use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, SphWall};
 use meshfree_core::ParameterError;
 use meshfree_core::{
-    Checkpoint, ParticleSet, Real, SphKernel, StateError, StateRecord, StepReport,
+    Checkpoint, ParticleSet, Real, SphBoundary, SphKernel, StateError, StateRecord, StepReport,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{FreeSurfacePressure, SphSolver};
@@ -30,18 +30,30 @@ use std::sync::{Arc, Mutex, MutexGuard};
 ///   every rank at the same step with that rank's error ([`meshfree_sph::SphError::RankFailed`] on the
 ///   others), never a hang.
 ///
-/// The boundary model is DBC ([`DynamicBoundary`]); mDBC reads the fluid at ghost nodes inside
-/// it, which may lie beyond one interaction radius from the solid, and is not decomposed yet.
-/// The integrator must be symplectic.
+/// The boundary model is DBC ([`DynamicBoundary`], the default) or mDBC
+/// ([`ModifiedDynamicBoundary`], or either through [`SphWall`]): mDBC sets each solid's
+/// density from the fluid around its ghost node, mirrored into the fluid, so the fluid ghosts
+/// reach that much further ([`HaloBoundary::fluid_beyond_solids`]) and every rank computes the
+/// values of the solids near its slab as one process does. The integrator must be symplectic.
 ///
 /// With one rank, nothing is exchanged and the solver runs exactly as it does alone.
-pub struct DistributedSph<T: Real, const D: usize, K: SphKernel<T, D> = WendlandC2<T, D>> {
-    solver: SphSolver<T, D, K, DynamicBoundary>,
+pub struct DistributedSph<
+    T: Real,
+    const D: usize,
+    K: SphKernel<T, D> = WendlandC2<T, D>,
+    B: HaloBoundary<T, D> = DynamicBoundary,
+> {
+    solver: SphSolver<T, D, K, B>,
     exchange: Arc<Mutex<Exchange>>,
     settings: DecompositionSettings,
     lo: f64,
     hi: f64,
     width: f64,
+    /// How far from the slab a solid is read by this rank's fluid: `width · (1 + skin)`.
+    solid_reach: f64,
+    /// How much further than that the fluid ghosts reach, for the boundary model
+    /// ([`HaloBoundary::fluid_beyond_solids`]; 0 for DBC).
+    beyond_solids: f64,
     owned_fluid: usize,
     buffers: EpochBuffers<T, D>,
 }
@@ -61,7 +73,9 @@ struct EpochBuffers<T: Real, const D: usize> {
     first_receives: Vec<Vec<u32>>,
 }
 
-impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
+impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
+    DistributedSph<T, D, K, B>
+{
     /// This rank's part of a run: every rank passes a solver built from the same whole
     /// particle set (the ranks check that they agree) and keeps the fluid of its slab, cut along
     /// cell planes so that each rank holds nearly the same number of fluid particles.
@@ -70,7 +84,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
     /// between threads; calls never overlap).
     pub fn new(
         comm: SimpleCommunicator,
-        solver: SphSolver<T, D, K, DynamicBoundary>,
+        solver: SphSolver<T, D, K, B>,
         settings: DecompositionSettings,
     ) -> Result<Self, MpiError> {
         Self::build(comm, solver, settings, None)
@@ -78,7 +92,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
 
     fn build(
         comm: SimpleCommunicator,
-        solver: SphSolver<T, D, K, DynamicBoundary>,
+        solver: SphSolver<T, D, K, B>,
         settings: DecompositionSettings,
         checkpoint: Option<&StateRecord>,
     ) -> Result<Self, MpiError> {
@@ -103,8 +117,14 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let mut decomposition = SlabDecomposition::uniform(axis, lo, hi, support, size)?;
         let histogram = fluid_histogram(&decomposition, &solver, axis);
         decomposition = SlabDecomposition::balanced(axis, lo, hi, support, &histogram, size)?;
-        let reach = support * (1.0 + settings.halo_skin);
-        let exchange = Exchange::new(comm, decomposition, reach, solid_count);
+        let solid_reach = support * (1.0 + settings.halo_skin);
+        let beyond_solids = solver.boundary().fluid_beyond_solids(axis, solid_reach);
+        let exchange = Exchange::new(
+            comm,
+            decomposition,
+            solid_reach + beyond_solids,
+            solid_count,
+        );
         let mut this = Self {
             owned_fluid: solver.particles().len() - solid_count,
             solver,
@@ -113,6 +133,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
             lo,
             hi,
             width: support,
+            solid_reach,
+            beyond_solids,
             buffers: EpochBuffers {
                 owned: Vec::new(),
                 coordinates: Vec::new(),
@@ -198,7 +220,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
     /// ([`MpiError::RankCount`]; repartitioning is not built) or a part of another rank.
     pub fn resume(
         comm: SimpleCommunicator,
-        solver: SphSolver<T, D, K, DynamicBoundary>,
+        solver: SphSolver<T, D, K, B>,
         settings: DecompositionSettings,
         record: &StateRecord,
     ) -> Result<Self, MpiError> {
@@ -229,7 +251,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
     }
 
     /// This rank's solver (its slab's fluid, the ghosts, every solid).
-    pub fn solver(&self) -> &SphSolver<T, D, K, DynamicBoundary> {
+    pub fn solver(&self) -> &SphSolver<T, D, K, B> {
         &self.solver
     }
 
@@ -282,7 +304,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         self.redistribute(true)?;
         let report = self.solver.step();
         let moved = self.fastest_owned() * report.as_ref().map_or(0.0, |r| r.dt.to_f64());
-        let (width, skin) = (self.width, self.settings.halo_skin);
+        // The fluid's reach beyond what the boundary model reads is the skin, as with DBC.
+        let (width, skin) = (self.width + self.beyond_solids, self.settings.halo_skin);
         self.exchange().after_step(report, moved, width, skin)
     }
 
@@ -357,7 +380,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>> DistributedSph<T, D, K> {
         let mut guard = self.exchange.lock().expect("the exchange is not poisoned");
         let x = &mut *guard;
         let axis = x.decomposition.axis();
-        let (rank, size, reach) = (x.rank, x.size, x.reach);
+        let (rank, size, reach) = (x.rank, x.size, self.solid_reach);
         let p = self.solver.particles();
         let ghosts = self.solver.ghosts();
         let b = &mut self.buffers;
@@ -472,9 +495,9 @@ fn is_ghost(ghosts: &[bool], i: usize) -> bool {
 }
 
 /// Fluid particles per plane along `axis` (every rank holds the whole set at the start).
-fn fluid_histogram<T: Real, const D: usize, K: SphKernel<T, D>>(
+fn fluid_histogram<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>(
     d: &SlabDecomposition,
-    solver: &SphSolver<T, D, K, DynamicBoundary>,
+    solver: &SphSolver<T, D, K, B>,
     axis: usize,
 ) -> Vec<u64> {
     let mut histogram = vec![0u64; d.planes()];
@@ -483,4 +506,40 @@ fn fluid_histogram<T: Real, const D: usize, K: SphKernel<T, D>>(
         histogram[d.bin(x[axis].to_f64())] += 1;
     }
     histogram
+}
+
+/// What an SPH boundary model needs of a decomposed run's halo beyond the kernel's reach.
+pub trait HaloBoundary<T: Real, const D: usize>: SphBoundary<T, D> {
+    /// How much further than `solid_reach` (how far from a rank's slab a solid is read by its
+    /// fluid), along the cut `axis`, the fluid ghosts must reach so that the rank computes the
+    /// values of those solids as one process does (m). DBC: 0, a solid integrates its density
+    /// from the fluid within the kernel's reach. mDBC: the largest distance along `axis` from a
+    /// solid to its ghost node, plus `solid_reach` (the fluid around the node).
+    fn fluid_beyond_solids(&self, axis: usize, solid_reach: f64) -> f64;
+}
+
+impl<T: Real, const D: usize> HaloBoundary<T, D> for DynamicBoundary {
+    fn fluid_beyond_solids(&self, _: usize, _: f64) -> f64 {
+        0.0
+    }
+}
+
+impl<T: Real, const D: usize> HaloBoundary<T, D> for ModifiedDynamicBoundary<T, D> {
+    fn fluid_beyond_solids(&self, axis: usize, solid_reach: f64) -> f64 {
+        let node = self
+            .ghost_offsets()
+            .iter()
+            .map(|o| o[axis].to_f64().abs())
+            .fold(0.0, f64::max);
+        node + solid_reach
+    }
+}
+
+impl<T: Real, const D: usize> HaloBoundary<T, D> for SphWall<T, D> {
+    fn fluid_beyond_solids(&self, axis: usize, solid_reach: f64) -> f64 {
+        match self {
+            Self::Dynamic(b) => HaloBoundary::<T, D>::fluid_beyond_solids(b, axis, solid_reach),
+            Self::Modified(b) => b.fluid_beyond_solids(axis, solid_reach),
+        }
+    }
 }

@@ -20,8 +20,8 @@
 //!   is refused by name).
 //! - **One rank** is the one-process run (same bytes): nothing is decomposed.
 //!
-//! Refused by name: the GPU backend, SPH with mDBC walls (their ghost nodes reach past the
-//! halo), imposed motions.
+//! SPH runs with the scene's walls (DBC or mDBC: mDBC's fluid ghosts reach past its ghost
+//! nodes). Refused by name: the GPU backend, imposed motions.
 
 use crate::engine::{solver_error, Engine};
 use crate::error::SceneError;
@@ -32,13 +32,13 @@ use crate::run::{claim_output, drive, open_checkpoint, read_checkpoint_part, Dri
 use crate::spec::{Method, Scene};
 use crate::{ComputeBackend, RunOptions};
 use meshfree_core::{
-    Checkpoint, KernelFunction, NeighbourSearch, ParticleSet, ProbeContext, Reorder, Solver,
-    SolverError, StateError, StateRecord, StepReport, Vector,
+    BoundaryModel, Checkpoint, KernelFunction, NeighbourSearch, ParticleSet, ProbeContext, Reorder,
+    Solver, SolverError, StateError, StateRecord, StepReport, Vector,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_mpi::{DecompositionSettings, DistributedMps, DistributedSph, MpiError};
 use meshfree_neighbours::CellList;
-use meshfree_sph::{DynamicBoundary, SphSolver};
+use meshfree_sph::SphWall;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::path::Path;
@@ -148,17 +148,6 @@ fn prepare<const D: usize>(
             "imposed motions are not decomposed over MPI ranks yet: run the scene on one process",
         ));
     }
-    if scene.method == Method::Sph && scene.sph_boundary_name() != "dbc" {
-        return Err(SceneError::field(
-            "sph.boundary",
-            format!(
-                "`{}` is not decomposed over MPI ranks yet (mDBC reads the fluid at ghost nodes \
-                 that may lie beyond the halo): set `boundary = \"dbc\"` (`--boundary dbc`) or \
-                 run on one process",
-                scene.sph_boundary_name()
-            ),
-        ));
-    }
     let generated = scene.initial_particles_in::<D>()?;
     let probes = ProbeSet::new(scene, &generated)?;
     Ok((generated, probes))
@@ -176,15 +165,13 @@ fn build_engine<const D: usize>(
     let size = world.size();
     match scene.method {
         Method::Sph => {
-            let params = scene.sph_parameters_in::<D>();
-            let kernel = WendlandC2::new(params.smoothing_length())?;
-            let solver = SphSolver::with_kernel_and_boundary(
-                generated.particles.clone(),
-                params.clone(),
-                kernel,
-                DynamicBoundary,
-            )?;
-            let parameters = format!("{params:?}, boundary: dynamic boundary conditions (DBC)");
+            let solver = scene.sph_solver(generated)?;
+            let params = solver.parameters().clone();
+            let kernel = *solver.kernel();
+            let parameters = format!(
+                "{params:?}, boundary: {}",
+                BoundaryModel::<f64, D>::name(solver.boundary())
+            );
             let settings = DecompositionSettings::default();
             let inner = match part {
                 None => DistributedSph::new(world, solver, settings),
@@ -342,7 +329,7 @@ trait Decomposed<const D: usize>: Send {
     fn warnings(&self) -> &[String];
 }
 
-impl<const D: usize> Decomposed<D> for DistributedSph<f64, D> {
+impl<const D: usize> Decomposed<D> for DistributedSph<f64, D, WendlandC2<f64, D>, SphWall<f64, D>> {
     fn step(&mut self) -> Result<StepReport<f64>, MpiError> {
         DistributedSph::step(self)
     }
