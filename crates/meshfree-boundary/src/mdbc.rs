@@ -384,6 +384,7 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
             fluid_densities,
             fluid_masses,
             fluid_search,
+            idle_solids,
         } = pass;
         let view = SphSolidPass {
             time,
@@ -398,6 +399,7 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
             fluid_densities,
             fluid_masses,
             fluid_search,
+            idle_solids,
             solid_densities: &mut [],
             interaction_velocities: &mut [],
             solid_tension: &mut [],
@@ -417,7 +419,12 @@ impl<T: Real, const D: usize> SphBoundary<T, D> for ModifiedDynamicBoundary<T, D
             .par_iter_mut()
             .enumerate()
             .with_min_len(256)
-            .for_each(|(i, out)| *out = this.correct(kernel, view, i));
+            .for_each(|(i, out)| {
+                // An idle solid keeps what it had: nothing reads it in this pass.
+                if idle_solids.get(i) != Some(&true) {
+                    *out = this.correct(kernel, view, i);
+                }
+            });
         solid_densities
             .par_iter_mut()
             .zip(corrected.par_iter())
@@ -529,6 +536,7 @@ mod tests {
                 fluid_densities: &rho,
                 fluid_masses: &mass,
                 fluid_search: &search,
+                idle_solids: &[],
                 solid_densities: &mut solid_rho,
                 interaction_velocities: &mut solid_v,
                 solid_tension: &mut [],

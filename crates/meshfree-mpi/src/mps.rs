@@ -6,8 +6,8 @@ use crate::decomposition::{check_threading, DecompositionSettings, SlabDecomposi
 use crate::error::MpiError;
 use crate::exchange::{Exchange, ExchangeStats};
 use meshfree_core::{
-    Checkpoint, MpsBoundary, MpsWeight, ParameterError, ParticleSet, StateError, StateRecord,
-    StepReport, Vector,
+    Checkpoint, MpsBoundary, MpsWeight, ParameterError, ParticleKind, ParticleSet, StateError,
+    StateRecord, StepReport, Vector,
 };
 use meshfree_kernels::StandardWeight;
 use meshfree_mps::{MpsError, MpsHalo, MpsSolver, TimeStep, WallAndDummy};
@@ -305,10 +305,21 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
 
     /// Every rank's own particles, sorted by id, on `root`; `None` elsewhere. Collective.
     pub fn gather(&self, root: usize) -> Option<ParticleSet<f64, D>> {
+        self.gather_kinds(root, &|_| true)
+    }
+
+    /// [`gather`](Self::gather) of the particles whose kind `keep` accepts (a probe that reads
+    /// the fluid and the walls needs no dummy). Collective.
+    pub fn gather_kinds(
+        &self,
+        root: usize,
+        keep: &dyn Fn(ParticleKind) -> bool,
+    ) -> Option<ParticleSet<f64, D>> {
         let ghosts = self.solver.ghosts();
+        let kinds = self.solver.particles().kinds();
         self.exchange().gather_owned(
             self.solver.particles(),
-            |i| ghosts.get(i) != Some(&true),
+            |i| keep(kinds[i]) && ghosts.get(i) != Some(&true),
             root,
         )
     }

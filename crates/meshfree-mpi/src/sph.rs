@@ -8,7 +8,8 @@ use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
 use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, SphWall};
 use meshfree_core::ParameterError;
 use meshfree_core::{
-    Checkpoint, ParticleSet, Real, SphBoundary, SphKernel, StateError, StateRecord, StepReport,
+    Checkpoint, ParticleKind, ParticleSet, Real, SphBoundary, SphKernel, StateError, StateRecord,
+    StepReport,
 };
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{FreeSurfacePressure, SphSolver};
@@ -339,8 +340,24 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
     /// Every rank's owned particles (fluid and solids), sorted by id, on `root`; `None`
     /// elsewhere. Collective.
     pub fn gather(&self, root: usize) -> Option<ParticleSet<T, D>> {
+        self.gather_kinds(root, &|_| true)
+    }
+
+    /// [`gather`](Self::gather) of the particles whose kind `keep` accepts (a probe that reads
+    /// the fluid only needs no solid). Collective.
+    pub fn gather_kinds(
+        &self,
+        root: usize,
+        keep: &dyn Fn(ParticleKind) -> bool,
+    ) -> Option<ParticleSet<T, D>> {
         let x = self.exchange();
-        x.gather_owned(self.solver.particles(), self.owned_by(&x), root)
+        let owned = self.owned_by(&x);
+        let kinds = self.solver.particles().kinds();
+        x.gather_owned(
+            self.solver.particles(),
+            |i| keep(kinds[i]) && owned(i),
+            root,
+        )
     }
 
     /// This rank's own particles (its fluid, and the solids in its slab), in memory order: the

@@ -26,7 +26,7 @@
 use crate::engine::{solver_error, Engine};
 use crate::error::SceneError;
 use crate::generate::SceneParticles;
-use crate::probes::ProbeSet;
+use crate::probes::{KindsRead, ProbeSet};
 use crate::report::RunSummary;
 use crate::run::{claim_output, drive, open_checkpoint, read_checkpoint_part, Drive, Ranks};
 use crate::spec::{Method, Scene};
@@ -112,7 +112,7 @@ fn start<const D: usize>(
         None => (None, None),
     };
     // Collective: the ranks check that they were given the same particles and cut them.
-    let engine = build_engine(scene, &generated, world, part.as_ref())?;
+    let engine = build_engine(scene, &generated, probes.reads(), world, part.as_ref())?;
     let restored = record.is_some();
     drive(
         scene,
@@ -156,6 +156,7 @@ fn prepare<const D: usize>(
 fn build_engine<const D: usize>(
     scene: &Scene,
     generated: &SceneParticles<D>,
+    reads: KindsRead,
     world: SimpleCommunicator,
     part: Option<&StateRecord>,
 ) -> Result<Engine<D>, SceneError> {
@@ -189,6 +190,7 @@ fn build_engine<const D: usize>(
                 counted_at_start: fluid,
                 escaped: 0,
                 search,
+                reads,
                 kernel: Some(kernel),
                 name: format!("SPH (CPU, {size} MPI ranks)"),
             };
@@ -221,6 +223,7 @@ fn build_engine<const D: usize>(
                 counted_at_start: generated.particles.len(),
                 escaped: 0,
                 search,
+                reads,
                 kernel: None,
                 name: format!("MPS (CPU, {size} MPI ranks)"),
             };
@@ -322,7 +325,11 @@ trait Decomposed<const D: usize>: Send {
     fn step(&mut self) -> Result<StepReport<f64>, MpiError>;
     fn time(&self) -> f64;
     fn steps(&self) -> u64;
-    fn gather(&self, root: usize) -> Option<ParticleSet<f64, D>>;
+    fn gather_kinds(
+        &self,
+        root: usize,
+        keep: &dyn Fn(meshfree_core::ParticleKind) -> bool,
+    ) -> Option<ParticleSet<f64, D>>;
     fn owned_particles(&self) -> ParticleSet<f64, D>;
     fn owned_total(&self) -> usize;
     fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError>;
@@ -339,8 +346,12 @@ impl<const D: usize> Decomposed<D> for DistributedSph<f64, D, WendlandC2<f64, D>
     fn steps(&self) -> u64 {
         self.solver().steps()
     }
-    fn gather(&self, root: usize) -> Option<ParticleSet<f64, D>> {
-        DistributedSph::gather(self, root)
+    fn gather_kinds(
+        &self,
+        root: usize,
+        keep: &dyn Fn(meshfree_core::ParticleKind) -> bool,
+    ) -> Option<ParticleSet<f64, D>> {
+        DistributedSph::gather_kinds(self, root, keep)
     }
     fn owned_particles(&self) -> ParticleSet<f64, D> {
         DistributedSph::owned_particles(self)
@@ -366,8 +377,12 @@ impl<const D: usize> Decomposed<D> for DistributedMps<D> {
     fn steps(&self) -> u64 {
         self.solver().steps()
     }
-    fn gather(&self, root: usize) -> Option<ParticleSet<f64, D>> {
-        DistributedMps::gather(self, root)
+    fn gather_kinds(
+        &self,
+        root: usize,
+        keep: &dyn Fn(meshfree_core::ParticleKind) -> bool,
+    ) -> Option<ParticleSet<f64, D>> {
+        DistributedMps::gather_kinds(self, root, keep)
     }
     fn owned_particles(&self) -> ParticleSet<f64, D> {
         DistributedMps::owned_particles(self)
@@ -485,6 +500,8 @@ struct RankSolver<S, const D: usize> {
     counted_at_start: usize,
     escaped: usize,
     search: ProbeSearch<D>,
+    /// The particles the probes read: only those are gathered.
+    reads: KindsRead,
     kernel: Option<WendlandC2<f64, D>>,
     name: String,
 }
@@ -528,7 +545,8 @@ impl<S: Decomposed<D>, const D: usize> Solver<f64, D> for RankSolver<S, D> {
     /// context on the others (only rank 0 samples).
     fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, D>, SolverError> {
         let time = self.inner.time();
-        match self.inner.gather(0) {
+        let reads = self.reads;
+        match self.inner.gather_kinds(0, &|kind| reads.includes(kind)) {
             Some(all) => self.search.set(time, all)?,
             None => {
                 self.search.time = time;

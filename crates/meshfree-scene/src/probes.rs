@@ -101,10 +101,35 @@ impl<const D: usize> Probe<f64, D> for FrontProbe {
     }
 }
 
+/// Which particles a set of probes reads, from fewest to all.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum KindsRead {
+    /// Fluid particles only (gauges, the front, SPH's pressure sensors).
+    Fluid,
+    /// Fluid and MPS wall particles (MPS's pressure sensors and forces).
+    FluidAndWalls,
+    /// Every particle (SPH's forces, a user's probe).
+    All,
+}
+
+impl KindsRead {
+    /// Whether a particle of `kind` is read.
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    pub(crate) fn includes(self, kind: ParticleKind) -> bool {
+        match self {
+            Self::Fluid => kind.is_fluid(),
+            Self::FluidAndWalls => kind.is_fluid() || kind == ParticleKind::Wall,
+            Self::All => true,
+        }
+    }
+}
+
 /// The probes of a run, in scene order, ready to sample, then any a user adds. `D` is the
 /// scene's dimensions.
 pub struct ProbeSet<const D: usize = 3> {
     probes: Vec<Box<dyn Probe<f64, D>>>,
+    /// The particles the probes read.
+    reads: KindsRead,
     /// The column range of each probe in a row.
     widths: Vec<usize>,
     columns: Vec<String>,
@@ -140,6 +165,7 @@ impl<const D: usize> ProbeSet<D> {
         let layers = scene.boundary_layers();
         let initial = &generated.particles;
         let mut set = Self {
+            reads: KindsRead::Fluid,
             probes: Vec::with_capacity(scene.probes.len()),
             widths: Vec::new(),
             columns: Vec::new(),
@@ -238,29 +264,50 @@ impl<const D: usize> ProbeSet<D> {
                 }
                 ProbeSpec::Front { toward, .. } => {
                     let (axis, upper) = toward.unwrap_or(Face::MaxX).axis_and_side();
+                    let before = set.reads;
                     set.push(Box::new(FrontProbe {
                         axis: solver_axis(axis),
                         upper,
                         column: spec.column(),
                     }));
+                    set.reads = before;
                     continue;
                 }
             };
+            let reads = match &kind {
+                Kind::Gauge(_) => KindsRead::Fluid,
+                // MPS reads the nearest wall particle's pressure; SPH the fluid's.
+                Kind::Pressure { surface: None, .. } if is_mps => KindsRead::FluidAndWalls,
+                Kind::Pressure { .. } => KindsRead::Fluid,
+                // MPS sums its walls' pressures, SPH every solid's near the face.
+                Kind::Force { .. } if is_mps => KindsRead::FluidAndWalls,
+                Kind::Force { .. } => KindsRead::All,
+            };
+            let before = set.reads;
             set.push(Box::new(SceneProbe {
                 kind,
                 reading: reading.clone(),
                 column: spec.column(),
             }));
+            set.reads = before.max(reads);
         }
         Ok(set)
     }
 
     /// Adds a probe (a user's): its columns follow those already in the set.
     pub fn push(&mut self, probe: Box<dyn Probe<f64, D>>) {
+        // A probe from outside may read any particle.
+        self.reads = KindsRead::All;
         let columns = probe.columns();
         self.widths.push(columns.len());
         self.columns.extend(columns);
         self.probes.push(probe);
+    }
+
+    /// The particles the probes read (rank 0 of a decomposed run gathers only those).
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    pub(crate) fn reads(&self) -> KindsRead {
+        self.reads
     }
 
     /// Column names (`<name>_<unit>` for the scene's), one per value of a row.

@@ -804,21 +804,32 @@ fn write_checkpoint<const D: usize>(
 ) -> Result<(), SceneError> {
     let mut record = StateRecord::new();
     engine.save_state(&mut record)?;
+    let backend = engine
+        .backend()
+        .map_or(CUSTOM_BACKEND, ComputeBackend::name);
+    write_run_record(scene, dir, state, started, record, backend)?;
+    state.last_checkpoint = Some(engine.time());
+    Ok(())
+}
+
+/// Completes a checkpoint's `record` with the run's own part (the scene, the backend, the
+/// schedules and counters, the identity) and writes it, sealed, to `DIR/checkpoint.state`.
+fn write_run_record(
+    scene: &Scene,
+    dir: &Path,
+    state: &mut RunState,
+    started: Instant,
+    mut record: StateRecord,
+    backend: &str,
+) -> Result<(), SceneError> {
     record.put_text("run.scene", scene.to_toml()?);
-    record.put_text(
-        "run.backend",
-        engine
-            .backend()
-            .map_or(CUSTOM_BACKEND, ComputeBackend::name),
-    );
+    record.put_text("run.backend", backend);
     state.save_into(
         &mut record,
         state.wall_before + started.elapsed().as_secs_f64(),
     )?;
     record.put_text("run.identity", identity(scene, &record)?);
-    write_atomic(&dir.join(CHECKPOINT_FILE), &seal(record.to_bytes()))?;
-    state.last_checkpoint = Some(engine.time());
-    Ok(())
+    write_atomic(&dir.join(CHECKPOINT_FILE), &seal(record.to_bytes()))
 }
 
 /// The file of rank `rank`'s part of a checkpoint of a run over `ranks` ranks, in the set
@@ -878,18 +889,18 @@ fn write_checkpoint_parts<const D: usize>(
         let mut record = StateRecord::new();
         record.put_f64("time", engine.time());
         record.put_u64("steps", engine.steps());
-        record.put_text("run.scene", scene.to_toml()?);
-        record.put_text("run.backend", ComputeBackend::Cpu.name());
         record.put_u64("run.ranks", size as u64);
         record.put_u64("run.parts_generation", generation);
         let lines: Vec<String> = hashes.iter().map(|h| format!("{h:016x}")).collect();
         record.put_lines("run.part_hashes", &lines);
-        state.save_into(
-            &mut record,
-            state.wall_before + started.elapsed().as_secs_f64(),
+        write_run_record(
+            scene,
+            dir,
+            state,
+            started,
+            record,
+            ComputeBackend::Cpu.name(),
         )?;
-        record.put_text("run.identity", identity(scene, &record)?);
-        write_atomic(&dir.join(CHECKPOINT_FILE), &seal(record.to_bytes()))?;
     }
     state.last_checkpoint = Some(engine.time());
     Ok(())

@@ -165,6 +165,10 @@ pub struct SphSolidPass<'a, T: Real, const D: usize> {
     pub fluid_masses: &'a [T],
     /// The neighbour search over `fluid_positions`; its radius covers the kernel support.
     pub fluid_search: &'a dyn PointQuery<T, D>,
+    /// Solids that no fluid of this process reads in this pass (in a run decomposed over MPI,
+    /// the solids of other ranks beyond the halo): a model may skip them, whatever it leaves
+    /// there is not read. Empty when every solid is read (one process).
+    pub idle_solids: &'a [bool],
     /// The solids' densities: read and written by models with [`SolidDensity::Imposed`].
     pub solid_densities: &'a mut [T],
     /// The velocity the fluid sees at each solid particle (in the momentum, continuity and

@@ -133,6 +133,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             fluid_densities,
             fluid_masses: &p.mass[solid..],
             fluid_search: &self.fluid_search,
+            idle_solids: self.fields.idle.get(..solid).unwrap_or(&[]),
             solid_densities,
             interaction_velocities,
             solid_tension,
