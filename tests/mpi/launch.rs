@@ -6,6 +6,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// One MPI job at a time in this test binary: on a machine of few cores (CI has two), two jobs
+/// of 2–3 ranks each, waiting on each other's cores, take far longer than twice one.
+static ONE_JOB: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Holds the machine for one MPI job (see [`ONE_JOB`]) until dropped.
+pub fn one_job() -> std::sync::MutexGuard<'static, ()> {
+    ONE_JOB
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// The case a rank runs, and where rank 0 writes what it gathered.
 pub const CASE: &str = "MESHFREE_MPI_CASE";
 pub const OUT: &str = "MESHFREE_MPI_OUT";
@@ -63,6 +74,7 @@ pub fn spawn_ranks(
     out: &Path,
     limit: Duration,
 ) -> (std::process::ExitStatus, String) {
+    let _job = one_job();
     let exe = std::env::current_exe().unwrap();
     let mut child = Command::new("mpirun")
         .args(["--allow-run-as-root", "--oversubscribe", "-np"])
@@ -79,6 +91,9 @@ pub fn spawn_ranks(
         .env(OUT, out)
         .env("RAYON_NUM_THREADS", "1")
         .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        // A rank that waits gives its core up (OpenMPI spins by default unless it sees the
+        // machine oversubscribed, and a third rank on two cores is).
+        .env("OMPI_MCA_mpi_yield_when_idle", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -41,6 +41,8 @@ fn command(ranks: Option<usize>, args: &[&str]) -> Command {
         None => Command::new(BINARY),
         Some(n) => {
             let mut c = Command::new("mpirun");
+            // A rank that waits gives its core up (see `launch::spawn_ranks`).
+            c.env("OMPI_MCA_mpi_yield_when_idle", "1");
             c.args([
                 "--allow-run-as-root",
                 "--oversubscribe",
@@ -74,6 +76,7 @@ fn finish(mut child: Child, limit: Duration, what: &str) -> Output {
 }
 
 fn meshfree(ranks: Option<usize>, args: &[&str], limit: Duration) -> (bool, String) {
+    let _job = ranks.map(|_| crate::launch::one_job());
     let child = command(ranks, args)
         .spawn()
         .expect("mpirun (OpenMPI) on the PATH: scripts/test installs it");
@@ -330,6 +333,7 @@ fn a_killed_rank_stops_the_run_and_resume_ends_as_the_straight_run() {
     assert!(ok, "{log}");
     let kill_args = args(&killed);
     let kill_args: Vec<&str> = kill_args.iter().map(String::as_str).collect();
+    let job = crate::launch::one_job();
     let child = command(Some(2), &kill_args).spawn().unwrap();
     // The run's second complete checkpoint, then one rank (the newest process running the
     // binary on this folder) killed.
@@ -363,6 +367,7 @@ fn a_killed_rank_stops_the_run_and_resume_ends_as_the_straight_run() {
         Duration::from_secs(60),
         "the ranks after one was killed",
     );
+    drop(job);
     let ended_in = killed_at.elapsed();
     // mpirun may return before the system has reaped the rank it killed, whose lock names
     // it: wait until no process runs on the folder.

@@ -8,9 +8,11 @@
 //! - **Decisions**: whatever rests on the wall clock or a signal (how many steps a call takes,
 //!   a checkpoint's age, a stop request) is rank 0's, broadcast; a write that fails on one rank
 //!   fails the run on every rank at the same point ([`SceneError::RankFailed`] elsewhere).
-//! - **Probes** are read on rank 0 from every rank's own particles, gathered at each sample
-//!   (a probe whose support straddles a cut reads every particle it reads in one process; the
-//!   sums run in another order, so values differ from one process's by rounding).
+//! - **Probes** are read on rank 0 from every rank's own particles of the kinds they read
+//!   (the fluid; MPS's walls for its sensors and forces; every particle for SPH's forces),
+//!   gathered at each sample: a probe whose support straddles a cut reads every particle it
+//!   reads in one process; the sums run in another order, so values may differ from one
+//!   process's by rounding.
 //! - **Outputs**: rank 0 writes `probes.csv`, `summary.json` and the plots; each snapshot is one
 //!   VTU piece a rank (`snapshot_NNNNN_R.vtu`, its own particles) joined by
 //!   `snapshot_NNNNN.pvtu`, listed in `snapshots.pvd` (ParaView opens it as one dataset).
