@@ -338,67 +338,44 @@ trait Decomposed<const D: usize>: Send {
     fn warnings(&self) -> &[String];
 }
 
-impl<const D: usize> Decomposed<D> for DistributedSph<f64, D, WendlandC2<f64, D>, SphWall<f64, D>> {
-    fn step(&mut self) -> Result<StepReport<f64>, MpiError> {
-        DistributedSph::step(self)
-    }
-    fn time(&self) -> f64 {
-        DistributedSph::time(self)
-    }
-    fn steps(&self) -> u64 {
-        self.solver().steps()
-    }
-    fn gather_kinds(
-        &self,
-        root: usize,
-        keep: &dyn Fn(meshfree_core::ParticleKind) -> bool,
-    ) -> Option<ParticleSet<f64, D>> {
-        DistributedSph::gather_kinds(self, root, keep)
-    }
-    fn owned_particles(&self) -> ParticleSet<f64, D> {
-        DistributedSph::owned_particles(self)
-    }
-    fn owned_total(&self) -> usize {
-        DistributedSph::owned_total(self)
-    }
-    fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
-        DistributedSph::save_state(self, record)
-    }
-    fn warnings(&self) -> &[String] {
-        self.solver().warnings()
-    }
+/// [`Decomposed`] for a driver of `meshfree_mpi`, whose methods of the same names it forwards to.
+macro_rules! decomposed {
+    ($driver:ty) => {
+        impl<const D: usize> Decomposed<D> for $driver {
+            fn step(&mut self) -> Result<StepReport<f64>, MpiError> {
+                <$driver>::step(self)
+            }
+            fn time(&self) -> f64 {
+                <$driver>::time(self)
+            }
+            fn steps(&self) -> u64 {
+                meshfree_core::Solver::steps(self.solver())
+            }
+            fn gather_kinds(
+                &self,
+                root: usize,
+                keep: &dyn Fn(meshfree_core::ParticleKind) -> bool,
+            ) -> Option<ParticleSet<f64, D>> {
+                <$driver>::gather_kinds(self, root, keep)
+            }
+            fn owned_particles(&self) -> ParticleSet<f64, D> {
+                <$driver>::owned_particles(self)
+            }
+            fn owned_total(&self) -> usize {
+                <$driver>::owned_total(self)
+            }
+            fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
+                <$driver>::save_state(self, record)
+            }
+            fn warnings(&self) -> &[String] {
+                meshfree_core::Solver::warnings(self.solver())
+            }
+        }
+    };
 }
 
-impl<const D: usize> Decomposed<D> for DistributedMps<D> {
-    fn step(&mut self) -> Result<StepReport<f64>, MpiError> {
-        DistributedMps::step(self)
-    }
-    fn time(&self) -> f64 {
-        DistributedMps::time(self)
-    }
-    fn steps(&self) -> u64 {
-        self.solver().steps()
-    }
-    fn gather_kinds(
-        &self,
-        root: usize,
-        keep: &dyn Fn(meshfree_core::ParticleKind) -> bool,
-    ) -> Option<ParticleSet<f64, D>> {
-        DistributedMps::gather_kinds(self, root, keep)
-    }
-    fn owned_particles(&self) -> ParticleSet<f64, D> {
-        DistributedMps::owned_particles(self)
-    }
-    fn owned_total(&self) -> usize {
-        DistributedMps::owned_total(self)
-    }
-    fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
-        DistributedMps::save_state(self, record)
-    }
-    fn warnings(&self) -> &[String] {
-        meshfree_core::Solver::warnings(self.solver())
-    }
-}
+decomposed!(DistributedSph<f64, D, WendlandC2<f64, D>, SphWall<f64, D>>);
+decomposed!(DistributedMps<D>);
 
 /// Rank 0's search over the particles gathered for the probes: one cell list of the solver's
 /// interaction radius, or (SPH, whose force probe reads solids first) one over the solids and
