@@ -12,7 +12,7 @@
 //!     [--backend cpu|gpu] [--boundary dbc|mdbc]
 //! ```
 
-use meshfree::scene::{cases::AureliFlume, run, Method, RunOptions};
+use meshfree::scene::{cases::AureliFlume, run_as_launched, Method, RunOptions};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -75,7 +75,11 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match run(&scene, &options) {
+    // Under `mpirun -np N` (a build with `--features scene,mpi`) the scene is decomposed over the
+    // ranks and rank 0 reports.
+    let (result, reports) = run_as_launched(&scene, &options);
+    match result {
+        Ok(_) if !reports => ExitCode::SUCCESS,
         Ok(s) => {
             println!(
                 "Aureli dam break ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s in {:.1} s wall, {:.3e} particle-steps/s on {} ({} threads); outputs in {}",
@@ -85,7 +89,9 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: {e}");
+            if reports {
+                eprintln!("error: {e}");
+            }
             ExitCode::FAILURE
         }
     }

@@ -7,9 +7,11 @@
 //! cargo run --release --features scene --example dambreak_kleefsman -- [--method sph|mps] [--dp 0.05]
 //!     [--t-end 6] [--out out/kleefsman] [--alpha 0.01] [--snapshots 0.05] [--guards stop|warn]
 //!     [--backend cpu|gpu] [--boundary dbc|mdbc]
+//! cargo build --release --features scene,mpi --example dambreak_kleefsman
+//! mpirun -np 2 target/release/examples/dambreak_kleefsman --method mps   # decomposed
 //! ```
 
-use meshfree::scene::{cases, run, Method, RunOptions};
+use meshfree::scene::{cases, run_as_launched, Method, RunOptions};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -71,7 +73,11 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match run(&scene, &options) {
+    // Under `mpirun -np N` (a build with `--features scene,mpi`) the scene is decomposed over the
+    // ranks and rank 0 reports.
+    let (result, reports) = run_as_launched(&scene, &options);
+    match result {
+        Ok(_) if !reports => ExitCode::SUCCESS,
         Ok(s) => {
             println!(
                 "Kleefsman dam break ({}, dp = {} m): {} particles ({} fluid), {} steps to t = {:.3} s, {} escaped",
@@ -88,7 +94,9 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: {e}");
+            if reports {
+                eprintln!("error: {e}");
+            }
             ExitCode::FAILURE
         }
     }

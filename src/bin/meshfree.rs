@@ -215,46 +215,21 @@ fn report(s: &RunSummary, dir: &std::path::Path) -> ExitCode {
     }
 }
 
-/// The size of the MPI job this process was started in (OpenMPI, MPICH and Slurm's launchers
-/// say it in the environment), if more than one.
-fn mpi_job_size() -> Option<(usize, &'static str)> {
-    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"]
-        .into_iter()
-        .find_map(|name| {
-            let size: usize = std::env::var(name).ok()?.trim().parse().ok()?;
-            (size > 1).then_some((size, name))
-        })
-}
-
-/// The MPI world of a decomposed run, when started under a launcher (`None` for one process).
+/// The MPI job of a decomposed run, when started under a launcher (`None` for one process).
 #[cfg(feature = "mpi")]
-type World = Option<(
-    mpi::environment::Universe,
-    mpi::topology::SimpleCommunicator,
-)>;
+type World = Option<meshfree::scene::decomposed::LaunchedJob>;
 #[cfg(not(feature = "mpi"))]
 type World = Option<std::convert::Infallible>;
 
 /// Joins the MPI job this process was started in, if any (only a build with `mpi` can).
 #[cfg(feature = "mpi")]
 fn join_mpi_job() -> Result<World, String> {
-    if mpi_job_size().is_none() {
-        return Ok(None);
-    }
-    let (universe, level) = mpi::initialize_with_threading(mpi::Threading::Serialized)
-        .ok_or("MPI could not be initialised")?;
-    if level < mpi::Threading::Serialized {
-        return Err(format!(
-            "this MPI gives thread level {level:?}; a decomposed run needs Serialized"
-        ));
-    }
-    let world = universe.world();
-    Ok(Some((universe, world)))
+    meshfree::scene::decomposed::LaunchedJob::join().map_err(|e| e.to_string())
 }
 
 #[cfg(not(feature = "mpi"))]
 fn join_mpi_job() -> Result<World, String> {
-    match mpi_job_size() {
+    match meshfree::scene::launched_ranks() {
         // Each rank would run the whole scene into the same output folder.
         Some((size, variable)) => Err(format!(
             "started as one of {size} MPI ranks ({variable} = {size}), but this build of \
@@ -269,8 +244,7 @@ fn join_mpi_job() -> Result<World, String> {
 /// Whether this process prints (rank 0 of a decomposed run, or the only process).
 #[cfg(feature = "mpi")]
 fn prints(world: &World) -> bool {
-    use mpi::traits::Communicator;
-    world.as_ref().is_none_or(|(_, w)| w.rank() == 0)
+    world.as_ref().is_none_or(|job| job.is_root())
 }
 
 #[cfg(not(feature = "mpi"))]
@@ -280,9 +254,8 @@ fn prints(_: &World) -> bool {
 
 #[cfg(feature = "mpi")]
 fn run_scene(world: &World, scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError> {
-    use mpi::traits::Communicator;
     match world {
-        Some((_, w)) => meshfree::scene::run_decomposed(scene, options, w.duplicate()),
+        Some(job) => job.run(scene, options),
         None => run(scene, options),
     }
 }
@@ -299,9 +272,8 @@ fn resume_run(
     t_end: Option<f64>,
     options: &RunOptions,
 ) -> Result<RunSummary, SceneError> {
-    use mpi::traits::Communicator;
     match world {
-        Some((_, w)) => meshfree::scene::resume_decomposed(dir, t_end, options, w.duplicate()),
+        Some(job) => job.resume(dir, t_end, options),
         None => resume(dir, t_end, options),
     }
 }
@@ -324,10 +296,8 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let code = run_command(&world);
-    // The universe is finalised here, after every rank has returned.
-    drop(world);
-    code
+    // MPI is finalised when `world` goes, after every rank has returned.
+    run_command(&world)
 }
 
 fn run_command(world: &World) -> ExitCode {

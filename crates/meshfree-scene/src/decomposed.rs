@@ -45,6 +45,70 @@ use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::path::Path;
 
+/// The MPI job this process was started in by a launcher (`mpirun -np N`, more than one
+/// rank), joined, for a program that runs scenes decomposed when launched so and alone
+/// otherwise (the `meshfree` command, the examples):
+///
+/// ```no_run
+/// use meshfree_scene::{decomposed::LaunchedJob, run, RunOptions, Scene};
+///
+/// let scene = Scene::from_file("scenes/kleefsman.toml").unwrap();
+/// let job = LaunchedJob::join().unwrap();
+/// let summary = match &job {
+///     Some(job) => job.run(&scene, &RunOptions::default()),
+///     None => run(&scene, &RunOptions::default()),
+/// };
+/// if job.as_ref().is_none_or(|j| j.is_root()) {
+///     println!("{summary:?}");
+/// }
+/// ```
+pub struct LaunchedJob {
+    // Declared first, dropped first: the communicator before MPI is finalised.
+    world: SimpleCommunicator,
+    _universe: mpi::environment::Universe,
+}
+
+impl LaunchedJob {
+    /// Joins the job (`Threading::Serialized`) if a launcher started this process as one of
+    /// several ranks ([`crate::launched_ranks`]); `None` otherwise.
+    pub fn join() -> Result<Option<Self>, SceneError> {
+        if crate::launched_ranks().is_none() {
+            return Ok(None);
+        }
+        let (universe, level) = mpi::initialize_with_threading(mpi::Threading::Serialized)
+            .ok_or_else(|| SceneError::Backend("MPI could not be initialised".into()))?;
+        if level < mpi::Threading::Serialized {
+            return Err(SceneError::Backend(format!(
+                "this MPI gives thread level {level:?}; a decomposed run needs Serialized"
+            )));
+        }
+        Ok(Some(Self {
+            world: universe.world(),
+            _universe: universe,
+        }))
+    }
+
+    /// Whether this is rank 0 (which prints and writes the run's files).
+    pub fn is_root(&self) -> bool {
+        self.world.rank() == 0
+    }
+
+    /// [`run_decomposed`] on the job's ranks.
+    pub fn run(&self, scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError> {
+        run_decomposed(scene, options, self.world.duplicate())
+    }
+
+    /// [`resume_decomposed`] on the job's ranks.
+    pub fn resume(
+        &self,
+        dir: &Path,
+        t_end: Option<f64>,
+        options: &RunOptions,
+    ) -> Result<RunSummary, SceneError> {
+        resume_decomposed(dir, t_end, options, self.world.duplicate())
+    }
+}
+
 /// Runs `scene` decomposed over the ranks of `world` (every rank calls it with the same
 /// scene): the outputs of [`crate::run`], written as the module documentation says. MPI must
 /// be initialised with `Threading::Serialized` or above. With one rank this is [`crate::run`].

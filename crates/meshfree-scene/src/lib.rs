@@ -60,7 +60,9 @@ pub use generate::{GeneratedWater, Owner, SceneParticles};
 pub use output::{write_atomic, ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
 pub use report::RunSummary;
-pub use run::{resume, run, run_engine, RunOptions, CHECKPOINT_FILE};
+pub use run::{
+    launched_ranks, resume, run, run_as_launched, run_engine, RunOptions, CHECKPOINT_FILE,
+};
 pub use spec::{
     Comparison, Domain, Face, FluidBlock, FluidProperties, Guards, LinearMotionSpec, Method,
     MpsSettings, OutputSettings, Placement, Point, ProbeSpec, Scene, SceneBuilder, Shape, Solid,

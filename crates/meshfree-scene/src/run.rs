@@ -67,8 +67,52 @@ impl Default for RunOptions {
 /// [`SceneError::Interrupted`]); errors before the run starts ([`SceneError::Field`],
 /// [`SceneError::Resources`], [`SceneError::Locked`]…) write nothing.
 pub fn run(scene: &Scene, options: &RunOptions) -> Result<RunSummary, SceneError> {
+    refuse_if_launched()?;
     scene.validate()?;
     execute(scene, options, None)
+}
+
+/// Runs `scene` as this process was started: decomposed over the ranks of the MPI job a
+/// launcher started it in (`mpirun -np N`, a build with the `mpi` feature:
+/// [`crate::decomposed::LaunchedJob`]), or alone ([`run`]). Returns the run's outcome and
+/// whether this process reports it (rank 0, or the only process). It joins and leaves MPI
+/// itself, which a process can do once: call it once.
+pub fn run_as_launched(
+    scene: &Scene,
+    options: &RunOptions,
+) -> (Result<RunSummary, SceneError>, bool) {
+    #[cfg(feature = "mpi")]
+    match crate::decomposed::LaunchedJob::join() {
+        Ok(Some(job)) => return (job.run(scene, options), job.is_root()),
+        Ok(None) => {}
+        Err(e) => return (Err(e), true),
+    }
+    (run(scene, options), true)
+}
+
+/// The size of the MPI job this process was started in, and the variable that says it
+/// (OpenMPI's, MPICH's and Slurm's launchers set one), if more than one rank.
+pub fn launched_ranks() -> Option<(usize, &'static str)> {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"]
+        .into_iter()
+        .find_map(|name| {
+            let size: usize = std::env::var(name).ok()?.trim().parse().ok()?;
+            (size > 1).then_some((size, name))
+        })
+}
+
+/// A one-process run started as one of several MPI ranks would run the whole scene on every
+/// rank into the same folder: refused by name.
+fn refuse_if_launched() -> Result<(), SceneError> {
+    match launched_ranks() {
+        Some((size, variable)) => Err(SceneError::Backend(format!(
+            "this process is one of {size} MPI ranks ({variable} = {size}), and a one-process \
+             run would run the whole scene on every rank into the same folder: decompose it \
+             with `meshfree_scene::run_decomposed` (feature `mpi`; `meshfree run` does under \
+             mpirun), or run it without mpirun"
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Goes on with the run whose output folder is `dir`, from its last checkpoint
@@ -81,6 +125,7 @@ pub fn resume(
     t_end: Option<f64>,
     options: &RunOptions,
 ) -> Result<RunSummary, SceneError> {
+    refuse_if_launched()?;
     let (scene, record) = open_checkpoint(dir, t_end)?;
     if let Ok(ranks) = record.u64("run.ranks") {
         return Err(SceneError::Checkpoint {
@@ -194,6 +239,7 @@ pub fn run_engine<const D: usize>(
     probes: ProbeSet<D>,
     options: &RunOptions,
 ) -> Result<RunSummary, SceneError> {
+    refuse_if_launched()?;
     scene.validate()?;
     scene.check_dimensions::<D>()?;
     let mut engine = engine;
