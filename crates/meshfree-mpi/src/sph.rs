@@ -526,6 +526,34 @@ fn fluid_histogram<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<
 }
 
 /// What an SPH boundary model needs of a decomposed run's halo beyond the kernel's reach.
+///
+/// # Example
+/// A model that sets each solid's density from the fluid up to `depth` beyond it:
+/// ```
+/// use meshfree_core::{BoundaryModel, ParticleKind, SolidDensity, SphBoundary, SphKernel, SphSolidPass};
+/// use meshfree_mpi::HaloBoundary;
+///
+/// struct DeepWall { depth: f64 }
+/// impl BoundaryModel<f64, 2> for DeepWall {
+///     fn name(&self) -> &str { "deep wall" }
+///     fn layer_kinds(&self, _support: f64, _spacing: f64) -> Vec<ParticleKind> {
+///         vec![ParticleKind::Boundary; 3]
+///     }
+/// }
+/// impl SphBoundary<f64, 2> for DeepWall {
+///     fn solid_density(&self, _rho0: f64) -> SolidDensity<f64> { SolidDensity::Imposed }
+///     fn before_interaction<K: SphKernel<f64, 2>>(&mut self, _k: &K, pass: SphSolidPass<'_, f64, 2>) {
+///         pass.solid_densities.fill(pass.rho0);
+///     }
+/// }
+/// impl HaloBoundary<f64, 2> for DeepWall {
+///     // The fluid within `solid_reach` of the point `depth` beyond the solid.
+///     fn fluid_beyond_solids(&self, _axis: usize, solid_reach: f64) -> f64 {
+///         self.depth + solid_reach
+///     }
+/// }
+/// assert_eq!(DeepWall { depth: 0.25 }.fluid_beyond_solids(0, 0.5), 0.75);
+/// ```
 pub trait HaloBoundary<T: Real, const D: usize>: SphBoundary<T, D> {
     /// How much further than `solid_reach` (how far from a rank's slab a solid is read by its
     /// fluid), along the cut `axis`, the fluid ghosts must reach so that the rank computes the
