@@ -5,6 +5,7 @@
 use crate::decomposition::{check_threading, DecompositionSettings, SlabDecomposition};
 use crate::error::MpiError;
 use crate::exchange::{Exchange, ExchangeStats};
+use crate::pack::subset;
 use meshfree_core::{
     Checkpoint, MpsBoundary, MpsWeight, ParameterError, ParticleKind, ParticleSet, StateError,
     StateRecord, StepReport, Vector,
@@ -198,11 +199,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
         let keep: Vec<usize> = (0..p.len())
             .filter(|&i| ghosts.get(i) != Some(&true))
             .collect();
-        let mut kept = ParticleSet::with_capacity(keep.len());
-        for &i in &keep {
-            kept.push_state(p.state(i));
-        }
-        record.put_particles("particles", &kept);
+        record.put_particles("particles", &subset(p, keep.iter().copied()));
         let density = record.f64s("number_density")?;
         let density: Vec<f64> = keep.iter().map(|&i| density[i]).collect();
         record.put_f64s("number_density", density);
@@ -329,11 +326,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
     pub fn owned_particles(&self) -> ParticleSet<f64, D> {
         let ghosts = self.solver.ghosts();
         let p = self.solver.particles();
-        let mut set = ParticleSet::with_capacity(self.owned);
-        for i in (0..p.len()).filter(|&i| ghosts.get(i) != Some(&true)) {
-            set.push_state(p.state(i));
-        }
-        set
+        subset(p, (0..p.len()).filter(|&i| ghosts.get(i) != Some(&true)))
     }
 
     /// Moves the particles to the ranks that own them and renews the ghosts and the halo plan.

@@ -1,7 +1,19 @@
 //! Particles as flat `f64` records for MPI buffers: every field of a [`ParticleState`], in f64
 //! whatever `T` is (exact for `f32` and `f64` values, and for ids and kinds).
 
-use meshfree_core::{ParticleKind, ParticleState, Real, Vector};
+use meshfree_core::{ParticleKind, ParticleSet, ParticleState, Real, Vector};
+
+/// The particles of `p` at `indices`, in that order.
+pub fn subset<T: Real, const D: usize>(
+    p: &ParticleSet<T, D>,
+    indices: impl IntoIterator<Item = usize>,
+) -> ParticleSet<T, D> {
+    let mut set = ParticleSet::new();
+    for i in indices {
+        set.push_state(p.state(i));
+    }
+    set
+}
 
 /// Length of one particle's record: id, kind, mass, density, pressure, position, velocity.
 pub const fn record_len(dimensions: usize) -> usize {

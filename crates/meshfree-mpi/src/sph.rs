@@ -5,6 +5,7 @@
 use crate::decomposition::{check_threading, DecompositionSettings, SlabDecomposition};
 use crate::error::MpiError;
 use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
+use crate::pack::subset;
 use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, SphWall};
 use meshfree_core::ParameterError;
 use meshfree_core::{
@@ -198,11 +199,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
         let keep: Vec<usize> = (0..p.len())
             .filter(|&i| i < solid || !is_ghost(ghosts, i))
             .collect();
-        let mut kept = ParticleSet::with_capacity(keep.len());
-        for &i in &keep {
-            kept.push_state(p.state(i));
-        }
-        record.put_particles("particles", &kept);
+        record.put_particles("particles", &subset(p, keep.iter().copied()));
         if record.names().any(|n| n == "body") {
             let body = record.u32s("body")?.to_vec();
             let origin = record.vectors::<T, D>("origin", p.len())?;
@@ -366,11 +363,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
         let x = self.exchange();
         let owned = self.owned_by(&x);
         let p = self.solver.particles();
-        let mut set = ParticleSet::with_capacity(self.owned_fluid);
-        for i in (0..p.len()).filter(|&i| owned(i)) {
-            set.push_state(p.state(i));
-        }
-        set
+        subset(p, (0..p.len()).filter(|&i| owned(i)))
     }
 
     /// Whether the particle at memory index `i` is this rank's: a fluid particle that is not a
