@@ -30,7 +30,9 @@ use crate::error::SceneError;
 use crate::generate::SceneParticles;
 use crate::probes::{KindsRead, ProbeSet};
 use crate::report::RunSummary;
-use crate::run::{claim_output, drive, open_checkpoint, read_checkpoint_part, Drive, Ranks};
+use crate::run::{
+    agreed, claim_output, drive, open_checkpoint, read_checkpoint_part, Drive, Ranks,
+};
 use crate::spec::{Method, Scene};
 use crate::{ComputeBackend, RunOptions};
 use meshfree_core::{
@@ -121,9 +123,10 @@ pub fn run_decomposed(
     if world.size() == 1 {
         return crate::run(scene, options);
     }
+    let ranks = MpiRanks::new(&world);
     match scene.dimensions {
-        2 => start::<2>(scene, options, world, None),
-        _ => start::<3>(scene, options, world, None),
+        2 => start::<2>(scene, options, world, &ranks, None),
+        _ => start::<3>(scene, options, world, &ranks, None),
     }
 }
 
@@ -147,8 +150,8 @@ pub fn resume_decomposed(
     });
     let (scene, record, part) = agreed(&ranks, opened)?;
     match scene.dimensions {
-        2 => start::<2>(&scene, options, world, Some((record, part))),
-        _ => start::<3>(&scene, options, world, Some((record, part))),
+        2 => start::<2>(&scene, options, world, &ranks, Some((record, part))),
+        _ => start::<3>(&scene, options, world, &ranks, Some((record, part))),
     }
 }
 
@@ -159,24 +162,21 @@ fn start<const D: usize>(
     scene: &Scene,
     options: &RunOptions,
     world: SimpleCommunicator,
+    ranks: &MpiRanks,
     resumed: Resumed,
 ) -> Result<RunSummary, SceneError> {
-    let ranks = MpiRanks::new(&world);
     // What may fail on one rank only (a file) is agreed before the first collective of the
     // solver's construction.
     let prepared = prepare::<D>(scene, options);
-    let (generated, probes) = agreed(&ranks, prepared)?;
+    let (generated, probes) = agreed(ranks, prepared)?;
     // Rank 0 makes and locks the folder before any rank writes into it.
     let claimed = if ranks.rank == 0 {
         claim_output(scene).map(|(estimate, lock)| (estimate, Some(lock)))
     } else {
         scene.check_resources().map(|estimate| (estimate, None))
     };
-    let (estimate, lock) = agreed(&ranks, claimed)?;
-    let (part, record) = match resumed {
-        Some((record, part)) => (Some(part), Some(record)),
-        None => (None, None),
-    };
+    let (estimate, lock) = agreed(ranks, claimed)?;
+    let (record, part) = resumed.unzip();
     // Collective: the ranks check that they were given the same particles and cut them.
     let engine = build_engine(scene, &generated, probes.reads(), world, part.as_ref())?;
     let restored = record.is_some();
@@ -190,7 +190,7 @@ fn start<const D: usize>(
             resume_from: record,
             estimate,
             lock,
-            ranks: Some(&ranks),
+            ranks: Some(ranks),
             restored,
         },
     )
@@ -251,7 +251,7 @@ fn build_engine<const D: usize>(
                 kernel.support_radius() + params.neighbour_skin,
                 true,
             )?;
-            let mut rank = RankSolver {
+            let rank = RankSolver {
                 inner,
                 counted_at_start: fluid,
                 escaped: 0,
@@ -260,13 +260,7 @@ fn build_engine<const D: usize>(
                 kernel: Some(kernel),
                 name: format!("SPH (CPU, {size} MPI ranks)"),
             };
-            rank.escaped = rank.count_escaped();
-            Ok(Engine::from_parts(
-                meshfree_core::boxed(rank),
-                false,
-                format!("cpu, {size} MPI ranks"),
-                parameters,
-            ))
+            Ok(rank.into_engine(false, size, parameters))
         }
         Method::Mps => {
             let solver = scene.mps_solver(generated)?;
@@ -284,7 +278,7 @@ fn build_engine<const D: usize>(
                 params.effective_radius(),
                 false,
             )?;
-            let mut rank = RankSolver {
+            let rank = RankSolver {
                 inner,
                 counted_at_start: generated.particles.len(),
                 escaped: 0,
@@ -293,13 +287,7 @@ fn build_engine<const D: usize>(
                 kernel: None,
                 name: format!("MPS (CPU, {size} MPI ranks)"),
             };
-            rank.escaped = rank.count_escaped();
-            Ok(Engine::from_parts(
-                meshfree_core::boxed(rank),
-                true,
-                format!("cpu, {size} MPI ranks"),
-                parameters,
-            ))
+            Ok(rank.into_engine(true, size, parameters))
         }
     }
 }
@@ -315,17 +303,6 @@ fn solver_failure(e: MpiError) -> SolverError {
         MpiError::Sph(e) => SolverError::new(e),
         MpiError::Mps(e) => SolverError::new(e),
         other => SolverError::new(other),
-    }
-}
-
-/// The result `mine` if no rank failed; otherwise this rank's own error, or the lowest failing
-/// rank's ([`SceneError::RankFailed`]).
-fn agreed<X>(ranks: &MpiRanks, mine: Result<X, SceneError>) -> Result<X, SceneError> {
-    let failed = ranks.first_failure(mine.as_ref().err().map(ToString::to_string));
-    match (mine, failed) {
-        (Err(e), _) => Err(e),
-        (Ok(_), Some((rank, message))) => Err(SceneError::RankFailed { rank, message }),
-        (Ok(x), None) => Ok(x),
     }
 }
 
@@ -553,6 +530,20 @@ impl<S: Decomposed<D>, const D: usize> RankSolver<S, D> {
     fn count_escaped(&self) -> usize {
         self.counted_at_start
             .saturating_sub(self.inner.owned_total())
+    }
+}
+
+impl<S: Decomposed<D> + 'static, const D: usize> RankSolver<S, D> {
+    /// The engine the run loop drives, with the particles removed so far (a resumed run's)
+    /// counted over the ranks. Collective.
+    fn into_engine(mut self, whole_steps_only: bool, size: i32, parameters: String) -> Engine<D> {
+        self.escaped = self.count_escaped();
+        Engine::from_parts(
+            meshfree_core::boxed(self),
+            whole_steps_only,
+            format!("cpu, {size} MPI ranks"),
+            parameters,
+        )
     }
 }
 

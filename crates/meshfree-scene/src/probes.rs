@@ -264,13 +264,12 @@ impl<const D: usize> ProbeSet<D> {
                 }
                 ProbeSpec::Front { toward, .. } => {
                     let (axis, upper) = toward.unwrap_or(Face::MaxX).axis_and_side();
-                    let before = set.reads;
-                    set.push(Box::new(FrontProbe {
+                    let front = FrontProbe {
                         axis: solver_axis(axis),
                         upper,
                         column: spec.column(),
-                    }));
-                    set.reads = before;
+                    };
+                    set.push_reading(Box::new(front), KindsRead::Fluid);
                     continue;
                 }
             };
@@ -283,13 +282,12 @@ impl<const D: usize> ProbeSet<D> {
                 Kind::Force { .. } if is_mps => KindsRead::FluidAndWalls,
                 Kind::Force { .. } => KindsRead::All,
             };
-            let before = set.reads;
-            set.push(Box::new(SceneProbe {
+            let probe = SceneProbe {
                 kind,
                 reading: reading.clone(),
                 column: spec.column(),
-            }));
-            set.reads = before.max(reads);
+            };
+            set.push_reading(Box::new(probe), reads);
         }
         Ok(set)
     }
@@ -297,7 +295,12 @@ impl<const D: usize> ProbeSet<D> {
     /// Adds a probe (a user's): its columns follow those already in the set.
     pub fn push(&mut self, probe: Box<dyn Probe<f64, D>>) {
         // A probe from outside may read any particle.
-        self.reads = KindsRead::All;
+        self.push_reading(probe, KindsRead::All);
+    }
+
+    /// Adds a probe that reads the particles `reads` says.
+    fn push_reading(&mut self, probe: Box<dyn Probe<f64, D>>, reads: KindsRead) {
+        self.reads = self.reads.max(reads);
         let columns = probe.columns();
         self.widths.push(columns.len());
         self.columns.extend(columns);

@@ -366,13 +366,22 @@ fn decided(ranks: Option<&dyn Ranks>, flag: bool) -> bool {
     ranks.map_or(flag, |r| r.root_flag(flag))
 }
 
-/// After a stretch in which a rank may have failed on its own (a write): every rank takes
-/// the lowest failing rank's error, the failing rank its own.
+/// `mine` if no rank failed; otherwise this rank's own error, or the lowest failing rank's
+/// ([`SceneError::RankFailed`]). Collective.
+pub(crate) fn agreed<X>(ranks: &dyn Ranks, mine: Result<X, SceneError>) -> Result<X, SceneError> {
+    let failed = ranks.first_failure(mine.as_ref().err().map(ToString::to_string));
+    match (mine, failed) {
+        (Err(e), _) => Err(e),
+        (Ok(_), Some((rank, message))) => Err(SceneError::RankFailed { rank, message }),
+        (Ok(x), None) => Ok(x),
+    }
+}
+
+/// After a stretch in which a rank may have failed on its own (a write): [`agreed`] on the
+/// run's failure.
 fn agree_failure(ranks: Option<&dyn Ranks>, failure: &mut Option<SceneError>) {
-    let Some(ranks) = ranks else { return };
-    let first = ranks.first_failure(failure.as_ref().map(ToString::to_string));
-    if let (None, Some((rank, message))) = (failure.as_ref(), first) {
-        *failure = Some(SceneError::RankFailed { rank, message });
+    if let Some(ranks) = ranks {
+        *failure = agreed(ranks, failure.take().map_or(Ok(()), Err)).err();
     }
 }
 
@@ -537,8 +546,6 @@ pub(crate) fn drive<const D: usize>(
             files: state.files.clone(),
         }
     };
-    // A decomposed run's snapshot piece: this rank's own particles.
-    let mut local = meshfree_core::ParticleSet::<f64, D>::new();
     agree_failure(ranks, &mut failure);
     while failure.is_none() {
         let t = engine.time();
@@ -609,7 +616,7 @@ pub(crate) fn drive<const D: usize>(
                     None => series.write(t, ctx.particles),
                     Some(r) => {
                         let _ = ctx;
-                        write_snapshot_piece(&mut engine, series, &mut local, r, t)
+                        write_snapshot_piece(&mut engine, series, r, t)
                     }
                 };
                 if let Err(e) = written {
@@ -922,14 +929,8 @@ fn write_checkpoint_parts<const D: usize>(
         let path = dir.join(checkpoint_part_file(rank, size, generation));
         write_atomic(&path, &bytes).map(|()| Fnv64::of(&bytes))
     });
-    let failed = ranks.first_failure(written.as_ref().err().map(ToString::to_string));
-    let hashes = ranks.all_values(*written.as_ref().unwrap_or(&0));
-    let hash = match (written, failed) {
-        (Err(e), _) => return Err(e),
-        (Ok(_), Some((rank, message))) => return Err(SceneError::RankFailed { rank, message }),
-        (Ok(hash), None) => hash,
-    };
-    debug_assert_eq!(hashes[rank], hash);
+    let hash = agreed(ranks, written)?;
+    let hashes = ranks.all_values(hash);
     state.checkpoint_generation = 1 - generation;
     if rank == 0 {
         let mut record = StateRecord::new();
@@ -1011,12 +1012,12 @@ pub(crate) fn read_checkpoint_part(
 fn write_snapshot_piece<const D: usize>(
     engine: &mut Engine<D>,
     series: &mut Snapshots,
-    local: &mut meshfree_core::ParticleSet<f64, D>,
     ranks: &dyn Ranks,
     time: f64,
 ) -> Result<(), SceneError> {
-    engine.read_state(local)?;
-    series.write_piece(ranks.rank(), local)?;
+    let mut own = meshfree_core::ParticleSet::new();
+    engine.read_state(&mut own)?;
+    series.write_piece(ranks.rank(), &own)?;
     if ranks.rank() == 0 {
         series.write_parallel(time, ranks.size())
     } else {
