@@ -17,11 +17,12 @@ use meshfree::boundary::{ModifiedDynamicBoundary, Slip, SphWall, TankBox, WallGe
 use meshfree::cases::DamBreak2d;
 use meshfree::core::measure::front_position;
 use meshfree::core::{
-    boxed, BoundaryModel, Checkpoint, DynSolver, ParticleKind, ParticleSet, Probe, ProbeContext,
-    SolidDensity, Solver, SphBoundary, SphKernel, SphSolidPass, SphWallForcePass, StepReport,
-    Vector, WallTension,
+    boxed, BoundaryModel, Checkpoint, DynSolver, Hooked, PairSchedule, ParticleKind, ParticleSet,
+    Probe, ProbeContext, SearchHooks, SearchQuery, SolidDensity, Solver, SphBoundary, SphKernel,
+    SphSolidPass, SphWallForcePass, StepReport, Vector, WallTension,
 };
 use meshfree::kernels::WendlandC2;
+use meshfree::neighbours::CellList;
 use meshfree::scene::{cases, run_engine, Engine, Method, ProbeSet, RunOptions, RunSummary};
 use meshfree::sph::{DynamicBoundary, SphError, SphParameters, SphSolver};
 use std::error::Error;
@@ -248,13 +249,38 @@ pub struct WallRun {
     pub lowest: f64,
     /// For the repulsive wall: its passes, force passes and largest push (m/s²).
     pub repulsion: Option<(u64, u64, f64)>,
+    /// For the counted search: its neighbour queries and rebuilds.
+    pub search: Option<(u64, u64)>,
     /// Steps taken.
     pub steps: u64,
 }
 
+/// A user's search hooks: counts the queries of particles' neighbours and the rebuilds of the
+/// search they wrap (a [`Hooked`] cell list: every query still goes to the cell list's own
+/// fast path).
+#[derive(Default)]
+pub struct QueryCounter {
+    /// Queries of a particle's neighbours (all, within a radius, or forward).
+    pub queries: AtomicU64,
+    /// Rebuilds.
+    pub rebuilds: u64,
+}
+
+impl<const D: usize> SearchHooks<f64, D> for QueryCounter {
+    fn before_update(&mut self, _positions: &[Vector<f64, D>]) {
+        self.rebuilds += 1;
+    }
+    fn on_query(&self, query: SearchQuery) {
+        if query != SearchQuery::NearPoint {
+            self.queries.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
 /// The 2D dam break of Koshizuka & Oka (a 1 m × 2 m column in a 4 m tank) at spacing `dp` to
 /// `t_end`, with DBC, mDBC and [`MonaghanKajtarWall`], each from the particles its own
-/// `layer_kinds` asks for.
+/// `layer_kinds` asks for, and DBC again with its fluid's cell list wrapped in a
+/// [`QueryCounter`].
 pub fn dam_break_walls(dp: f64, t_end: f64) -> Result<Vec<WallRun>, Box<dyn Error>> {
     let case = DamBreak2d::koshizuka_oka();
     let setup = |model: &dyn BoundaryModel<f64, 2>| -> Result<_, Box<dyn Error>> {
@@ -270,11 +296,12 @@ pub fn dam_break_walls(dp: f64, t_end: f64) -> Result<Vec<WallRun>, Box<dyn Erro
         let kernel = WendlandC2::new(params.smoothing_length())?;
         Ok((particles, params, kernel))
     };
-    fn run<B: SphBoundary<f64, 2>>(
+    fn run<B: SphBoundary<f64, 2>, S: PairSchedule<f64, 2>>(
         wall: &'static str,
-        mut solver: SphSolver<f64, 2, WendlandC2<f64, 2>, B>,
+        mut solver: SphSolver<f64, 2, WendlandC2<f64, 2>, B, S>,
         t_end: f64,
         repulsion: impl Fn(&B) -> Option<(u64, u64, f64)>,
+        counted: impl Fn(&S) -> Option<(u64, u64)>,
     ) -> Result<WallRun, Box<dyn Error>> {
         let fluid_before = solver.fluid_positions().len();
         let mut front = Vec::new();
@@ -299,13 +326,14 @@ pub fn dam_break_walls(dp: f64, t_end: f64) -> Result<Vec<WallRun>, Box<dyn Erro
             fluid: (fluid_before, solver.fluid_positions().len()),
             lowest,
             repulsion: repulsion(solver.boundary()),
+            search: counted(solver.fluid_search()),
             steps: solver.steps(),
         })
     }
     let mut runs = Vec::new();
     let (particles, params, kernel) = setup(&DynamicBoundary)?;
     let dbc = SphSolver::with_kernel_and_boundary(particles, params, kernel, DynamicBoundary)?;
-    runs.push(run("DBC", dbc, t_end, |_| None)?);
+    runs.push(run("DBC", dbc, t_end, |_| None, |_| None)?);
 
     let (particles, params, kernel) = setup(&DynamicBoundary)?;
     let tank = WallGeometry {
@@ -320,7 +348,7 @@ pub fn dam_break_walls(dp: f64, t_end: f64) -> Result<Vec<WallRun>, Box<dyn Erro
     let mdbc = ModifiedDynamicBoundary::from_geometry(&particles, &tank, dp, Slip::WallVelocity);
     let mdbc =
         SphSolver::with_kernel_and_boundary(particles, params, kernel, SphWall::Modified(mdbc))?;
-    runs.push(run("mDBC", mdbc, t_end, |_| None)?);
+    runs.push(run("mDBC", mdbc, t_end, |_| None, |_| None)?);
 
     let kernel = WendlandC2::<f64, 2>::new(1.5 * dp)?;
     let layers =
@@ -333,6 +361,29 @@ pub fn dam_break_walls(dp: f64, t_end: f64) -> Result<Vec<WallRun>, Box<dyn Erro
         mk,
         t_end,
         |w: &MonaghanKajtarWall| Some((w.passes, w.pushes, w.largest_push)),
+        |_| None,
+    )?);
+
+    // DBC again, its fluid found by the cell list the solver would build, wrapped.
+    let (particles, params, kernel) = setup(&DynamicBoundary)?;
+    let radius = kernel.support_radius() + params.neighbour_skin;
+    let cells = CellList::with_subdivision(
+        params.domain_min,
+        params.domain_max,
+        radius,
+        params.cells_per_support as usize,
+    )?;
+    let search = Hooked::new(cells, QueryCounter::default());
+    let counted = SphSolver::with_search(particles, params, kernel, DynamicBoundary, search)?;
+    runs.push(run(
+        "DBC, counted search",
+        counted,
+        t_end,
+        |_| None,
+        |s: &Hooked<CellList<f64, 2>, QueryCounter>| {
+            let hooks = s.hooks();
+            Some((hooks.queries.load(Ordering::Relaxed), hooks.rebuilds))
+        },
     )?);
     Ok(runs)
 }
@@ -524,6 +575,8 @@ fn main() -> Result<(), Box<dyn Error>> {
             r.steps,
             r.repulsion.map_or(String::new(), |(p, f, a)| format!(
                 ", {p} passes, {f} force passes, largest push {a:.1} m/s²"
+            )) + &r.search.map_or(String::new(), |(q, b)| format!(
+                ", {q} neighbour queries, {b} rebuilds"
             ))
         );
     }

@@ -123,7 +123,10 @@ fn the_repulsive_wall_holds_the_dam_break_and_its_front_follows_dbc_and_the_data
     let data = common::read_pairs(&common::measured_data("koshizuka_oka_1996_front.csv"));
     let runs = custom_parts::dam_break_walls(0.05, 0.62).unwrap();
     let names: Vec<&str> = runs.iter().map(|r| r.wall).collect();
-    assert_eq!(names, ["DBC", "mDBC", "Monaghan-Kajtar"]);
+    assert_eq!(
+        names,
+        ["DBC", "mDBC", "Monaghan-Kajtar", "DBC, counted search"]
+    );
     for r in &runs {
         assert_eq!(r.fluid.0, r.fluid.1, "{}: particles lost", r.wall);
         assert!(
@@ -146,4 +149,27 @@ fn the_repulsive_wall_holds_the_dam_break_and_its_front_follows_dbc_and_the_data
             "t = {t:.2}: front {x} against DBC's {x_dbc}"
         );
     }
+    // The user's hooks on the cell list count without changing a bit: every query went to the
+    // cell list's own method (a fallback to a trait default would visit in another order).
+    let counted = &runs[3];
+    assert_eq!(
+        counted.front, runs[0].front,
+        "the hooked search changed the run"
+    );
+    assert_eq!(counted.steps, runs[0].steps);
+    let (queries, rebuilds) = counted.search.unwrap();
+    // Each of a step's two interactions asks for every fluid particle's neighbours at least
+    // once; the search is rebuilt at the start and at most once a stage (two a step: the
+    // Symplectic scheme moves the particles at its half step and at its end).
+    let fluid = counted.fluid.0 as u64;
+    assert!(
+        queries >= 2 * fluid * counted.steps,
+        "{queries} queries for {fluid} particles over {} steps",
+        counted.steps
+    );
+    assert!(
+        (1..=2 * counted.steps + 1).contains(&rebuilds),
+        "{rebuilds} rebuilds in {} steps",
+        counted.steps
+    );
 }

@@ -43,8 +43,9 @@ pub use permutation::{Permutation, Reorder};
 pub use real::{Real, Vector};
 pub use state::{Checkpoint, StateError, StateRecord};
 pub use traits::{
-    boxed, Backend, BoundaryError, BoundaryModel, DynSolver, KernelFunction, KernelRef, Motion,
-    MpsBoundary, MpsWeight, Neighbour, NeighbourSearch, PairSchedule, PointQuery, Probe,
-    ProbeContext, SolidDensity, Solver, SolverError, SphBoundary, SphKernel, SphPhysics,
-    SphSolidPass, SphWallForcePass, StepReport, WallSurface, WallTension, FORWARD_BATCH,
+    boxed, Backend, BoundaryError, BoundaryModel, DynSolver, Hooked, KernelFunction, KernelRef,
+    Motion, MpsBoundary, MpsWeight, Neighbour, NeighbourSearch, PairSchedule, PointQuery, Probe,
+    ProbeContext, SearchHooks, SearchQuery, SolidDensity, Solver, SolverError, SphBoundary,
+    SphKernel, SphPhysics, SphSolidPass, SphWallForcePass, StepReport, WallSurface, WallTension,
+    FORWARD_BATCH,
 };

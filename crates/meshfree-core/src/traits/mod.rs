@@ -4,6 +4,7 @@
 //! | trait | implemented by | swap it to change |
 //! | --- | --- | --- |
 //! | [`NeighbourSearch`] | `meshfree-neighbours` (cell lists, brute force) | how pairs are found |
+//! | [`SearchHooks`] (on a search: [`Hooked`]) | downstream code | what happens around each query (count, time, check) |
 //! | [`SphKernel`] | `meshfree-kernels` (Wendland, cubic and quintic splines) | the SPH smoothing kernel |
 //! | [`MpsWeight`] | `meshfree-kernels` (Eq. 8 and smooth alternatives) | the MPS weight function |
 //! | [`BoundaryModel`], [`SphBoundary`], [`MpsBoundary`] | `meshfree-boundary` (DBC, mDBC, MPS wall + dummy) | how solids are represented |
@@ -16,6 +17,7 @@ mod kernel;
 mod neighbour;
 mod probe;
 mod solver;
+mod wrapped;
 
 pub use boundary::{
     BoundaryError, BoundaryModel, Motion, MpsBoundary, SolidDensity, SphBoundary, SphPhysics,
@@ -25,3 +27,4 @@ pub use kernel::{KernelFunction, KernelRef, MpsWeight, SphKernel};
 pub use neighbour::{Neighbour, NeighbourSearch, PairSchedule, PointQuery, FORWARD_BATCH};
 pub use probe::{Probe, ProbeContext};
 pub use solver::{boxed, Backend, DynSolver, Solver, SolverError, StepReport};
+pub use wrapped::{Hooked, SearchHooks, SearchQuery};
