@@ -127,6 +127,17 @@ impl SceneError {
     }
 }
 
+/// A file a writer of `meshfree-run` could not write: [`SceneError::Io`] (the same path and
+/// message).
+impl From<meshfree_run::OutputError> for SceneError {
+    fn from(e: meshfree_run::OutputError) -> Self {
+        Self::Io {
+            path: e.path,
+            message: e.message,
+        }
+    }
+}
+
 impl std::fmt::Display for SceneError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {

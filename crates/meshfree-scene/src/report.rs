@@ -4,7 +4,6 @@ use crate::error::SceneError;
 use crate::estimate::ResourceEstimate;
 use crate::output::write_atomic;
 use crate::plot::{line_plot, read_csv_columns, Series};
-use crate::run::RunOptions;
 use crate::spec::Scene;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -127,11 +126,12 @@ pub(crate) fn comparison_plots(
 pub(crate) fn write_summary(dir: &Path, summary: &RunSummary) -> Result<(), SceneError> {
     let path = dir.join("summary.json");
     let json = serde_json::to_string_pretty(summary).map_err(|e| SceneError::io(&path, e))?;
-    write_atomic(&path, json.as_bytes())
+    Ok(write_atomic(&path, json.as_bytes())?)
 }
 
-pub(crate) fn progress_bar(scene: &Scene, options: &RunOptions) -> Option<indicatif::ProgressBar> {
-    if !options.progress {
+/// The progress bar of a run (`show`: the run's options ask for one).
+pub(crate) fn progress_bar(scene: &Scene, show: bool) -> Option<indicatif::ProgressBar> {
+    if !show {
         return None;
     }
     let bar = indicatif::ProgressBar::with_draw_target(

@@ -19,6 +19,9 @@ use crate::plot::read_csv_columns;
 use crate::probes::ProbeSet;
 use crate::report::{comparison_plots, progress_bar, write_summary, RunSummary};
 use crate::run_state::{RunState, Schedule, MIN_CHECKPOINT_WALL_S};
+use crate::generate::GeneratedWater;
+use meshfree_run::ProbeRows;
+use std::path::PathBuf;
 use crate::spec::Scene;
 use meshfree_core::StateRecord;
 use std::path::Path;
@@ -389,271 +392,76 @@ fn agree_failure(ranks: Option<&dyn Ranks>, failure: &mut Option<SceneError>) {
 /// the progress bar waits no longer than about this (or one step).
 const CHUNK_WALL_S: f64 = 0.2;
 
+/// A run between its stages: what [`drive`] starts with, the run's own state and what its
+/// summary reports.
+struct Loop<'a, 'r, const D: usize> {
+    scene: &'a Scene,
+    options: &'a RunOptions,
+    engine: Engine<D>,
+    probes: ProbeSet<D>,
+    state: RunState,
+    /// The other ranks of a decomposed run.
+    ranks: Option<&'r dyn Ranks>,
+    /// Rank 0 writes the probe rows, the summary, the plots and the run's part of each
+    /// checkpoint; every rank writes its piece of each snapshot and its part of each checkpoint.
+    root: bool,
+    dir: PathBuf,
+    /// Whether the run samples probes: on rank 0 whether it has its file, elsewhere whether
+    /// rank 0 has one (a file that could not be made has failed the run before the loop).
+    sampling: bool,
+    /// Series kept in memory for the probes a plot compares: the probe indices and their rows.
+    compared: Vec<usize>,
+    kept: Vec<Vec<(f64, f64)>>,
+    /// The first failure of the run (a solver error, a write of rows or snapshots); agreed
+    /// over the ranks before every collective decision.
+    failure: Option<SceneError>,
+    started: Instant,
+    last_summary: Instant,
+    last_progress: u64,
+    bar: Option<indicatif::ProgressBar>,
+    /// Simulated seconds an advance aims at: one step at first.
+    chunk: f64,
+    /// What the summary reports of the start.
+    total: usize,
+    fluid: usize,
+    estimate: ResourceEstimate,
+    scene_warnings: Vec<String>,
+    generated_water: Vec<GeneratedWater>,
+    _lock: Option<OutputLock>,
+}
+
+/// The run loop, in its stages: [`Loop::start`] (outputs opened or taken back from a
+/// checkpoint), then per pass [`Loop::outputs`] (probe rows and snapshots due now),
+/// [`Loop::checkpoint`] (a checkpoint due now, or the stop's), the end or the stop, and
+/// [`Loop::advance`] (the solver to the next time anything is read); [`Loop::finish`] writes
+/// the plots and the summary and says how the run ended.
 pub(crate) fn drive<const D: usize>(
     scene: &Scene,
     options: &RunOptions,
     start: Drive<'_, D>,
 ) -> Result<RunSummary, SceneError> {
-    let Drive {
-        mut engine,
-        generated,
-        mut probes,
-        resume_from,
-        estimate,
-        lock: _lock,
-        ranks,
-        restored,
-    } = start;
-    // Rank 0 writes the probe rows, the summary, the plots and the run's part of each
-    // checkpoint; every rank writes its piece of each snapshot and its part of each checkpoint.
-    let root = ranks.is_none_or(|r| r.rank() == 0);
-    let dir = scene.output_dir();
-    engine.set_end_time(scene.t_end);
-    let total = generated.particles.len();
-    let generated_water = generated.water.clone();
-    let mut scene_warnings = scene.warnings();
-    scene_warnings.extend(generated.warnings());
-    for w in scene_warnings.iter().filter(|_| root) {
-        eprintln!("warning: {w}");
-    }
-    let fluid = generated
-        .particles
-        .count_of(meshfree_core::ParticleKind::Fluid);
-    // The solver holds its own copy; the generation's was only needed to set up the probes.
-    drop(generated);
-
-    let csv_path = dir.join("probes.csv");
-    let mut failure: Option<SceneError> = None;
-    let mut state = RunState {
-        csv: None,
-        samples: Schedule::new(scene.output.probe_interval),
-        last_checkpoint_at: None,
-        recent_dt: 0.0,
-        previous: None,
-        snapshots: scene
-            .output
-            .snapshot_interval
-            .map(|every| (Snapshots::new(&dir), Schedule::new(every))),
-        checkpoint_times: scene.output.checkpoint_interval.map(Schedule::new),
-        checkpoint_generation: 0,
-        particle_steps: 0.0,
-        wall_before: 0.0,
-        resumed_from: Vec::new(),
-        last_checkpoint: None,
-        write_errors: Vec::new(),
-        files: Vec::new(),
-    };
-    match &resume_from {
-        None => {
-            // A checkpoint left by an earlier run in this folder does not belong to this one.
-            let stale = dir.join(CHECKPOINT_FILE);
-            if root && stale.exists() {
-                std::fs::remove_file(&stale).map_err(|e| SceneError::io(&stale, e))?;
-            }
-            if root {
-                remove_checkpoint_parts(&dir)?;
-            }
-            if root && !probes.columns().is_empty() {
-                // A file that cannot be created is a failed run with a summary, as a row that
-                // cannot be written is.
-                match ProbeCsv::create(&csv_path, probes.columns()) {
-                    Ok(csv) => state.csv = Some(csv),
-                    Err(e) => {
-                        state.write_errors.push(e.to_string());
-                        failure = Some(e);
-                    }
-                }
-            }
-            // A fresh run: the first checkpoint comes one interval in, not at t = 0.
-            if let Some(c) = state.checkpoint_times.as_mut() {
-                c.next = 1;
-            }
-        }
-        Some(record) => {
-            if !restored {
-                engine.restore_state(record)?;
-            }
-            let columns = if root { probes.columns() } else { &[] };
-            state.restore_from(record, &dir, columns, engine.time())?;
-        }
-    }
-    if state.csv.is_some() {
-        state.files.push("probes.csv".to_string());
-    }
-    // Series kept in memory only for the probes a plot compares; a resumed run reads back
-    // what the earlier part wrote.
-    let compared: Vec<usize> = scene
-        .output
-        .compare
-        .iter()
-        .map(|c| {
-            scene
-                .probes
-                .iter()
-                .position(|p| p.name() == c.probe)
-                .expect("validated")
-        })
-        .collect();
-    let mut kept: Vec<Vec<(f64, f64)>> = vec![Vec::new(); compared.len()];
-    if root && resume_from.is_some() {
-        for (series, &p) in kept.iter_mut().zip(&compared) {
-            *series = read_csv_columns(&csv_path, "time_s", &probes.columns()[p])?;
-        }
-    }
-    let mut values = vec![0.0; probes.columns().len()];
-    let mut row = values.clone();
-
-    let bar = progress_bar(scene, options).filter(|_| root);
-    // Whether the run samples probes: on rank 0 whether it has its file, elsewhere whether
-    // rank 0 has one (a file that could not be made has failed the run before the loop).
-    let sampling = state.csv.is_some() || (!root && !probes.columns().is_empty());
-    let started = Instant::now();
-    let mut last_summary = Instant::now();
+    let mut run = Loop::start(scene, options, start)?;
     let mut interrupted = false;
-    let mut last_progress = 0;
-    // Simulated seconds an advance_past call aims at: one step at first.
-    let mut chunk = 1e-12_f64;
-    let summary_of = |engine: &Engine<D>, state: &RunState, status: String| {
-        let wall = state.wall_before + started.elapsed().as_secs_f64();
-        let (steps, time) = (engine.steps(), engine.time());
-        RunSummary {
-            status,
-            scene: scene.name.clone(),
-            method: scene.method.name().into(),
-            dp: scene.dp,
-            particles: total,
-            fluid_particles: fluid,
-            solid_particles: total - fluid,
-            escaped: engine.escaped(),
-            steps,
-            simulated_time_s: time,
-            mean_dt_s: if steps > 0 { time / steps as f64 } else { 0.0 },
-            wall_time_s: wall,
-            particle_steps_per_s: state.particle_steps / wall.max(1e-9),
-            wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
-            threads: rayon::current_num_threads(),
-            ranks: ranks.map_or(1, |r| r.size()),
-            backend: engine.backend_description().to_string(),
-            estimate: estimate.clone(),
-            resumed_from_s: state.resumed_from.clone(),
-            last_checkpoint_s: state.last_checkpoint,
-            scene_warnings: scene_warnings.clone(),
-            generated_water: generated_water.clone(),
-            warnings: engine.warnings().to_vec(),
-            write_errors: state.write_errors.clone(),
-            parameters: engine.parameters_description().to_string(),
-            scene_definition: scene.clone(),
-            files: state.files.clone(),
-        }
-    };
-    agree_failure(ranks, &mut failure);
-    while failure.is_none() {
-        let t = engine.time();
-        let sample_due = sampling && state.samples.due(t);
-        let snapshot_due = state.snapshots.as_ref().is_some_and(|(_, s)| s.due(t));
-        // At most one checkpoint a step, and a scheduled one at most every
-        // MIN_CHECKPOINT_WALL_S of wall time.
-        let (stepped, aged) = state.last_checkpoint_at.map_or((true, true), |(step, at)| {
-            (
-                step < engine.steps(),
-                at.elapsed().as_secs_f64() >= MIN_CHECKPOINT_WALL_S,
-            )
-        });
-        let checkpoint_due =
-            state.checkpoint_times.is_some_and(|s| s.due(t)) && stepped && decided(ranks, aged);
-        // A write that fails on one rank ends this block there; the ranks agree after it.
-        'outputs: {
-            if !(sample_due || snapshot_due) {
-                break 'outputs;
-            }
-            // Collective in a decomposed run: rank 0's context holds every rank's particles.
-            let ctx = match engine.probe_context() {
-                Ok(ctx) => ctx,
-                Err(e) => {
-                    failure = Some(e);
-                    break 'outputs;
-                }
-            };
-            if sample_due {
-                if root {
-                    probes.sample(&ctx, &mut values);
-                }
-                // A row at every sample time reached: the values there, interpolated linearly
-                // between the last state sampled before it and this one.
-                let mut written = Ok(());
-                // Not past the end: an MPS run's last step ends up to a step past it.
-                while written.is_ok()
-                    && state.samples.due(t)
-                    && state.samples.time() <= scene.t_end + Schedule::SLACK
-                {
-                    let ts = state.samples.time().min(t);
-                    match &state.previous {
-                        Some((tp, before)) if *tp < ts && t > *tp => {
-                            let w = (ts - tp) / (t - tp);
-                            for ((r, b), a) in row.iter_mut().zip(before).zip(&values) {
-                                *r = b + w * (a - b);
-                            }
-                        }
-                        _ => row.copy_from_slice(&values),
-                    }
-                    if let Some(csv) = state.csv.as_mut() {
-                        written = csv.row(ts, &row);
-                        for (series, &p) in kept.iter_mut().zip(&compared) {
-                            series.push((ts, row[p]));
-                        }
-                    }
-                    state.samples.next += 1;
-                }
-                if let Err(e) = written {
-                    state.write_errors.push(e.to_string());
-                    failure = Some(e);
-                    break 'outputs;
-                }
-                state.remember_sample(t, &values);
-            }
-            if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
-                let written = match ranks {
-                    None => series.write(t, ctx.particles),
-                    Some(r) => {
-                        let _ = ctx;
-                        write_snapshot_piece(&mut engine, series, r, t)
-                    }
-                };
-                if let Err(e) = written {
-                    state.write_errors.push(e.to_string());
-                    failure = Some(e);
-                    break 'outputs;
-                }
-                times.passed(t);
-            }
-        }
-        agree_failure(ranks, &mut failure);
-        if failure.is_some() {
+    while run.failure.is_none() {
+        // Decided before the outputs, on the state they read.
+        let (checkpoint_due, stepped) = run.checkpoint_due();
+        run.outputs();
+        agree_failure(run.ranks, &mut run.failure);
+        if run.failure.is_some() {
             break;
         }
-        let finished = engine.time() >= scene.t_end;
+        let finished = run.engine.time() >= scene.t_end;
         let stop_asked = decided(
-            ranks,
+            run.ranks,
             options
                 .stop
                 .as_ref()
                 .is_some_and(|s| s.load(Ordering::Relaxed)),
         );
         let stop_checkpoint =
-            stop_asked && !finished && state.checkpoint_times.is_some() && stepped;
+            stop_asked && !finished && run.state.checkpoint_times.is_some() && stepped;
         if checkpoint_due || stop_checkpoint {
-            if let Some(c) = state.checkpoint_times.as_mut() {
-                c.passed(t);
-            }
-            let written = match ranks {
-                None => write_checkpoint(scene, &dir, &mut engine, &mut state, started),
-                Some(r) => write_checkpoint_parts(scene, &dir, &mut engine, &mut state, started, r),
-            };
-            if let Err(e) = written {
-                // A missed checkpoint costs a restart point, not the run.
-                state.write_errors.push(e.to_string());
-            }
-            state.last_checkpoint_at = Some((engine.steps(), Instant::now()));
+            run.checkpoint();
         }
         if finished {
             break;
@@ -662,31 +470,304 @@ pub(crate) fn drive<const D: usize>(
             interrupted = true;
             break;
         }
-        if root && last_summary.elapsed().as_secs_f64() >= options.summary_interval_s {
-            last_summary = Instant::now();
-            let summary = summary_of(&engine, &state, "running".into());
-            if let Err(e) = write_summary(&dir, &summary) {
-                state.write_errors.push(e.to_string());
+        run.running_summary();
+        run.advance();
+    }
+    run.finish(interrupted)
+}
+
+impl<'a, 'r, const D: usize> Loop<'a, 'r, D> {
+    /// Opens the outputs of a fresh run (a stale checkpoint removed, the probe file created),
+    /// or takes back the state of a resumed one (the solver, the schedules, the probe file cut
+    /// back to the checkpoint's rows and the series a plot compares).
+    fn start(
+        scene: &'a Scene,
+        options: &'a RunOptions,
+        start: Drive<'r, D>,
+    ) -> Result<Self, SceneError> {
+        let Drive {
+            mut engine,
+            generated,
+            probes,
+            resume_from,
+            estimate,
+            lock,
+            ranks,
+            restored,
+        } = start;
+        let root = ranks.is_none_or(|r| r.rank() == 0);
+        let dir = scene.output_dir();
+        engine.set_end_time(scene.t_end);
+        let total = generated.particles.len();
+        let generated_water = generated.water.clone();
+        let mut scene_warnings = scene.warnings();
+        scene_warnings.extend(generated.warnings());
+        for w in scene_warnings.iter().filter(|_| root) {
+            eprintln!("warning: {w}");
+        }
+        let fluid = generated
+            .particles
+            .count_of(meshfree_core::ParticleKind::Fluid);
+        // The solver holds its own copy; the generation's was only needed to set up the probes.
+        drop(generated);
+
+        let csv_path = dir.join("probes.csv");
+        let mut failure: Option<SceneError> = None;
+        let mut state = RunState {
+            csv: None,
+            rows: ProbeRows::new(scene.output.probe_interval, probes.columns().len()),
+            last_checkpoint_at: None,
+            recent_dt: 0.0,
+            snapshots: scene
+                .output
+                .snapshot_interval
+                .map(|every| (Snapshots::new(&dir), Schedule::new(every))),
+            checkpoint_times: scene.output.checkpoint_interval.map(Schedule::new),
+            checkpoint_generation: 0,
+            particle_steps: 0.0,
+            wall_before: 0.0,
+            resumed_from: Vec::new(),
+            last_checkpoint: None,
+            write_errors: Vec::new(),
+            files: Vec::new(),
+        };
+        match &resume_from {
+            None => {
+                // A checkpoint left by an earlier run in this folder does not belong to this one.
+                let stale = dir.join(CHECKPOINT_FILE);
+                if root && stale.exists() {
+                    std::fs::remove_file(&stale).map_err(|e| SceneError::io(&stale, e))?;
+                }
+                if root {
+                    remove_checkpoint_parts(&dir)?;
+                }
+                if root && !probes.columns().is_empty() {
+                    // A file that cannot be created is a failed run with a summary, as a row
+                    // that cannot be written is.
+                    match ProbeCsv::create(&csv_path, probes.columns()) {
+                        Ok(csv) => state.csv = Some(csv),
+                        Err(e) => {
+                            state.write_errors.push(e.to_string());
+                            failure = Some(e.into());
+                        }
+                    }
+                }
+                // A fresh run: the first checkpoint comes one interval in, not at t = 0.
+                if let Some(c) = state.checkpoint_times.as_mut() {
+                    c.next = 1;
+                }
+            }
+            Some(record) => {
+                if !restored {
+                    engine.restore_state(record)?;
+                }
+                let columns = if root { probes.columns() } else { &[] };
+                state.restore_from(record, &dir, columns, engine.time())?;
             }
         }
-        let n = total - engine.escaped();
-        // The next time anything is read: a probe row, a snapshot, a checkpoint or the end,
-        // and no further than about CHUNK_WALL_S of wall time at the last call's pace.
-        let mut target = scene.t_end.min(t + chunk);
-        // Within about a step of the next sample time, the state of every step is sampled
-        // (the last one before the sample time is its interpolation's lower end) and the
-        // solver goes one step at a time.
+        if state.csv.is_some() {
+            state.files.push("probes.csv".to_string());
+        }
+        // Series kept in memory only for the probes a plot compares; a resumed run reads back
+        // what the earlier part wrote.
+        let compared: Vec<usize> = scene
+            .output
+            .compare
+            .iter()
+            .map(|c| {
+                scene
+                    .probes
+                    .iter()
+                    .position(|p| p.name() == c.probe)
+                    .expect("validated")
+            })
+            .collect();
+        let mut kept: Vec<Vec<(f64, f64)>> = vec![Vec::new(); compared.len()];
+        if root && resume_from.is_some() {
+            for (series, &p) in kept.iter_mut().zip(&compared) {
+                *series = read_csv_columns(&csv_path, "time_s", &probes.columns()[p])?;
+            }
+        }
+        let sampling = state.csv.is_some() || (!root && !probes.columns().is_empty());
+        agree_failure(ranks, &mut failure);
+        Ok(Self {
+            scene,
+            options,
+            engine,
+            probes,
+            state,
+            ranks,
+            root,
+            dir,
+            sampling,
+            compared,
+            kept,
+            failure,
+            started: Instant::now(),
+            last_summary: Instant::now(),
+            last_progress: 0,
+            bar: progress_bar(scene, options.progress).filter(|_| root),
+            chunk: 1e-12,
+            total,
+            fluid,
+            estimate,
+            scene_warnings,
+            generated_water,
+            _lock: lock,
+        })
+    }
+
+    /// Whether a scheduled checkpoint is due now: at most one a step, and at most one every
+    /// [`MIN_CHECKPOINT_WALL_S`] of wall time (rank 0's clock). Also whether the solver has
+    /// stepped since the last checkpoint.
+    fn checkpoint_due(&self) -> (bool, bool) {
+        let t = self.engine.time();
+        let (stepped, aged) = self
+            .state
+            .last_checkpoint_at
+            .map_or((true, true), |(step, at)| {
+                (
+                    step < self.engine.steps(),
+                    at.elapsed().as_secs_f64() >= MIN_CHECKPOINT_WALL_S,
+                )
+            });
+        let due = self.state.checkpoint_times.is_some_and(|s| s.due(t))
+            && stepped
+            && decided(self.ranks, aged);
+        (due, stepped)
+    }
+
+    /// Stage 1: the probe rows and the snapshot due at the current time. A write that fails
+    /// on one rank ends this stage there (the ranks agree after it).
+    fn outputs(&mut self) {
+        let t = self.engine.time();
+        let sample_due = self.sampling && self.state.rows.due(t);
+        let snapshot_due = self
+            .state
+            .snapshots
+            .as_ref()
+            .is_some_and(|(_, s)| s.due(t));
+        if !(sample_due || snapshot_due) {
+            return;
+        }
+        let Self {
+            engine,
+            probes,
+            state,
+            kept,
+            compared,
+            ..
+        } = self;
+        // Collective in a decomposed run: rank 0's context holds every rank's particles.
+        let ctx = match engine.probe_context() {
+            Ok(ctx) => ctx,
+            Err(e) => {
+                self.failure = Some(e);
+                return;
+            }
+        };
+        if sample_due {
+            if self.root {
+                probes.sample(&ctx, state.rows.values_mut());
+            }
+            // A row at every sample time reached: the values there, interpolated linearly
+            // between the last state sampled before it and this one; not past the end (an
+            // MPS run's last step ends up to a step past it).
+            let csv = &mut state.csv;
+            let written = state.rows.write_due(t, self.scene.t_end, |ts, row| match csv {
+                Some(csv) => {
+                    for (series, &p) in kept.iter_mut().zip(compared.iter()) {
+                        series.push((ts, row[p]));
+                    }
+                    csv.row(ts, row)
+                }
+                None => Ok(()),
+            });
+            if let Err(e) = written {
+                state.write_errors.push(e.to_string());
+                self.failure = Some(e.into());
+                return;
+            }
+        }
+        if let Some((series, times)) = state.snapshots.as_mut().filter(|_| snapshot_due) {
+            let written = match self.ranks {
+                None => series.write(t, ctx.particles).map_err(SceneError::from),
+                Some(r) => {
+                    let _ = ctx;
+                    write_snapshot_piece(engine, series, r, t)
+                }
+            };
+            if let Err(e) = written {
+                state.write_errors.push(e.to_string());
+                self.failure = Some(e);
+                return;
+            }
+            times.passed(t);
+        }
+    }
+
+    /// Stage 2: a checkpoint (the scheduled one, or the stop's). A missed checkpoint costs a
+    /// restart point, not the run.
+    fn checkpoint(&mut self) {
+        let t = self.engine.time();
+        if let Some(c) = self.state.checkpoint_times.as_mut() {
+            c.passed(t);
+        }
+        let written = match self.ranks {
+            None => write_checkpoint(
+                self.scene,
+                &self.dir,
+                &mut self.engine,
+                &mut self.state,
+                self.started,
+            ),
+            Some(r) => write_checkpoint_parts(
+                self.scene,
+                &self.dir,
+                &mut self.engine,
+                &mut self.state,
+                self.started,
+                r,
+            ),
+        };
+        if let Err(e) = written {
+            self.state.write_errors.push(e.to_string());
+        }
+        self.state.last_checkpoint_at = Some((self.engine.steps(), Instant::now()));
+    }
+
+    /// `summary.json` rewritten while the run goes on, every `summary_interval_s` (rank 0).
+    fn running_summary(&mut self) {
+        if self.root && self.last_summary.elapsed().as_secs_f64() >= self.options.summary_interval_s
+        {
+            self.last_summary = Instant::now();
+            let summary = self.summary("running".into());
+            if let Err(e) = write_summary(&self.dir, &summary) {
+                self.state.write_errors.push(e.to_string());
+            }
+        }
+    }
+
+    /// Stage 3: the solver to the next time anything is read (a probe row, a snapshot, a
+    /// checkpoint or the end), and no further than about [`CHUNK_WALL_S`] of wall time at
+    /// the last call's pace. Within about a step of the next row's time the state of every
+    /// step is sampled (the last one before the row's time is its interpolation's lower end)
+    /// and the solver goes one step at a time.
+    fn advance(&mut self) {
+        let t = self.engine.time();
+        let n = self.total - self.engine.escaped();
+        let mut target = self.scene.t_end.min(t + self.chunk);
         let mut near_sample = false;
-        if sampling {
+        if self.sampling {
             // About a step and a half before the next sample time (the time itself before
             // the first step).
-            let approach = state.samples.time() - 1.5 * state.recent_dt;
+            let approach = self.state.rows.next_time() - 1.5 * self.state.recent_dt;
             near_sample = t >= approach;
             target = target.min(approach);
         }
         for s in [
-            state.snapshots.as_ref().map(|(_, s)| *s),
-            state.checkpoint_times,
+            self.state.snapshots.as_ref().map(|(_, s)| *s),
+            self.state.checkpoint_times,
         ]
         .into_iter()
         .flatten()
@@ -698,32 +779,30 @@ pub(crate) fn drive<const D: usize>(
             }
         }
         if near_sample {
-            if state.previous.as_ref().is_none_or(|(tp, _)| *tp < t) {
-                match engine.probe_context() {
+            if self.state.rows.needs(t) {
+                match self.engine.probe_context() {
                     Ok(ctx) => {
-                        let mut before = state
-                            .previous
-                            .take()
-                            .map_or_else(|| values.clone(), |(_, v)| v);
-                        if root {
-                            probes.sample(&ctx, &mut before);
-                        }
-                        state.previous = Some((t, before));
+                        let (probes, root) = (&mut self.probes, self.root);
+                        self.state.rows.remember(t, |before| {
+                            if root {
+                                probes.sample(&ctx, before);
+                            }
+                        });
                     }
                     Err(e) => {
-                        failure = Some(e);
-                        break;
+                        self.failure = Some(e);
+                        return;
                     }
                 }
             }
-            match engine.step() {
+            match self.engine.step() {
                 Ok(report) => {
-                    state.particle_steps += n as f64;
-                    state.recent_dt = report.dt;
+                    self.state.particle_steps += n as f64;
+                    self.state.recent_dt = report.dt;
                 }
                 Err(e) => {
-                    failure = Some(e);
-                    break;
+                    self.failure = Some(e);
+                    return;
                 }
             }
         } else {
@@ -733,100 +812,148 @@ pub(crate) fn drive<const D: usize>(
             // collapses (gravity of 1e30 gave steps of 1e-17 s against a first chunk of 1e-12
             // s: SIGINT went unanswered for minutes). The GPU records its batch in one call,
             // once the first step has measured the time step.
-            let batched = engine.backend() == Some(ComputeBackend::Gpu) && state.recent_dt > 0.0;
+            let batched =
+                self.engine.backend() == Some(ComputeBackend::Gpu) && self.state.recent_dt > 0.0;
             let advanced = if batched {
-                engine.advance_past(target)
+                self.engine.advance_past(target)
             } else {
-                step_towards(&mut engine, target, call, &mut state.recent_dt, ranks)
+                step_towards(
+                    &mut self.engine,
+                    target,
+                    call,
+                    &mut self.state.recent_dt,
+                    self.ranks,
+                )
             };
             match advanced {
                 Ok(steps) => {
-                    state.particle_steps += (n as u64 * steps) as f64;
-                    let (advanced, wall) = (engine.time() - t, call.elapsed().as_secs_f64());
+                    self.state.particle_steps += (n as u64 * steps) as f64;
+                    let (advanced, wall) = (self.engine.time() - t, call.elapsed().as_secs_f64());
                     if steps > 0 && advanced > 0.0 {
                         if batched {
-                            state.recent_dt = advanced / steps as f64;
+                            self.state.recent_dt = advanced / steps as f64;
                         }
                         // Grow at most tenfold a call, so a slow stretch is met within one call.
-                        chunk = (CHUNK_WALL_S * advanced / wall.max(1e-9))
-                            .min(10.0 * chunk.max(advanced));
+                        self.chunk = (CHUNK_WALL_S * advanced / wall.max(1e-9))
+                            .min(10.0 * self.chunk.max(advanced));
                     }
-                    if let Some(r) = ranks {
-                        chunk = r.root_value(chunk);
+                    if let Some(r) = self.ranks {
+                        self.chunk = r.root_value(self.chunk);
                     }
                 }
                 Err(e) => {
-                    failure = Some(e);
-                    break;
+                    self.failure = Some(e);
+                    return;
                 }
             }
         }
         // Every 20 steps (a GPU batch may take many at once).
-        if engine.steps() >= last_progress + 20 {
-            last_progress = engine.steps();
-            if let Some(bar) = &bar {
-                bar.set_position((engine.time() * 1000.0) as u64);
+        if self.engine.steps() >= self.last_progress + 20 {
+            self.last_progress = self.engine.steps();
+            if let Some(bar) = &self.bar {
+                bar.set_position((self.engine.time() * 1000.0) as u64);
                 bar.set_message(format!(
                     "dt {:.2e} s, {} particles",
-                    state.recent_dt,
-                    total - engine.escaped()
+                    self.state.recent_dt,
+                    self.total - self.engine.escaped()
                 ));
             }
         }
     }
-    if let Some(bar) = &bar {
-        bar.finish_and_clear();
-    }
-    if let Some(csv) = state.csv.as_mut() {
-        if let Err(e) = csv.flush() {
-            state.write_errors.push(e.to_string());
-            failure.get_or_insert(e);
+
+    /// The summary of the run as it stands, with `status`.
+    fn summary(&self, status: String) -> RunSummary {
+        let (engine, state, scene) = (&self.engine, &self.state, self.scene);
+        let wall = state.wall_before + self.started.elapsed().as_secs_f64();
+        let (steps, time) = (engine.steps(), engine.time());
+        RunSummary {
+            status,
+            scene: scene.name.clone(),
+            method: scene.method.name().into(),
+            dp: scene.dp,
+            particles: self.total,
+            fluid_particles: self.fluid,
+            solid_particles: self.total - self.fluid,
+            escaped: engine.escaped(),
+            steps,
+            simulated_time_s: time,
+            mean_dt_s: if steps > 0 { time / steps as f64 } else { 0.0 },
+            wall_time_s: wall,
+            particle_steps_per_s: state.particle_steps / wall.max(1e-9),
+            wall_s_per_simulated_s: if time > 0.0 { wall / time } else { f64::NAN },
+            threads: rayon::current_num_threads(),
+            ranks: self.ranks.map_or(1, |r| r.size()),
+            backend: engine.backend_description().to_string(),
+            estimate: self.estimate.clone(),
+            resumed_from_s: state.resumed_from.clone(),
+            last_checkpoint_s: state.last_checkpoint,
+            scene_warnings: self.scene_warnings.clone(),
+            generated_water: self.generated_water.clone(),
+            warnings: engine.warnings().to_vec(),
+            write_errors: state.write_errors.clone(),
+            parameters: engine.parameters_description().to_string(),
+            scene_definition: scene.clone(),
+            files: state.files.clone(),
         }
     }
-    // Rank 0's failed flush fails the run on every rank.
-    agree_failure(ranks, &mut failure);
-    if state.snapshots.is_some() {
-        state.files.push("snapshots.pvd".to_string());
-    }
-    // Only a checkpoint that is there: an interval past t_end writes none.
-    if state.checkpoint_times.is_some() && state.last_checkpoint.is_some() {
-        state.files.push(CHECKPOINT_FILE.to_string());
-    }
-    let time = engine.time();
-    if root && failure.is_none() && !interrupted {
-        let (files, errors) = comparison_plots(scene, &dir, &kept, &compared, time);
-        state.files.extend(files);
-        state.write_errors.extend(errors);
-    }
-    state.files.push("summary.json".into());
-    let status = match (&failure, interrupted) {
-        (Some(e), _) => format!("failed: {e}"),
-        (None, true) => "interrupted".into(),
-        (None, false) => "completed".into(),
-    };
-    let summary = summary_of(&engine, &state, status);
-    let written = if root {
-        write_summary(&dir, &summary)
-    } else {
-        Ok(())
-    };
-    let dir_name = dir.display().to_string();
-    match (failure, interrupted) {
-        (Some(e), _) => Err(SceneError::Run {
-            error: Box::new(e),
-            dir: dir_name,
-        }),
-        (None, true) => Err(SceneError::Interrupted {
-            time,
-            steps: engine.steps(),
-            dir: dir_name,
-            resumable: summary.last_checkpoint_s.is_some(),
-        }),
-        (None, false) => written.map(|()| summary),
+
+    /// The end: the probe rows flushed, the plots (a completed run), the summary, and how the
+    /// run ended.
+    fn finish(mut self, interrupted: bool) -> Result<RunSummary, SceneError> {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+        if let Some(csv) = self.state.csv.as_mut() {
+            if let Err(e) = csv.flush() {
+                self.state.write_errors.push(e.to_string());
+                self.failure.get_or_insert(e.into());
+            }
+        }
+        // Rank 0's failed flush fails the run on every rank.
+        agree_failure(self.ranks, &mut self.failure);
+        if self.state.snapshots.is_some() {
+            self.state.files.push("snapshots.pvd".to_string());
+        }
+        // Only a checkpoint that is there: an interval past t_end writes none.
+        if self.state.checkpoint_times.is_some() && self.state.last_checkpoint.is_some() {
+            self.state.files.push(CHECKPOINT_FILE.to_string());
+        }
+        let time = self.engine.time();
+        if self.root && self.failure.is_none() && !interrupted {
+            let (files, errors) =
+                comparison_plots(self.scene, &self.dir, &self.kept, &self.compared, time);
+            self.state.files.extend(files);
+            self.state.write_errors.extend(errors);
+        }
+        self.state.files.push("summary.json".into());
+        let status = match (&self.failure, interrupted) {
+            (Some(e), _) => format!("failed: {e}"),
+            (None, true) => "interrupted".into(),
+            (None, false) => "completed".into(),
+        };
+        let summary = self.summary(status);
+        let written = if self.root {
+            write_summary(&self.dir, &summary)
+        } else {
+            Ok(())
+        };
+        let dir_name = self.dir.display().to_string();
+        match (self.failure, interrupted) {
+            (Some(e), _) => Err(SceneError::Run {
+                error: Box::new(e),
+                dir: dir_name,
+            }),
+            (None, true) => Err(SceneError::Interrupted {
+                time,
+                steps: self.engine.steps(),
+                dir: dir_name,
+                resumable: summary.last_checkpoint_s.is_some(),
+            }),
+            (None, false) => written.map(|()| summary),
+        }
     }
 }
 
-/// Saves the solver and the run's own state (schedules, output lengths, counters, the scene).
 /// Steps until the time reaches `target` (at least one step) or [`CHUNK_WALL_S`] of wall time
 /// has passed since `call`; keeps the last step's length in `recent_dt`; returns the steps.
 fn step_towards<const D: usize>(
@@ -848,6 +975,7 @@ fn step_towards<const D: usize>(
     }
 }
 
+/// Saves the solver and the run's own state (schedules, output lengths, counters, the scene).
 fn write_checkpoint<const D: usize>(
     scene: &Scene,
     dir: &Path,
@@ -882,7 +1010,10 @@ fn write_run_record(
         state.wall_before + started.elapsed().as_secs_f64(),
     )?;
     record.put_text("run.identity", identity(scene, &record)?);
-    write_atomic(&dir.join(CHECKPOINT_FILE), &seal(record.to_bytes()))
+    Ok(write_atomic(
+        &dir.join(CHECKPOINT_FILE),
+        &seal(record.to_bytes()),
+    )?)
 }
 
 /// The file of rank `rank`'s part of a checkpoint of a run over `ranks` ranks, in the set
@@ -927,7 +1058,9 @@ fn write_checkpoint_parts<const D: usize>(
     let written = engine.save_state(&mut part).and_then(|()| {
         let bytes = seal(part.to_bytes());
         let path = dir.join(checkpoint_part_file(rank, size, generation));
-        write_atomic(&path, &bytes).map(|()| Fnv64::of(&bytes))
+        write_atomic(&path, &bytes)
+            .map(|()| Fnv64::of(&bytes))
+            .map_err(SceneError::from)
     });
     let hash = agreed(ranks, written)?;
     let hashes = ranks.all_values(hash);
@@ -1019,7 +1152,7 @@ fn write_snapshot_piece<const D: usize>(
     engine.read_state(&mut own)?;
     series.write_piece(ranks.rank(), &own)?;
     if ranks.rank() == 0 {
-        series.write_parallel(time, ranks.size())
+        Ok(series.write_parallel(time, ranks.size())?)
     } else {
         series.passed_parallel(time);
         Ok(())

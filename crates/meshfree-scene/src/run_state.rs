@@ -4,46 +4,9 @@
 use crate::error::SceneError;
 use crate::output::{ProbeCsv, Snapshots};
 use meshfree_core::StateRecord;
+pub(crate) use meshfree_run::Schedule;
+use meshfree_run::ProbeRows;
 use std::path::Path;
-
-/// Sample times `k · interval`, `k = 0, 1, …`: the next one is computed, never counted up to,
-/// so any interval costs O(1) per sample.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Schedule {
-    pub(crate) interval: f64,
-    pub(crate) next: u64,
-}
-
-impl Schedule {
-    /// Tolerance of "at or past a sample time", s.
-    pub(crate) const SLACK: f64 = 1e-12;
-
-    pub(crate) fn new(interval: f64) -> Self {
-        Self { interval, next: 0 }
-    }
-
-    pub(crate) fn time(&self) -> f64 {
-        self.next as f64 * self.interval
-    }
-
-    pub(crate) fn due(&self, t: f64) -> bool {
-        t >= self.time() - Self::SLACK
-    }
-
-    /// Moves to the first sample time after `t`.
-    pub(crate) fn passed(&mut self, t: f64) {
-        let k = ((t + Self::SLACK) / self.interval).floor();
-        // An interval so short that the count passes u64 (1e-22 s at 0.01 s) saturates; the
-        // run loop's own rule (one checkpoint a step, one a second) keeps such a schedule
-        // from taking the loop over.
-        let k = if k.is_finite() && k >= 0.0 && k < u64::MAX as f64 {
-            k as u64
-        } else {
-            u64::MAX - 1
-        };
-        self.next = k.saturating_add(1).max(self.next.saturating_add(1));
-    }
-}
 
 /// Checkpoints are written at the first step at or past their time, but at most one a step
 /// and at most one per this many seconds of wall time (an interval below the time step, or
@@ -54,7 +17,9 @@ pub(crate) const MIN_CHECKPOINT_WALL_S: f64 = 1.0;
 /// Everything of a run that is not the solver: outputs, schedules, counters.
 pub(crate) struct RunState {
     pub(crate) csv: Option<ProbeCsv>,
-    pub(crate) samples: Schedule,
+    /// The probe rows: their times, the values sampled at the last state before the next
+    /// one (the lower end of its interpolation).
+    pub(crate) rows: ProbeRows,
     /// The step and wall instant of the last checkpoint this process wrote (see
     /// [`MIN_CHECKPOINT_WALL_S`]).
     pub(crate) last_checkpoint_at: Option<(u64, std::time::Instant)>,
@@ -62,9 +27,6 @@ pub(crate) struct RunState {
     /// sample time the loop starts sampling every step (kept in checkpoints, so that a resumed
     /// run samples the same steps).
     pub(crate) recent_dt: f64,
-    /// The last probe values sampled before the next sample time, and their time: the lower
-    /// end of the next row's interpolation.
-    pub(crate) previous: Option<(f64, Vec<f64>)>,
     /// The snapshot series and its times (when the scene asks for snapshots).
     pub(crate) snapshots: Option<(Snapshots, Schedule)>,
     pub(crate) checkpoint_times: Option<Schedule>,
@@ -81,18 +43,6 @@ pub(crate) struct RunState {
 }
 
 impl RunState {
-    /// Keeps `values`, sampled at `t`, as the lower end of the next row's interpolation
-    /// (reusing the buffer of the last one).
-    pub(crate) fn remember_sample(&mut self, t: f64, values: &[f64]) {
-        match &mut self.previous {
-            Some((tp, kept)) => {
-                *tp = t;
-                kept.copy_from_slice(values);
-            }
-            None => self.previous = Some((t, values.to_vec())),
-        }
-    }
-
     /// Adds the run's own state to a checkpoint: output lengths, schedules, counters. Probe
     /// rows are flushed first, so the recorded length is what the file holds.
     pub(crate) fn save_into(
@@ -105,11 +55,11 @@ impl RunState {
             record.put_u64("run.csv_bytes", csv.bytes());
             record.put_u64("run.csv_hash", csv.content_hash());
         }
-        record.put_u64("run.next_sample", self.samples.next);
+        record.put_u64("run.next_sample", self.rows.schedule().next);
         record.put_f64("run.recent_dt", self.recent_dt);
-        if let Some((t, values)) = &self.previous {
-            record.put_f64("run.previous_sample_time", *t);
-            record.put_f64s("run.previous_sample", values.clone());
+        if let Some((t, values)) = self.rows.previous() {
+            record.put_f64("run.previous_sample_time", t);
+            record.put_f64s("run.previous_sample", values.to_vec());
         }
         if let Some((series, times)) = &self.snapshots {
             record.put_u64("run.next_snapshot", times.next);
@@ -146,14 +96,15 @@ impl RunState {
                 record.u64("run.csv_hash")?,
             )?);
         }
-        self.samples.next = record.u64("run.next_sample")?;
+        self.rows.schedule_mut().next = record.u64("run.next_sample")?;
         self.recent_dt = record.f64("run.recent_dt")?;
-        self.previous = match record.f64("run.previous_sample_time") {
+        let previous = match record.f64("run.previous_sample_time") {
             Ok(t) => Some((t, record.f64s("run.previous_sample")?.to_vec())),
             // Checkpoints written before rows were interpolated.
             Err(meshfree_core::StateError::Missing { .. }) => None,
             Err(e) => return Err(e.into()),
         };
+        self.rows.set_previous(previous);
         if let Some((series, times)) = self.snapshots.as_mut() {
             times.next = record.u64("run.next_snapshot")?;
             let saved = record
