@@ -58,6 +58,11 @@ pub enum Error {
     /// ([`scene::SceneError`](crate::scene::SceneError)).
     #[cfg(feature = "scene")]
     Scene(meshfree_scene::SceneError),
+    /// The light run loop: a setting, a file it writes, the solver it drives
+    /// ([`run::RunError`](crate::run::RunError); a writer's
+    /// [`run::OutputError`](crate::run::OutputError) arrives as its `Output`).
+    #[cfg(feature = "run")]
+    Run(meshfree_run::RunError),
 }
 
 impl Error {
@@ -79,6 +84,8 @@ impl Error {
             Self::Mpi(e) => e,
             #[cfg(feature = "scene")]
             Self::Scene(e) => e,
+            #[cfg(feature = "run")]
+            Self::Run(e) => e,
         }
     }
 }
@@ -125,4 +132,13 @@ from_crate_error! {
     Mpi(meshfree_mpi::MpiError);
     #[cfg(feature = "scene")]
     Scene(meshfree_scene::SceneError);
+    #[cfg(feature = "run")]
+    Run(meshfree_run::RunError);
+}
+
+#[cfg(feature = "run")]
+impl From<meshfree_run::OutputError> for Error {
+    fn from(error: meshfree_run::OutputError) -> Self {
+        Self::Run(error.into())
+    }
 }

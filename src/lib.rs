@@ -12,6 +12,7 @@
 //! | `sph` (yes) | [`sph`] | `meshfree-sph`: weakly-compressible SPH on the CPU |
 //! | `mps` (yes) | [`mps`] | `meshfree-mps`: MPS with its pressure Poisson equation |
 //! | `probes` (yes) | [`probes`] | `meshfree-probes`: gauges, pressure sensors, forces |
+//! | `run` (yes) | [`run`] | `meshfree-run`: the run loop of any solver (f64 or f32) with `probes.csv` and VTU/PVD snapshots, without the scene layer |
 //! | `scene` (no) | [`scene`] | `meshfree-scene`: scenes (3D and 2D), TOML, outputs, the `meshfree` command |
 //! | `gpu` (no) | `gpu` | `meshfree-gpu`: the wgpu backend of SPH |
 //! | `mpi` (no) | `mpi` | `meshfree-mpi`: SPH and MPS decomposed over MPI (needs OpenMPI and libclang); `meshfree::mpi::rsmpi` is the `mpi` crate it uses |
@@ -56,6 +57,8 @@ pub mod mpi {
 pub use meshfree_neighbours as neighbours;
 #[cfg(feature = "probes")]
 pub use meshfree_probes as probes;
+#[cfg(feature = "run")]
+pub use meshfree_run as run;
 #[cfg(feature = "scene")]
 pub use meshfree_scene as scene;
 #[cfg(feature = "sph")]
@@ -65,11 +68,14 @@ pub use meshfree_sph as sph;
 pub mod prelude {
     pub use crate::Error;
     pub use meshfree_core::{
-        boxed, Backend, BoundaryModel, DynSolver, Motion, MpsBoundary, MpsWeight, Neighbour,
-        NeighbourSearch, ParticleKind, ParticleSet, Permutation, PointQuery, Probe, ProbeContext,
-        Real, Reorder, SolidDensity, Solver, SolverError, SphBoundary, SphKernel, SphSolidPass,
-        StepReport, Vector,
+        boxed, Backend, BoundaryModel, Checkpoint, DynSolver, Hooked, Motion, MpsBoundary,
+        MpsWeight, Neighbour, NeighbourSearch, PairSchedule, ParticleKind, ParticleSet,
+        Permutation, PointQuery, Probe, ProbeContext, Real, Reorder, SearchHooks, SearchQuery,
+        SolidDensity, Solver, SolverError, SphBoundary, SphKernel, SphSolidPass, SphWallForcePass,
+        StepReport, Vector, WallTension,
     };
+    #[cfg(feature = "run")]
+    pub use meshfree_run::RunLoop;
 }
 
 /// The README's Rust example, compiled and run as a doctest.

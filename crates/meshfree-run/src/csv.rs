@@ -172,4 +172,3 @@ impl ProbeCsv {
         self.hash.value()
     }
 }
-

@@ -97,4 +97,3 @@ pub fn is_plain_file(path: &Path) -> bool {
         m.file_type().is_file() && single
     })
 }
-

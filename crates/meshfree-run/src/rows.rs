@@ -90,7 +90,9 @@ impl ProbeRows {
         mut write: impl FnMut(f64, &[f64]) -> Result<(), E>,
     ) -> Result<(), E> {
         let mut written = Ok(());
-        while written.is_ok() && self.samples.due(t) && self.samples.time() <= last + Schedule::SLACK
+        while written.is_ok()
+            && self.samples.due(t)
+            && self.samples.time() <= last + Schedule::SLACK
         {
             let ts = self.samples.time().min(t);
             match &self.previous {

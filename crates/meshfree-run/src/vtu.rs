@@ -138,7 +138,10 @@ const VTU_POINT_ARRAYS: [(&str, &str, usize); 5] = [
 
 /// Writes the particles (position, velocity, pressure, density, kind, id) as an unstructured
 /// grid of vertices with raw appended binary data.
-fn write_vtu<T: Real, const D: usize>(path: &Path, p: &ParticleSet<T, D>) -> Result<(), OutputError> {
+fn write_vtu<T: Real, const D: usize>(
+    path: &Path,
+    p: &ParticleSet<T, D>,
+) -> Result<(), OutputError> {
     let n = p.len();
 
     let mut data = Vec::new();

@@ -12,6 +12,7 @@
 use crate::engine::{ComputeBackend, Engine};
 use crate::error::SceneError;
 use crate::estimate::ResourceEstimate;
+use crate::generate::GeneratedWater;
 use crate::generate::SceneParticles;
 use crate::lock::OutputLock;
 use crate::output::{write_atomic, Fnv64, ProbeCsv, Snapshots};
@@ -19,12 +20,11 @@ use crate::plot::read_csv_columns;
 use crate::probes::ProbeSet;
 use crate::report::{comparison_plots, progress_bar, write_summary, RunSummary};
 use crate::run_state::{RunState, Schedule, MIN_CHECKPOINT_WALL_S};
-use crate::generate::GeneratedWater;
-use meshfree_run::ProbeRows;
-use std::path::PathBuf;
 use crate::spec::Scene;
 use meshfree_core::StateRecord;
+use meshfree_run::ProbeRows;
 use std::path::Path;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
@@ -642,11 +642,7 @@ impl<'a, 'r, const D: usize> Loop<'a, 'r, D> {
     fn outputs(&mut self) {
         let t = self.engine.time();
         let sample_due = self.sampling && self.state.rows.due(t);
-        let snapshot_due = self
-            .state
-            .snapshots
-            .as_ref()
-            .is_some_and(|(_, s)| s.due(t));
+        let snapshot_due = self.state.snapshots.as_ref().is_some_and(|(_, s)| s.due(t));
         if !(sample_due || snapshot_due) {
             return;
         }
@@ -674,15 +670,17 @@ impl<'a, 'r, const D: usize> Loop<'a, 'r, D> {
             // between the last state sampled before it and this one; not past the end (an
             // MPS run's last step ends up to a step past it).
             let csv = &mut state.csv;
-            let written = state.rows.write_due(t, self.scene.t_end, |ts, row| match csv {
-                Some(csv) => {
-                    for (series, &p) in kept.iter_mut().zip(compared.iter()) {
-                        series.push((ts, row[p]));
+            let written = state
+                .rows
+                .write_due(t, self.scene.t_end, |ts, row| match csv {
+                    Some(csv) => {
+                        for (series, &p) in kept.iter_mut().zip(compared.iter()) {
+                            series.push((ts, row[p]));
+                        }
+                        csv.row(ts, row)
                     }
-                    csv.row(ts, row)
-                }
-                None => Ok(()),
-            });
+                    None => Ok(()),
+                });
             if let Err(e) = written {
                 state.write_errors.push(e.to_string());
                 self.failure = Some(e.into());

@@ -4,8 +4,8 @@
 use crate::error::SceneError;
 use crate::output::{ProbeCsv, Snapshots};
 use meshfree_core::StateRecord;
-pub(crate) use meshfree_run::Schedule;
 use meshfree_run::ProbeRows;
+pub(crate) use meshfree_run::Schedule;
 use std::path::Path;
 
 /// Checkpoints are written at the first step at or past their time, but at most one a step

@@ -1,0 +1,248 @@
+//! The light run loop (`meshfree::run`, a default feature) from outside: a solver built by
+//! hand, in f64 and in f32, driven to its end with a library probe and a user's, writing
+//! `probes.csv` and VTU snapshots, in a build that has none of the scene layer's crates.
+
+use meshfree::cases::DamBreak2d;
+use meshfree::kernels::WendlandC2;
+use meshfree::prelude::*;
+use meshfree::probes::{kernel_fraction, WaveGauge};
+use meshfree::run::{RunError, RunLoop};
+use meshfree::sph::{DynamicBoundary, SphParameters, SphSolver};
+use std::path::{Path, PathBuf};
+
+/// The water height at x = 0.5 m (a library gauge with the solver's kernel) and the surge
+/// front (the largest x of any fluid particle), in the solver's precision.
+struct GaugeAndFront<T: Real> {
+    gauge: WaveGauge<T, 2>,
+    kernel: WendlandC2<T, 2>,
+    volume: T,
+}
+
+impl<T: Real> Probe<T, 2> for GaugeAndFront<T> {
+    fn columns(&self) -> Vec<String> {
+        vec!["H_m".into(), "front_m".into()]
+    }
+    fn sample(&mut self, ctx: &ProbeContext<'_, T, 2>, out: &mut [f64]) {
+        let p = ctx.particles;
+        let fluid = |b: usize| {
+            if p.kinds()[b].is_fluid() {
+                self.volume
+            } else {
+                T::zero()
+            }
+        };
+        out[0] = self
+            .gauge
+            .height(|x| kernel_fraction(&self.kernel, ctx, p.positions(), fluid, x))
+            .to_f64();
+        out[1] = (0..p.len())
+            .filter(|&i| p.kinds()[i].is_fluid())
+            .map(|i| p.positions()[i].x.to_f64())
+            .fold(f64::NEG_INFINITY, f64::max);
+    }
+}
+
+/// The 2D Koshizuka–Oka dam break at dp 0.05 (DBC), to `t_end`, through the light loop into
+/// `dir`: rows every 0.01 s, a snapshot every 0.05 s.
+fn dam_break<T: Real>(
+    dir: &Path,
+    t_end: f64,
+) -> Result<(SphSolver<T, 2>, usize), Box<dyn std::error::Error>> {
+    let case = DamBreak2d::<T>::koshizuka_oka();
+    let dp = T::of(0.05);
+    let layers = BoundaryModel::<T, 2>::layer_kinds(&DynamicBoundary, T::of(0.15), dp);
+    let mut particles = case.particles(dp, &layers, T::of(1000.0))?;
+    let (lo, hi) = case.domain(dp, layers.len());
+    let params = SphParameters::new(dp, case.column_height, lo, hi);
+    for i in 0..particles.len() {
+        let depth = case.depth_of_water_above(&particles.positions()[i], dp);
+        particles.densities_mut()[i] = params.hydrostatic_density(depth);
+    }
+    let n = particles.len();
+    let kernel = WendlandC2::<T, 2>::new(params.smoothing_length())?;
+    let mut solver =
+        SphSolver::with_kernel_and_boundary(particles, params, kernel, DynamicBoundary)?;
+    let probe = GaugeAndFront {
+        gauge: WaveGauge::new(
+            Vector::from([T::of(0.5), T::zero()]),
+            T::of(2.2),
+            T::of(0.01),
+        )?,
+        kernel,
+        volume: dp * dp,
+    };
+    RunLoop::new(dir, t_end)?
+        .probe(Box::new(probe))
+        .probe_every(0.01)?
+        .snapshot_every(0.05)?
+        .run(&mut solver)?;
+    Ok((solver, n))
+}
+
+fn rows(path: &Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("meshfree-light-run-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// f64 and f32 SPH through the same loop to 0.2 s: a row at every 0.01 s (exact times, both
+/// ends), five snapshots listed in the PVD with every particle, the solver landing on the
+/// end, the two precisions' rows alike.
+///
+/// Tolerance: the f32 and f64 runs differ by rounding only, which a dam break's 0.2 s of
+/// collapse amplifies little: the front agrees within half a spacing (0.025 m) and the gauge
+/// within one (0.05 m, the gauge reads whole kernel-fraction steps of 0.01 m near the
+/// surface).
+#[test]
+fn the_light_loop_runs_f64_and_f32_solvers_and_writes_rows_and_snapshots() {
+    let t_end = 0.2;
+    let mut outputs = Vec::new();
+    for (name, dir) in [("f64", scratch("f64")), ("f32", scratch("f32"))] {
+        let (steps, time, n) = if name == "f64" {
+            let (s, n) = dam_break::<f64>(&dir, t_end).unwrap();
+            (s.steps(), s.time(), n)
+        } else {
+            let (s, n) = dam_break::<f32>(&dir, t_end).unwrap();
+            (s.steps(), f64::from(s.time()), n)
+        };
+        assert!(steps > 50, "{name}: {steps} steps");
+        assert!((time - t_end).abs() < 1e-6, "{name}: ended at {time}");
+        let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+        assert!(csv.starts_with("time_s,H_m,front_m\n"), "{name}");
+        let rows = rows(&dir.join("probes.csv"));
+        assert_eq!(rows.len(), 21, "{name}");
+        for (k, r) in rows.iter().enumerate() {
+            assert!(
+                (r[0] - 0.01 * k as f64).abs() < 1e-9,
+                "{name}: row {k} at {}",
+                r[0]
+            );
+        }
+        // At t = 0 the column stands 2 m high with its front at x = 1 − dp/2.
+        assert!(
+            (rows[0][1] - 2.0).abs() < 0.05,
+            "{name}: H(0) = {}",
+            rows[0][1]
+        );
+        assert!(
+            (rows[0][2] - 0.975).abs() < 1e-6,
+            "{name}: front(0) = {}",
+            rows[0][2]
+        );
+        assert!(
+            rows[20][2] > 1.2,
+            "{name}: the front has not moved: {}",
+            rows[20][2]
+        );
+        let pvd = std::fs::read_to_string(dir.join("snapshots.pvd")).unwrap();
+        assert_eq!(pvd.matches("<DataSet").count(), 5, "{name}: {pvd}");
+        for k in 0..5 {
+            let vtu = std::fs::read(dir.join(format!("snapshot_{k:05}.vtu"))).unwrap();
+            let head = String::from_utf8_lossy(&vtu[..400.min(vtu.len())]).to_string();
+            assert!(
+                head.contains(&format!("NumberOfPoints=\"{n}\"")),
+                "{name}: {head}"
+            );
+        }
+        outputs.push(rows);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    for (a, b) in outputs[0].iter().zip(&outputs[1]) {
+        assert!(
+            (a[2] - b[2]).abs() < 0.025,
+            "t = {}: fronts {} and {}",
+            a[0],
+            a[2],
+            b[2]
+        );
+        assert!(
+            (a[1] - b[1]).abs() < 0.05,
+            "t = {}: gauges {} and {}",
+            a[0],
+            a[1],
+            b[1]
+        );
+    }
+}
+
+/// A bad setting is a typed error naming the field, before anything is written.
+#[test]
+fn the_light_loop_refuses_bad_settings_by_name() {
+    let dir = scratch("bad");
+    let err = RunLoop::<f64, 2>::new(&dir, f64::NAN).err().unwrap();
+    assert!(
+        matches!(err, RunError::Setting { field: "end", .. }),
+        "{err}"
+    );
+    let err = RunLoop::<f64, 2>::new(&dir, 1.0)
+        .unwrap()
+        .probe_every(0.0)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("probe_interval"), "{err}");
+    let err = RunLoop::<f64, 2>::new(&dir, 1.0)
+        .unwrap()
+        .snapshot_every(-1.0)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("snapshot_interval"), "{err}");
+    assert!(!dir.exists());
+    // It converts into the facade's one error type.
+    let _: meshfree::Error = err.into();
+}
+
+/// A library user's build with the default features pulls none of the scene layer's crates
+/// (the goal of the light loop): `cargo tree` of the facade's normal dependencies, offline.
+#[test]
+fn the_default_build_pulls_none_of_the_scene_crates() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args([
+            "tree",
+            "-p",
+            "meshfree",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "--offline",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tree = String::from_utf8_lossy(&out.stdout);
+    let names: Vec<&str> = tree
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert!(names.contains(&"meshfree-run"), "{tree}");
+    for heavy in [
+        "parry3d",
+        "plotters",
+        "toml",
+        "serde",
+        "indicatif",
+        "wgpu",
+        "mpi",
+    ] {
+        assert!(
+            !names.contains(&heavy),
+            "the default build pulls {heavy}:\n{tree}"
+        );
+    }
+}
