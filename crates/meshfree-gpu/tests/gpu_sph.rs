@@ -448,6 +448,90 @@ fn hydrostatic_tank_on_the_gpu() {
     }
 }
 
+/// The front of the water (the largest x of any fluid particle), in f32 as the GPU holds it.
+struct Front;
+
+impl meshfree_core::Probe<f32, 3> for Front {
+    fn columns(&self) -> Vec<String> {
+        vec!["front_m".into()]
+    }
+    fn sample(&mut self, ctx: &meshfree_core::ProbeContext<'_, f32, 3>, out: &mut [f64]) {
+        let p = ctx.particles;
+        out[0] = (0..p.len())
+            .filter(|&i| p.kinds()[i].is_fluid())
+            .map(|i| f64::from(p.positions()[i].x))
+            .fold(f64::NEG_INFINITY, f64::max);
+    }
+}
+
+/// The light run loop (`meshfree-run`) drives the GPU solver as it is, in f32, as it drives the
+/// CPU solver: rows at exact times, the snapshots, and the same front as the CPU's f32 run.
+///
+/// Tolerance: 0.03 s of a small dam break (dp 0.025, ~110 steps); the GPU and CPU f32 fronts
+/// differ by summation order only, which this short a run keeps below 1 % of a spacing
+/// (2.5e-4 m).
+#[test]
+fn the_light_run_loop_drives_the_gpu_solver_in_f32() {
+    let Some(ctx) = context() else { return };
+    let (particles, params) = dam_break(0.025);
+    let n = particles.len();
+    let mut fronts = Vec::new();
+    for backend in ["gpu", "cpu"] {
+        let dir = std::env::temp_dir().join(format!(
+            "meshfree-gpu-light-loop-{backend}-{}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        let run = meshfree_run::RunLoop::<f32, 3>::new(&dir, 0.03)
+            .unwrap()
+            .probe(Box::new(Front))
+            .probe_every(0.01)
+            .unwrap()
+            .snapshot_every(0.03)
+            .unwrap();
+        let report = if backend == "gpu" {
+            let mut gpu =
+                GpuSphSolver::with_context(ctx.clone(), particles.clone(), params.clone()).unwrap();
+            run.run(&mut gpu).unwrap()
+        } else {
+            let kernel = WendlandC2::new(params.smoothing_length()).unwrap();
+            let mut cpu = SphSolver::with_kernel_and_boundary(
+                particles.clone(),
+                params.clone(),
+                kernel,
+                DynamicBoundary,
+            )
+            .unwrap();
+            run.run(&mut cpu).unwrap()
+        };
+        assert_eq!((report.rows, report.snapshots), (4, 2), "{backend}");
+        assert!((report.time - 0.03).abs() < 1e-6, "{backend}: {}", report.time);
+        let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+        let rows: Vec<Vec<f64>> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        for (k, r) in rows.iter().enumerate() {
+            assert!((r[0] - 0.01 * k as f64).abs() < 1e-9, "{backend}: row {k}");
+        }
+        let vtu = std::fs::read(dir.join("snapshot_00001.vtu")).unwrap();
+        let head = String::from_utf8_lossy(&vtu[..400]).to_string();
+        assert!(head.contains(&format!("NumberOfPoints=\"{n}\"")), "{head}");
+        fronts.push(rows);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    for (g, c) in fronts[0].iter().zip(&fronts[1]) {
+        assert!(
+            (g[1] - c[1]).abs() < 2.5e-4,
+            "t = {}: GPU front {} against the CPU's {}",
+            g[0],
+            g[1],
+            c[1]
+        );
+    }
+}
+
 #[test]
 fn no_adapter_is_a_clear_error_that_names_the_fallback() {
     // No backend at all: what a machine without any GPU driver sees.
