@@ -6,7 +6,10 @@
 mod common;
 
 use meshfree::gpu::{GpuContext, GpuError};
-use meshfree::scene::{cases, run, ComputeBackend, Engine, Method, RunOptions, SceneError};
+use meshfree::scene::{
+    cases, run, run_engine, ComputeBackend, Engine, GpuEngine, Method, ProbeSet, RunOptions,
+    SceneError,
+};
 
 fn adapter_exists() -> bool {
     match GpuContext::new() {
@@ -262,4 +265,17 @@ fn the_last_gpu_step_lands_on_t_end() {
         "{}",
         summary.simulated_time_s
     );
+    // The same GPU solver built by hand through the public type and driven by the same loop:
+    // the same rows, byte for byte.
+    let by_hand_dir = temp_dir("t_end_by_hand");
+    let mut by_hand = scene.clone();
+    by_hand.output.dir = Some(by_hand_dir.display().to_string());
+    let generated = by_hand.initial_particles().unwrap();
+    let engine = Engine::from_gpu(GpuEngine::for_scene(&by_hand, &generated).unwrap());
+    let probes = ProbeSet::new(&by_hand, &generated).unwrap();
+    let again = run_engine(&by_hand, engine, generated, probes, &options).unwrap();
+    assert!(again.backend.starts_with("gpu"), "{}", again.backend);
+    assert_eq!(again.steps, summary.steps);
+    let read = |dir: &std::path::Path| std::fs::read(dir.join("probes.csv")).unwrap();
+    assert_eq!(read(&by_hand_dir), read(&scene.output_dir()));
 }

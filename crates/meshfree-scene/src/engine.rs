@@ -187,6 +187,25 @@ impl Scene {
 }
 
 impl Engine {
+    /// An engine around the GPU solver (built for a scene, [`GpuEngine::for_scene`], or by
+    /// hand, [`GpuEngine::new`]), for [`crate::run_engine`]: the run loop records its steps in
+    /// batches, as `--backend gpu` does, and the summary names the adapter.
+    ///
+    /// [`GpuEngine::for_scene`]: crate::GpuEngine::for_scene
+    /// [`GpuEngine::new`]: crate::GpuEngine::new
+    #[cfg(feature = "gpu")]
+    pub fn from_gpu(engine: crate::GpuEngine) -> Self {
+        let description = format!("gpu: {}", engine.solver().context().description());
+        let parameters = format!("{:?}", engine.solver().parameters());
+        Self {
+            solver: meshfree_core::boxed(engine),
+            backend: Some(ComputeBackend::Gpu),
+            whole_steps_only: false,
+            description,
+            parameters,
+        }
+    }
+
     /// Generates the particles of a 3D scene for its method, sets the initial state
     /// (hydrostatic densities for SPH), builds the solver and starts the imposed motions.
     pub fn build(scene: &Scene) -> Result<(Self, SceneParticles), SceneError> {
@@ -439,10 +458,9 @@ fn gpu_solver<const D: usize>(
     let generated = (generated as &dyn Any)
         .downcast_ref::<SceneParticles<3>>()
         .ok_or_else(not_3d)?;
-    let engine = crate::gpu_engine::GpuEngine::for_scene(scene, generated)?;
-    let description = format!("gpu: {}", engine.solver.context().description());
-    let parameters = format!("{:?}", engine.solver.parameters());
-    let solver: Box<dyn Any> = Box::new(meshfree_core::boxed(engine));
+    let engine = Engine::from_gpu(crate::gpu_engine::GpuEngine::for_scene(scene, generated)?);
+    let (description, parameters) = (engine.description, engine.parameters);
+    let solver: Box<dyn Any> = Box::new(engine.solver);
     let solver = solver
         .downcast::<Box<dyn DynSolver<f64, D>>>()
         .map_err(|_| not_3d())?;

@@ -15,7 +15,11 @@ use meshfree_neighbours::CellList;
 use meshfree_sph::SphParameters;
 
 /// The GPU solver with the f64 view the probes read: a [`Solver`] in f64 that wraps the f32
-/// one, as a user's solver can wrap a built-in one.
+/// one, as a user's solver can wrap a built-in one. Built for a scene
+/// ([`GpuEngine::for_scene`]) or from particles and parameters ([`GpuEngine::new`]), it is
+/// driven by the scene's run loop through [`Engine::from_gpu`](crate::Engine::from_gpu) and
+/// [`run_engine`](crate::run_engine). (The light loop of `meshfree-run` drives the f32
+/// [`GpuSphSolver`] itself, without this view.)
 pub struct GpuEngine {
     pub(crate) solver: GpuSphSolver,
     /// The CPU solver's parameters (the GPU runs their f32 copy).
@@ -44,8 +48,9 @@ pub(crate) fn gpu_error(e: GpuError) -> SceneError {
 
 impl GpuEngine {
     /// The scene's SPH on the GPU: its particles, parameters, motions and boundary model
-    /// (refusing the mDBC settings the GPU does not run).
-    pub(crate) fn for_scene(scene: &Scene, generated: &SceneParticles) -> Result<Self, SceneError> {
+    /// (refusing the mDBC settings the GPU does not run). `generated` is
+    /// [`Scene::initial_particles`]' output.
+    pub fn for_scene(scene: &Scene, generated: &SceneParticles) -> Result<Self, SceneError> {
         if scene.sph.mdbc_every_stage == Some(false) {
             return Err(SceneError::Backend(
                 "the GPU backend's mDBC corrects before every interaction \
@@ -94,7 +99,9 @@ impl GpuEngine {
         Ok(engine)
     }
 
-    fn new(
+    /// SPH with DBC on the first GPU adapter, from f64 `particles` and `params` (run in f32 on
+    /// the device; probes and snapshots read an f64 copy downloaded when they are due).
+    pub fn new(
         particles: &ParticleSet<f64, 3>,
         params: SphParameters<f64, 3>,
     ) -> Result<Self, SceneError> {
@@ -196,6 +203,11 @@ impl GpuEngine {
 }
 
 impl GpuEngine {
+    /// The f32 solver on the device.
+    pub fn solver(&self) -> &GpuSphSolver {
+        &self.solver
+    }
+
     /// The walls' normals of the downloaded state in its solid order, for the force probes'
     /// pair law (empty without the Riemann dissipation at walls, or when `D` is not 3).
     pub(crate) fn wall_normals<const D: usize>(&self) -> &[Vector<f64, D>] {

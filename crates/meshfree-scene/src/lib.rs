@@ -55,6 +55,8 @@ mod validate;
 pub use decomposed::{resume_decomposed, run_decomposed};
 pub use engine::{ComputeBackend, Engine, SceneSphSolver};
 pub use error::SceneError;
+#[cfg(feature = "gpu")]
+pub use gpu_engine::GpuEngine;
 pub use estimate::{Limits, ResourceEstimate};
 pub use generate::{GeneratedWater, Owner, SceneParticles};
 pub use output::{write_atomic, ProbeCsv, Snapshots};

@@ -303,8 +303,10 @@ fn check_solver_matches<const D: usize>(
             scene_fluid.to_string(),
         );
     }
-    // Sums of the same masses in another order agree to rounding.
-    if (solver_mass - scene_mass).abs() > 1e-9 * scene_mass {
+    // Sums of the same masses in another order agree to rounding, and a solver that holds
+    // them in f32 (the GPU's) to f32's (each mass within 6e-8 of itself); another spacing
+    // changes each mass by its cube, far more.
+    if (solver_mass - scene_mass).abs() > 1e-6 * scene_mass {
         return mismatch(
             "fluid mass",
             format!("{solver_mass} kg"),
