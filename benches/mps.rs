@@ -14,7 +14,7 @@ use meshfree::mps::{MpsParameters, MpsSolver, Preconditioner};
 use meshfree::scene::{cases, Method};
 use std::time::Duration;
 
-fn kleefsman(l0: f64, preconditioner: Preconditioner, wall_surface: bool) -> MpsSolver<3> {
+fn kleefsman(l0: f64, preconditioner: Preconditioner, wall_surface: bool) -> MpsSolver<f64, 3> {
     // The scene's own Kleefsman case (one builder per case), with the solver's own defaults.
     let scene = cases::kleefsman(Method::Mps, l0, 10.0).unwrap();
     let (lo, hi) = scene.domain_bounds();
@@ -51,7 +51,7 @@ fn wanted(label: &str) -> bool {
         })
 }
 
-fn bench_solver(c: &mut Criterion, label: &str, solver: impl FnOnce() -> MpsSolver<3>) {
+fn bench_solver(c: &mut Criterion, label: &str, solver: impl FnOnce() -> MpsSolver<f64, 3>) {
     if !wanted(label) {
         return;
     }

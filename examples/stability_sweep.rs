@@ -338,8 +338,8 @@ fn run_mps_case(c: &MpsChange, dam: bool, data: &[(f64, f64)]) -> Outcome {
     };
     let (mut out, front) = march(
         &mut solver,
-        |s: &MpsSolver<2>| s.particles(),
-        |s: &MpsSolver<2>| s.steps(),
+        |s: &MpsSolver<f64, 2>| s.particles(),
+        |s: &MpsSolver<f64, 2>| s.steps(),
         (t_end, dam, l0),
         started,
     );

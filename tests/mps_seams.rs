@@ -47,7 +47,7 @@ impl<const D: usize> BoundaryModel<f64, D> for HandWalls {
     }
 }
 
-impl<const D: usize> MpsBoundary<D> for HandWalls {
+impl<const D: usize> MpsBoundary<f64, D> for HandWalls {
     fn solves_pressure(&self, kind: ParticleKind) -> bool {
         kind != ParticleKind::Dummy
     }

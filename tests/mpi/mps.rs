@@ -21,7 +21,7 @@ const STEPS_JACOBI: usize = 40;
 
 /// The 2D dam break of Koshizuka & Oka at l0 = 0.04 m (1,050 fluid particles), with the
 /// paper's defaults and the chosen preconditioner.
-fn dam_break_2d(preconditioner: Preconditioner) -> MpsSolver<2> {
+fn dam_break_2d(preconditioner: Preconditioner) -> MpsSolver<f64, 2> {
     let l0 = 0.04;
     let case = DamBreak2d::<f64>::koshizuka_oka();
     let mut params =
@@ -34,7 +34,7 @@ fn dam_break_2d(preconditioner: Preconditioner) -> MpsSolver<2> {
 }
 
 /// A 3D dam break: a 0.3 × 0.15 × 0.3 m column at one end of a 0.8 × 0.15 m tank, l0 0.03 m.
-fn dam_break_3d() -> MpsSolver<3> {
+fn dam_break_3d() -> MpsSolver<f64, 3> {
     let l0 = 0.03;
     let (column, tank) = (
         Vector::from([0.3, 0.15, 0.3]),
@@ -55,7 +55,7 @@ fn dam_break_3d() -> MpsSolver<3> {
 
 /// The 2D dam break with its last fluid particle flung up out of the domain at 20 m/s over the
 /// far end of the tank (the last rank's slab along x); `remove`: removal of escaped particles.
-fn flung(remove: bool) -> MpsSolver<2> {
+fn flung(remove: bool) -> MpsSolver<f64, 2> {
     let solver = dam_break_2d(Preconditioner::Jacobi);
     let mut particles = solver.particles().clone();
     let fluid = (0..particles.len())

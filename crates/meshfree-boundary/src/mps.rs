@@ -22,7 +22,7 @@ impl<const D: usize> BoundaryModel<f64, D> for WallAndDummy {
     }
 }
 
-impl<const D: usize> MpsBoundary<D> for WallAndDummy {
+impl<const D: usize> MpsBoundary<f64, D> for WallAndDummy {
     fn solves_pressure(&self, kind: ParticleKind) -> bool {
         matches!(kind, ParticleKind::Fluid | ParticleKind::Wall)
     }

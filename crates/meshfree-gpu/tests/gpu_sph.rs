@@ -505,7 +505,11 @@ fn the_light_run_loop_drives_the_gpu_solver_in_f32() {
             run.run(&mut cpu).unwrap()
         };
         assert_eq!((report.rows, report.snapshots), (4, 2), "{backend}");
-        assert!((report.time - 0.03).abs() < 1e-6, "{backend}: {}", report.time);
+        assert!(
+            (report.time - 0.03).abs() < 1e-6,
+            "{backend}: {}",
+            report.time
+        );
         let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
         let rows: Vec<Vec<f64>> = csv
             .lines()

@@ -16,6 +16,16 @@
 //! (12)) of a square or cubic lattice.
 //!
 //! All kernels evaluate in the precision they are instantiated with (`f32` or `f64`).
+//! `new(h)` takes `D` from where the kernel is used (a solver's particles); where nothing fixes
+//! it, `new_2d(h)` and `new_3d(h)` name it:
+//!
+//! ```
+//! use meshfree_core::SphKernel;
+//! use meshfree_kernels::WendlandC2;
+//!
+//! let kernel = WendlandC2::new_3d(0.015_f64).unwrap(); // `WendlandC2::new` would need `::<f64, 3>`
+//! assert_eq!(kernel.support_radius(), 0.03);
+//! ```
 //!
 //! ```
 //! use meshfree_kernels::{WendlandC2, lattice_constants, StandardWeight};

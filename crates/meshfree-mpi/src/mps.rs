@@ -45,9 +45,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 pub struct DistributedMps<
     const D: usize,
     W: MpsWeight<f64> = StandardWeight<f64>,
-    B: MpsBoundary<D> = WallAndDummy,
+    B: MpsBoundary<f64, D> = WallAndDummy,
 > {
-    solver: MpsSolver<D, W, B>,
+    solver: MpsSolver<f64, D, W, B>,
     exchange: Arc<Mutex<Exchange>>,
     settings: DecompositionSettings,
     lo: f64,
@@ -68,7 +68,7 @@ struct MpsBuffers<const D: usize> {
     flags: Vec<bool>,
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>> DistributedMps<D, W, B> {
     /// This rank's part of a run: every rank passes a solver built from the same whole
     /// particle set (the ranks check that they agree) and keeps the particles of its slab, cut
     /// along planes one `r_e` apart so that each rank holds nearly the same number of fluid
@@ -78,7 +78,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
     /// MPI must be initialised with `Threading::Serialized` or above.
     pub fn new(
         comm: SimpleCommunicator,
-        solver: MpsSolver<D, W, B>,
+        solver: MpsSolver<f64, D, W, B>,
         settings: DecompositionSettings,
     ) -> Result<Self, MpiError> {
         Self::build(comm, solver, settings, None)
@@ -90,7 +90,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
     /// every rank, a checkpoint of another rank count ([`MpiError::RankCount`]).
     pub fn resume(
         comm: SimpleCommunicator,
-        solver: MpsSolver<D, W, B>,
+        solver: MpsSolver<f64, D, W, B>,
         settings: DecompositionSettings,
         record: &StateRecord,
     ) -> Result<Self, MpiError> {
@@ -99,7 +99,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
 
     fn build(
         comm: SimpleCommunicator,
-        mut solver: MpsSolver<D, W, B>,
+        mut solver: MpsSolver<f64, D, W, B>,
         settings: DecompositionSettings,
         checkpoint: Option<&StateRecord>,
     ) -> Result<Self, MpiError> {
@@ -215,7 +215,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> DistributedMps<D, W, 
     }
 
     /// This rank's solver (its slab's particles and the ghosts).
-    pub fn solver(&self) -> &MpsSolver<D, W, B> {
+    pub fn solver(&self) -> &MpsSolver<f64, D, W, B> {
         &self.solver
     }
 

@@ -171,7 +171,7 @@ impl Scene {
     pub fn mps_solver<const D: usize>(
         &self,
         particles: &SceneParticles<D>,
-    ) -> Result<MpsSolver<D>, SceneError> {
+    ) -> Result<MpsSolver<f64, D>, SceneError> {
         let mut solver =
             MpsSolver::new(particles.particles.clone(), self.mps_parameters_in::<D>())?;
         if self.mps.wall_surface_collision.unwrap_or(true) {

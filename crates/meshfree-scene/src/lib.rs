@@ -55,10 +55,10 @@ mod validate;
 pub use decomposed::{resume_decomposed, run_decomposed};
 pub use engine::{ComputeBackend, Engine, SceneSphSolver};
 pub use error::SceneError;
-#[cfg(feature = "gpu")]
-pub use gpu_engine::GpuEngine;
 pub use estimate::{Limits, ResourceEstimate};
 pub use generate::{GeneratedWater, Owner, SceneParticles};
+#[cfg(feature = "gpu")]
+pub use gpu_engine::GpuEngine;
 pub use output::{write_atomic, ProbeCsv, Snapshots};
 pub use probes::ProbeSet;
 pub use report::RunSummary;

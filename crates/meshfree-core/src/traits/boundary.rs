@@ -322,7 +322,6 @@ pub trait WallSurface<const D: usize>: Send + Sync {
 /// ```
 /// use meshfree_core::{BoundaryModel, MpsBoundary, ParticleKind};
 ///
-/// #[derive(Clone, Copy)]
 /// struct WallsOnly;
 /// impl BoundaryModel<f64, 2> for WallsOnly {
 ///     fn name(&self) -> &str { "walls only" }
@@ -330,7 +329,7 @@ pub trait WallSurface<const D: usize>: Send + Sync {
 ///         vec![ParticleKind::Wall; (support / spacing).ceil() as usize]
 ///     }
 /// }
-/// impl MpsBoundary<2> for WallsOnly {
+/// impl MpsBoundary<f64, 2> for WallsOnly {
 ///     fn solves_pressure(&self, kind: ParticleKind) -> bool {
 ///         matches!(kind, ParticleKind::Fluid | ParticleKind::Wall)
 ///     }
@@ -339,7 +338,7 @@ pub trait WallSurface<const D: usize>: Send + Sync {
 /// assert_eq!(WallsOnly.layer_kinds(0.021, 0.01), vec![ParticleKind::Wall; 3]);
 /// assert!(WallsOnly.solves_pressure(ParticleKind::Wall));
 /// ```
-pub trait MpsBoundary<const D: usize>: BoundaryModel<f64, D> + Copy + Sync {
+pub trait MpsBoundary<T: Real, const D: usize>: BoundaryModel<T, D> + Sync {
     /// Whether particles of `kind` get a pressure from the Poisson equation.
     fn solves_pressure(&self, kind: ParticleKind) -> bool;
 

@@ -53,6 +53,23 @@ impl<T: Real> Scale<T> {
 /// (dW/dr)/(r α / h²))`, so each kernel only writes its polynomial once.
 macro_rules! impl_sph_kernel {
     ($kernel:ident) => {
+        impl<T: meshfree_core::Real> $kernel<T, 2> {
+            #[doc = concat!("The 2D `", stringify!($kernel), "` of smoothing length `h`: `new(h)` with the")]
+            /// dimension in the name, for code where nothing else fixes `D`
+            /// (`let k = WendlandC2::new(h)?; k.support_radius()` cannot infer it).
+            pub fn new_2d(h: T) -> Result<Self, meshfree_core::ParameterError> {
+                Self::new(h)
+            }
+        }
+
+        impl<T: meshfree_core::Real> $kernel<T, 3> {
+            #[doc = concat!("The 3D `", stringify!($kernel), "` of smoothing length `h`: `new(h)` with the")]
+            /// dimension in the name, for code where nothing else fixes `D`.
+            pub fn new_3d(h: T) -> Result<Self, meshfree_core::ParameterError> {
+                Self::new(h)
+            }
+        }
+
         impl<T: meshfree_core::Real, const D: usize> meshfree_core::SphKernel<T, D>
             for $kernel<T, D>
         {

@@ -9,7 +9,7 @@ use crate::params::MpsSetup;
 pub struct MpsCpuBackend;
 
 impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for MpsCpuBackend {
-    type Solver = MpsSolver<D>;
+    type Solver = MpsSolver<f64, D>;
     type Error = MpsError;
 
     fn name(&self) -> &str {
@@ -20,16 +20,16 @@ impl<const D: usize> meshfree_core::Backend<f64, D, MpsParameters<D>> for MpsCpu
         &self,
         particles: ParticleSet<f64, D>,
         setup: MpsParameters<D>,
-    ) -> Result<MpsSolver<D>, MpsError> {
+    ) -> Result<MpsSolver<f64, D>, MpsError> {
         MpsSolver::new(particles, setup)
     }
 }
 
 /// The whole setup: any weight function and wall model.
-impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static>
+impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<f64, D> + 'static>
     meshfree_core::Backend<f64, D, MpsSetup<D, W, B>> for MpsCpuBackend
 {
-    type Solver = MpsSolver<D, W, B>;
+    type Solver = MpsSolver<f64, D, W, B>;
     type Error = MpsError;
 
     fn name(&self) -> &str {
@@ -40,7 +40,7 @@ impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static>
         &self,
         particles: ParticleSet<f64, D>,
         setup: MpsSetup<D, W, B>,
-    ) -> Result<MpsSolver<D, W, B>, MpsError> {
+    ) -> Result<MpsSolver<f64, D, W, B>, MpsError> {
         MpsSolver::with_weight_and_boundary(particles, setup.params, setup.weight, setup.boundary)
     }
 }
@@ -50,9 +50,9 @@ impl<const D: usize, W: MpsWeight<f64> + 'static, B: MpsBoundary<D> + 'static>
 impl<
         const D: usize,
         W: MpsWeight<f64> + 'static,
-        B: MpsBoundary<D> + 'static,
+        B: MpsBoundary<f64, D> + 'static,
         S: NeighbourSearch<f64, D> + 'static,
-    > Solver<f64, D> for MpsSolver<D, W, B, S>
+    > Solver<f64, D> for MpsSolver<f64, D, W, B, S>
 {
     type Error = MpsError;
 

@@ -3,8 +3,8 @@
 
 use super::*;
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
-    MpsSolver<D, W, B, S>
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<f64, D, W, B, S>
 {
     /// Makes the solid (wall and dummy) particles with the given ids follow `motion` (a gate, a
     /// piston…): their position becomes `x(0) + motion.displacement(t)` and their velocity

@@ -6,8 +6,8 @@ use super::*;
 /// warm-start the next solve), the number density and free-surface flags, the moving solids'
 /// bodies and origins, the clock and counters. The cell list is rebuilt at the start of every
 /// step from the positions, so a restored run takes the same steps bit for bit.
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>> Checkpoint
-    for MpsSolver<D, W, B, S>
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>, S: NeighbourSearch<f64, D>>
+    Checkpoint for MpsSolver<f64, D, W, B, S>
 {
     fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError> {
         record.put_solver("mps");

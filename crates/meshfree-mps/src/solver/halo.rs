@@ -121,8 +121,8 @@ impl<const D: usize> crate::ppe::SolveHalo for UnknownHalo<'_, D> {
     }
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
-    MpsSolver<D, W, B, S>
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<f64, D, W, B, S>
 {
     /// Makes the solver one rank of a decomposed run: `halo` is called at the step's
     /// collective points ([`MpsHalo`]). Refused, by name: per-particle λ (its BiCGSTAB is not
@@ -283,7 +283,7 @@ mod tests {
     }
 
     /// A 0.4 × 0.3 m column in a tank of wall and dummy layers, l0 = 0.025 m (192 fluid).
-    fn tank() -> MpsSolver<2> {
+    fn tank() -> MpsSolver<f64, 2> {
         let l0 = 0.025;
         let (lo, hi) = (Vector::from([0.0, 0.0]), Vector::from([0.4, 0.3]));
         let mut particles = ParticleSet::<f64, 2>::new();

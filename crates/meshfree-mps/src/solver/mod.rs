@@ -14,11 +14,11 @@ use meshfree_boundary::WallAndDummy;
 use meshfree_core::guard::{GuardScan, WallGuard};
 use meshfree_core::motion::{assign_motion, NO_BODY};
 use meshfree_core::state::{self, Checkpoint, StateError, StateRecord};
-use meshfree_core::MpsBoundary;
 use meshfree_core::{
     Motion, MpsWeight, NeighbourError, NeighbourSearch, ParticleKind, ParticleSet, Permutation,
     ProbeContext, Reorder, Solver, StepReport, Vector, WallSurface,
 };
+use meshfree_core::{MpsBoundary, Real};
 use meshfree_kernels::StandardWeight;
 use meshfree_neighbours::{CachedSearch, CellList};
 use rayon::prelude::*;
@@ -55,7 +55,9 @@ pub struct MpsStepInfo {
     pub fell_back_to_jacobi: bool,
 }
 
-/// The MPS method of Section 2.3 of the reference paper, on the CPU, in `f64`:
+/// The MPS method of Section 2.3 of the reference paper, on the CPU, in `f64`
+/// (`MpsSolver<f64, D, W, B, S>`: the same order of parameters as `SphSolver`; see below why
+/// `T` is `f64` only):
 ///
 /// 1. explicit prediction `u* = u + Δt (ν ∇²u + g)`, `r* = r + Δt u*` (Eq. (11) for `∇²u`,
 ///    walls and dummies taking part with zero velocity: no slip);
@@ -71,16 +73,30 @@ pub struct MpsStepInfo {
 /// field; after the second rebuild the neighbours of the fluid and wall particles are stored
 /// ([`CachedSearch`]) for the five passes that read them before anything moves (steps 3–5). The
 /// step loop reuses its buffers.
+///
+/// # Why `T` is `f64` only
+/// The scalar is a parameter so that MPS and SPH types read alike (`MpsSolver<f64, 3>`,
+/// `SphSolver<f64, 3>`), but every constructor is for `f64`: an `f32` MPS would solve the
+/// pressure Poisson equation for a source, the relative deviation of the number density
+/// `(n* − n0)/n0`, of 1e-4–1e-2, to a relative residual of 1e-8–1e-10 by default; in `f32` (7
+/// digits) the residual stalls near 1e-7 ‖b‖ and the source itself keeps 3–5 digits, so the
+/// pressure, and the wall's reading of it, would carry errors of the size of the hydrostatic
+/// step between two particles. What `f32` buys SPH (the GPU; half the bandwidth) MPS does not
+/// get: its cost is the Krylov solve on the CPU, and it has no GPU backend.
 pub struct MpsSolver<
+    T,
     const D: usize,
     W = StandardWeight<f64>,
     B = WallAndDummy,
     S = CellList<f64, D>,
 > where
+    T: Real,
     W: MpsWeight<f64>,
-    B: MpsBoundary<D>,
+    B: MpsBoundary<f64, D>,
     S: NeighbourSearch<f64, D>,
 {
+    /// Only `f64` builds a solver (see above).
+    scalar: std::marker::PhantomData<T>,
     params: MpsParameters<D>,
     operators: MpsOperators<W, D>,
     boundary: B,
@@ -121,7 +137,7 @@ pub struct MpsSolver<
     halo: Option<Box<dyn MpsHalo<D>>>,
 }
 
-impl<const D: usize> MpsSolver<D> {
+impl<const D: usize> MpsSolver<f64, D> {
     /// A solver with the weight of Eq. (8) and the paper's wall + dummy particles.
     pub fn new(particles: ParticleSet<f64, D>, params: MpsParameters<D>) -> Result<Self, MpsError> {
         params.validate()?;
@@ -130,7 +146,7 @@ impl<const D: usize> MpsSolver<D> {
     }
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>> MpsSolver<f64, D, W, B> {
     /// A solver with any weight function and wall model. The weight's effective radius must be
     /// `params.effective_radius()`.
     pub fn with_weight_and_boundary(
@@ -147,8 +163,8 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>> MpsSolver<D, W, B> {
     }
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
-    MpsSolver<D, W, B, S>
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<f64, D, W, B, S>
 {
     /// A solver with any weight function, wall model and neighbour search (the cell list of
     /// [`with_weight_and_boundary`](MpsSolver::with_weight_and_boundary) by default). The
@@ -190,6 +206,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         let rho = params.rho;
         particles.densities_mut().iter_mut().for_each(|d| *d = rho);
         let mut solver = Self {
+            scalar: std::marker::PhantomData,
             fields: Fields {
                 number_density: vec![0.0; n],
                 surface: vec![false; n],

@@ -54,15 +54,15 @@ pub(super) fn sort_row(columns: &mut [u32], values: &mut [f64]) {
     }
 }
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
-    MpsSolver<D, W, B, S>
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<f64, D, W, B, S>
 {
     /// Step 3: number density (Eq. (9)) of fluid and pressure-solving solids, and the
     /// free-surface flags.
     pub(super) fn detect_surface(&mut self) {
         let p = &self.particles;
         let (positions, kinds) = (p.positions(), p.kinds());
-        let (search, ops, boundary) = (&self.search, &self.operators, self.boundary);
+        let (search, ops, boundary) = (&self.search, &self.operators, &self.boundary);
         let (n0, l0) = (ops.n0(), self.params.l0);
         let rule = self.params.free_surface;
         let ghost = &self.fields.ghost;
@@ -115,7 +115,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         let p = &self.particles;
         let (positions, kinds) = (p.positions(), p.kinds());
         let n = p.len();
-        let boundary = self.boundary;
+        let boundary = &self.boundary;
         let surface = &self.fields.surface;
 
         // Unknown numbering: fluid and wall particles off the surface, this rank's own first
@@ -369,7 +369,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
     pub(super) fn pressure_gradient(&mut self, dt: f64) {
         let p = &self.particles;
         let (positions, kinds, pressures) = (p.positions(), p.kinds(), p.pressures());
-        let (search, ops, boundary) = (&self.search, &self.operators, self.boundary);
+        let (search, ops, boundary) = (&self.search, &self.operators, &self.boundary);
         let scale = dt / self.params.rho;
         let with_pressure = |j: usize| boundary.solves_pressure(kinds[j]);
         let rule = self.params.pressure_gradient;

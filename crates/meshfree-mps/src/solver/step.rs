@@ -2,8 +2,8 @@
 
 use super::*;
 
-impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f64, D>>
-    MpsSolver<D, W, B, S>
+impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<f64, D>, S: NeighbourSearch<f64, D>>
+    MpsSolver<f64, D, W, B, S>
 {
     /// Advances one time step.
     pub fn step(&mut self) -> Result<StepReport<f64>, MpsError> {
@@ -39,7 +39,7 @@ impl<const D: usize, W: MpsWeight<f64>, B: MpsBoundary<D>, S: NeighbourSearch<f6
         // Positions stay fixed until the pressure gradient is applied: the five passes in
         // between (number density and NPCD, surface pressure, row sizes, assembly, gradient)
         // read stored neighbour lists instead of searching.
-        let (boundary, kinds) = (self.boundary, self.particles.kinds());
+        let (boundary, kinds) = (&self.boundary, self.particles.kinds());
         self.search.cache(self.particles.positions(), |i| {
             boundary.solves_pressure(kinds[i])
         });
