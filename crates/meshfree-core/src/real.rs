@@ -1,11 +1,31 @@
 use std::fmt::{Debug, Display};
 
+mod sealed {
+    /// Only the workspace implements [`Real`](super::Real).
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
 /// The floating-point scalar of a simulation: `f32` (fast, what the GPU computes in) or `f64`.
 ///
 /// It extends nalgebra's [`RealField`](nalgebra::RealField) with the few conversions that
-/// physics code needs to write constants once for both precisions.
+/// physics code needs to write constants once for both precisions. It is sealed: implemented
+/// for `f32` and `f64` only (the kernels' constants, the GPU's buffers and every tolerance in
+/// the tests are stated for those two), so code generic over `T: Real` can rely on them.
+///
+/// ```
+/// use meshfree_core::Real;
+///
+/// fn half_width<T: Real>(dp: T) -> T {
+///     T::of(0.5) * dp
+/// }
+/// assert_eq!(half_width(0.02_f32).to_f64(), 0.5 * f64::from(0.02_f32));
+/// assert_eq!(half_width(0.02_f64), 0.01);
+/// ```
 pub trait Real:
-    nalgebra::RealField
+    sealed::Sealed
+    + nalgebra::RealField
     + Copy
     + Default
     + Debug
