@@ -71,11 +71,18 @@ fn dam_break<T: Real>(
         kernel,
         volume: dp * dp,
     };
-    RunLoop::new(dir, t_end)?
+    let report = RunLoop::new(dir, t_end)?
         .probe(Box::new(probe))
         .probe_every(0.01)?
         .snapshot_every(0.05)?
         .run(&mut solver)?;
+    // The loop reports what it did: its steps, and particle-steps/s over every particle.
+    assert_eq!(report.steps, solver.steps());
+    let rate = n as f64 * report.steps as f64 / report.wall_s;
+    assert!(
+        (report.particle_steps_per_s / rate - 1.0).abs() < 1e-9,
+        "{report:?}"
+    );
     Ok((solver, n))
 }
 

@@ -29,8 +29,7 @@ pub struct RunReport {
     pub snapshots: usize,
     /// Wall seconds of the loop.
     pub wall_s: f64,
-    /// Particles × steps / wall second (the particle count of the first state read, or of the
-    /// solver's first probe context).
+    /// Particles × steps / wall second (the particle count of the solver's state at the start).
     pub particle_steps_per_s: f64,
 }
 
@@ -141,9 +140,15 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
         // The end as the solver's scalar holds it: an f32 solver stops at the f32 nearest the
         // end, and the rows up to the end are written from its state there.
         let solver_end = T::of(self.end).to_f64();
+        let particles = match solver.probe_context() {
+            Ok(ctx) => ctx.particles.len(),
+            Err(e) => {
+                solver.set_end_time(previous_end);
+                return Err(failed(e));
+            }
+        };
         let started = Instant::now();
         let first_step = solver.steps();
-        let mut particles = None;
         let mut rows = 0;
         let mut recent_dt = 0.0;
         let outcome = loop {
@@ -157,7 +162,6 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
                     Ok(ctx) => ctx,
                     Err(e) => break Err(failed(e)),
                 };
-                particles.get_or_insert(ctx.particles.len());
                 if let Some(s) = sampling.as_mut().filter(|_| row_due) {
                     sample(&mut s.probes, &ctx, s.rows.values_mut());
                     let csv = &mut s.csv;
@@ -193,7 +197,6 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
                             Ok(ctx) => ctx,
                             Err(e) => break Err(failed(e)),
                         };
-                        particles.get_or_insert(ctx.particles.len());
                         let probes = &mut s.probes;
                         s.rows.remember(t, |before| sample(probes, &ctx, before));
                     }
@@ -235,7 +238,7 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
             rows,
             snapshots: snapshots.map_or(0, |(s, _)| s.series().len()),
             wall_s,
-            particle_steps_per_s: particles.unwrap_or(0) as f64 * steps as f64 / wall_s.max(1e-9),
+            particle_steps_per_s: particles as f64 * steps as f64 / wall_s.max(1e-9),
         })
     }
 }
