@@ -2,89 +2,14 @@
 //! hand, in f64 and in f32, driven to its end with a library probe and a user's, writing
 //! `probes.csv` and VTU snapshots, in a build that has none of the scene layer's crates.
 
-use meshfree::cases::DamBreak2d;
-use meshfree::kernels::WendlandC2;
+#[allow(dead_code)]
+#[path = "../examples/light_loop.rs"]
+mod light_loop;
+
+use light_loop::dam_break;
 use meshfree::prelude::*;
-use meshfree::probes::{kernel_fraction, WaveGauge};
 use meshfree::run::{RunError, RunLoop};
-use meshfree::sph::{DynamicBoundary, SphParameters, SphSolver};
 use std::path::{Path, PathBuf};
-
-/// The water height at x = 0.5 m (a library gauge with the solver's kernel) and the surge
-/// front (the largest x of any fluid particle), in the solver's precision.
-struct GaugeAndFront<T: Real> {
-    gauge: WaveGauge<T, 2>,
-    kernel: WendlandC2<T, 2>,
-    volume: T,
-}
-
-impl<T: Real> Probe<T, 2> for GaugeAndFront<T> {
-    fn columns(&self) -> Vec<String> {
-        vec!["H_m".into(), "front_m".into()]
-    }
-    fn sample(&mut self, ctx: &ProbeContext<'_, T, 2>, out: &mut [f64]) {
-        let p = ctx.particles;
-        let fluid = |b: usize| {
-            if p.kinds()[b].is_fluid() {
-                self.volume
-            } else {
-                T::zero()
-            }
-        };
-        out[0] = self
-            .gauge
-            .height(|x| kernel_fraction(&self.kernel, ctx, p.positions(), fluid, x))
-            .to_f64();
-        out[1] = (0..p.len())
-            .filter(|&i| p.kinds()[i].is_fluid())
-            .map(|i| p.positions()[i].x.to_f64())
-            .fold(f64::NEG_INFINITY, f64::max);
-    }
-}
-
-/// The 2D Koshizuka–Oka dam break at dp 0.05 (DBC), to `t_end`, through the light loop into
-/// `dir`: rows every 0.01 s, a snapshot every 0.05 s.
-fn dam_break<T: Real>(
-    dir: &Path,
-    t_end: f64,
-) -> Result<(SphSolver<T, 2>, usize), Box<dyn std::error::Error>> {
-    let case = DamBreak2d::<T>::koshizuka_oka();
-    let dp = T::of(0.05);
-    let layers = BoundaryModel::<T, 2>::layer_kinds(&DynamicBoundary, T::of(0.15), dp);
-    let mut particles = case.particles(dp, &layers, T::of(1000.0))?;
-    let (lo, hi) = case.domain(dp, layers.len());
-    let params = SphParameters::new(dp, case.column_height, lo, hi);
-    for i in 0..particles.len() {
-        let depth = case.depth_of_water_above(&particles.positions()[i], dp);
-        particles.densities_mut()[i] = params.hydrostatic_density(depth);
-    }
-    let n = particles.len();
-    let kernel = WendlandC2::<T, 2>::new(params.smoothing_length())?;
-    let mut solver =
-        SphSolver::with_kernel_and_boundary(particles, params, kernel, DynamicBoundary)?;
-    let probe = GaugeAndFront {
-        gauge: WaveGauge::new(
-            Vector::from([T::of(0.5), T::zero()]),
-            T::of(2.2),
-            T::of(0.01),
-        )?,
-        kernel,
-        volume: dp * dp,
-    };
-    let report = RunLoop::new(dir, t_end)?
-        .probe(Box::new(probe))
-        .probe_every(0.01)?
-        .snapshot_every(0.05)?
-        .run(&mut solver)?;
-    // The loop reports what it did: its steps, and particle-steps/s over every particle.
-    assert_eq!(report.steps, solver.steps());
-    let rate = n as f64 * report.steps as f64 / report.wall_s;
-    assert!(
-        (report.particle_steps_per_s / rate - 1.0).abs() < 1e-9,
-        "{report:?}"
-    );
-    Ok((solver, n))
-}
 
 fn rows(path: &Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)
@@ -115,13 +40,20 @@ fn the_light_loop_runs_f64_and_f32_solvers_and_writes_rows_and_snapshots() {
     let t_end = 0.2;
     let mut outputs = Vec::new();
     for (name, dir) in [("f64", scratch("f64")), ("f32", scratch("f32"))] {
-        let (steps, time, n) = if name == "f64" {
-            let (s, n) = dam_break::<f64>(&dir, t_end).unwrap();
-            (s.steps(), s.time(), n)
+        let (steps, time, n, report) = if name == "f64" {
+            let (s, n, report) = dam_break::<f64>(&dir, t_end).unwrap();
+            (s.steps(), s.time(), n, report)
         } else {
-            let (s, n) = dam_break::<f32>(&dir, t_end).unwrap();
-            (s.steps(), f64::from(s.time()), n)
+            let (s, n, report) = dam_break::<f32>(&dir, t_end).unwrap();
+            (s.steps(), f64::from(s.time()), n, report)
         };
+        // The loop reports what it did: its steps, and particle-steps/s over every particle.
+        assert_eq!(report.steps, steps, "{name}");
+        let rate = n as f64 * report.steps as f64 / report.wall_s;
+        assert!(
+            (report.particle_steps_per_s / rate - 1.0).abs() < 1e-9,
+            "{report:?}"
+        );
         assert!(steps > 50, "{name}: {steps} steps");
         assert!((time - t_end).abs() < 1e-6, "{name}: ended at {time}");
         let csv = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
