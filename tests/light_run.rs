@@ -7,7 +7,6 @@
 mod light_loop;
 
 use light_loop::dam_break;
-use meshfree::prelude::*;
 use meshfree::run::{RunError, RunLoop};
 use std::path::{Path, PathBuf};
 
