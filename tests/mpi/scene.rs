@@ -22,6 +22,11 @@ fn scene_file(dir: &Path, snapshot_s: Option<f64>) -> PathBuf {
         );
         assert!(text.contains("snapshot_interval"));
     }
+    // The forces on the wall behind the column and on the floor: the probe that reads solids.
+    text.push_str(
+        "\n[[probe]]\ntype = \"force\"\nname = \"Fleft\"\nsolid = \"tank\"\nface = \"-x\"\n\
+         \n[[probe]]\ntype = \"force\"\nname = \"Ffloor\"\nsolid = \"tank\"\nface = \"-z\"\n",
+    );
     let path = dir.join("scene.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -102,14 +107,34 @@ fn rows(path: &Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Largest difference between two probe files with the same rows.
-fn largest_row_difference(a: &Path, b: &Path) -> f64 {
+/// Largest difference between two probe files with the same rows, over the columns of lengths
+/// (and time), and over the force columns (`_N`) relative to the largest force of the first.
+fn largest_row_difference(a: &Path, b: &Path) -> (f64, f64) {
+    let header: Vec<String> = std::fs::read_to_string(a)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
     let (a, b) = (rows(a), rows(b));
     assert_eq!(a.len(), b.len(), "the same rows");
-    a.iter()
-        .zip(&b)
-        .flat_map(|(x, y)| x.iter().zip(y).map(|(u, v)| (u - v).abs()))
-        .fold(0.0, f64::max)
+    let (mut length, mut force) = (0.0_f64, 0.0_f64);
+    for (k, name) in header.iter().enumerate() {
+        let scale = a.iter().map(|r| r[k].abs()).fold(0.0, f64::max);
+        let d = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x[k] - y[k]).abs())
+            .fold(0.0, f64::max);
+        if name.ends_with("_N") {
+            force = force.max(d / scale.max(1e-300));
+        } else {
+            length = length.max(d);
+        }
+    }
+    (length, force)
 }
 
 fn summary(dir: &Path) -> serde_json::Value {
@@ -122,6 +147,12 @@ fn summary(dir: &Path) -> serde_json::Value {
 /// differ by rounding, which the gauge's search for the surface can turn into a few units of the
 /// CSV's seventh digit; a lost or doubled halo particle moves the front by centimetres.
 /// Measured 2026-12-24: MPS equal to the seventh digit, SPH 2e-6 m.
+///
+/// The forces on the tank's left wall and floor within 0.2 % of their largest value: a wall
+/// force sums pressures, which the equation of state makes stiff (δp = c0² δρ), so positions
+/// that differ by rounding (2e-6 m) move it by up to 0.1 % (SPH mDBC: 17.8 N of 19.5 kN on the
+/// left wall, 9.7 N on the floor). Rank 0 reads which walls may pull from the ranks that own
+/// them; read from its own idle copies (or every wall pulling) the floor was 58 N (0.3 %) off.
 #[test]
 fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
     let dir = fresh_dir("rows");
@@ -161,9 +192,16 @@ fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
         let log = run(Some(ranks), &many);
         // Rank 0 alone reports.
         assert_eq!(log.matches("particle-steps/s").count(), 1, "{log}");
-        let difference = largest_row_difference(&one.join("probes.csv"), &many.join("probes.csv"));
-        println!("{method} on {ranks} ranks: rows within {difference:e}");
+        let (difference, force) =
+            largest_row_difference(&one.join("probes.csv"), &many.join("probes.csv"));
+        println!(
+            "{method} on {ranks} ranks: rows within {difference:e} m, forces within {force:e}"
+        );
         assert!(difference <= 1e-5, "{method}: rows differ by {difference}");
+        assert!(
+            force <= 2e-3,
+            "{method}: forces differ by {force} of their largest"
+        );
         let (a, b) = (summary(&one), summary(&many));
         for key in ["particles", "fluid_particles", "escaped", "steps"] {
             assert_eq!(a[key], b[key], "{method}: {key}");
@@ -397,6 +435,10 @@ fn a_killed_rank_stops_the_run_and_resume_ends_as_the_straight_run() {
     assert!(ok, "{log}");
     let difference =
         largest_row_difference(&straight.join("probes.csv"), &killed.join("probes.csv"));
-    assert_eq!(difference, 0.0, "the resumed rows are the straight run's");
+    assert_eq!(
+        difference,
+        (0.0, 0.0),
+        "the resumed rows are the straight run's"
+    );
     println!("the other rank ended {ended_in:?} after the kill");
 }

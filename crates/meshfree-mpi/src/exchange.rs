@@ -410,12 +410,27 @@ impl Exchange {
         for i in (0..p.len()).filter(|&i| owned(i)) {
             push_record(&mut records, &p.state(i));
         }
+        let all = self.gather_records(&records, root)?;
+        let mut states: Vec<_> = all
+            .chunks_exact(record_len(D))
+            .map(read_record::<T, D>)
+            .collect();
+        states.sort_by_key(|s| s.id);
+        let mut set = ParticleSet::with_capacity(states.len());
+        for s in states {
+            set.push_state(s);
+        }
+        Some(set)
+    }
+
+    /// Every rank's `records` (any number of f64s), concatenated in rank order, on `root`;
+    /// `None` elsewhere. Collective.
+    pub(crate) fn gather_records(&self, records: &[f64], root: usize) -> Option<Vec<f64>> {
         let comm = &self.comm.0;
         let root_process = comm.process_at_rank(root as i32);
-        let len = record_len(D);
         if self.rank != root {
             root_process.gather_into(&(records.len() as Count));
-            root_process.gather_varcount_into(&records[..]);
+            root_process.gather_varcount_into(records);
             return None;
         }
         let mut counts = vec![0 as Count; self.size];
@@ -424,15 +439,9 @@ impl Exchange {
         let mut all = vec![0.0; counts.iter().sum::<Count>() as usize];
         {
             let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
-            root_process.gather_varcount_into_root(&records[..], &mut partition);
+            root_process.gather_varcount_into_root(records, &mut partition);
         }
-        let mut states: Vec<_> = all.chunks_exact(len).map(read_record::<T, D>).collect();
-        states.sort_by_key(|s| s.id);
-        let mut set = ParticleSet::with_capacity(states.len());
-        for s in states {
-            set.push_state(s);
-        }
-        Some(set)
+        Some(all)
     }
 
     /// After a step: every rank's outcome ([`agree`](Self::agree)), then the check that the halo

@@ -7,11 +7,11 @@ use crate::error::MpiError;
 use crate::exchange::{Exchange, ExchangeStats, MpiHalo};
 use crate::pack::subset;
 use meshfree_boundary::{DynamicBoundary, ModifiedDynamicBoundary, SphWall};
-use meshfree_core::ParameterError;
 use meshfree_core::{
     Checkpoint, ParticleKind, ParticleSet, Real, SphBoundary, SphKernel, StateError, StateRecord,
     StepReport,
 };
+use meshfree_core::{ParameterError, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_sph::{FreeSurfacePressure, SphSolver};
 use mpi::topology::SimpleCommunicator;
@@ -355,6 +355,53 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
             |i| keep(kinds[i]) && owned(i),
             root,
         )
+    }
+
+    /// What the SPH force probe reads of the solids beside their states: for every solid, from
+    /// the rank whose slab holds it (the other ranks' copies are idle there), its id, whether it
+    /// may pull the fluid and its wall's normal, sorted by id, on `root` (`None` elsewhere).
+    /// Either list is empty where the solver keeps none (every wall may pull; no Riemann term
+    /// at walls). Collective, except where both are empty (the same boundary model on every
+    /// rank: nothing to gather, nothing is sent).
+    #[allow(clippy::type_complexity)]
+    pub fn gather_solid_walls(
+        &self,
+        root: usize,
+    ) -> Option<(Vec<u32>, Vec<bool>, Vec<Vector<T, D>>)> {
+        let (tension, normals) = (self.solver.solid_tension(), self.solver.wall_normals());
+        if tension.is_empty() && normals.is_empty() {
+            let x = self.exchange();
+            return (x.rank == root).then(|| (Vec::new(), Vec::new(), Vec::new()));
+        }
+        let x = self.exchange();
+        let owned = self.owned_by(&x);
+        let ids = self.solver.particles().ids();
+        let width = 2 + D;
+        let mut records = Vec::new();
+        for b in (0..self.solver.solid_count()).filter(|&b| owned(b)) {
+            records.push(f64::from(ids[b]));
+            records.push(tension.get(b).map_or(f64::NAN, |&t| f64::from(u8::from(t))));
+            for k in 0..D {
+                records.push(normals.get(b).map_or(f64::NAN, |n| n[k].to_f64()));
+            }
+        }
+        let all = x.gather_records(&records, root)?;
+        let mut rows: Vec<&[f64]> = all.chunks_exact(width).collect();
+        rows.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        let ids = rows.iter().map(|r| r[0] as u32).collect();
+        let tension = if tension.is_empty() {
+            Vec::new()
+        } else {
+            rows.iter().map(|r| r[1] != 0.0).collect()
+        };
+        let normals = if normals.is_empty() {
+            Vec::new()
+        } else {
+            rows.iter()
+                .map(|r| Vector::from(std::array::from_fn(|k| T::of(r[2 + k]))))
+                .collect()
+        };
+        Some((ids, tension, normals))
     }
 
     /// This rank's own particles (its fluid, and the solids in its slab), in memory order: the

@@ -28,7 +28,7 @@
 use crate::engine::{solver_error, Engine};
 use crate::error::SceneError;
 use crate::generate::SceneParticles;
-use crate::probes::{KindsRead, ProbeSet};
+use crate::probes::{GatheredWalls, KindsRead, ProbeSet};
 use crate::report::RunSummary;
 use crate::run::{
     agreed, claim_output, drive, open_checkpoint, read_checkpoint_part, Drive, Ranks,
@@ -377,11 +377,21 @@ trait Decomposed<const D: usize>: Send {
     fn owned_total(&self) -> usize;
     fn save_state(&mut self, record: &mut StateRecord) -> Result<(), StateError>;
     fn warnings(&self) -> &[String];
+    /// What the SPH force probe reads of the solids, gathered from their owners on `root`
+    /// (`meshfree_mpi::DistributedSph::gather_solid_walls`); MPS has none (nothing sent).
+    #[allow(clippy::type_complexity)]
+    fn gather_solid_walls(
+        &self,
+        root: usize,
+    ) -> Option<(Vec<u32>, Vec<bool>, Vec<Vector<f64, D>>)> {
+        let _ = root;
+        None
+    }
 }
 
 /// [`Decomposed`] for a driver of `meshfree_mpi`, whose methods of the same names it forwards to.
 macro_rules! decomposed {
-    ($driver:ty) => {
+    ($driver:ty $(, { $($extra:item)* })?) => {
         impl<const D: usize> Decomposed<D> for $driver {
             fn step(&mut self) -> Result<StepReport<f64>, MpiError> {
                 <$driver>::step(self)
@@ -411,11 +421,19 @@ macro_rules! decomposed {
             fn warnings(&self) -> &[String] {
                 meshfree_core::Solver::warnings(self.solver())
             }
+            $($($extra)*)?
         }
     };
 }
 
-decomposed!(DistributedSph<f64, D, WendlandC2<f64, D>, SphWall<f64, D>>);
+decomposed!(DistributedSph<f64, D, WendlandC2<f64, D>, SphWall<f64, D>>, {
+    fn gather_solid_walls(
+        &self,
+        root: usize,
+    ) -> Option<(Vec<u32>, Vec<bool>, Vec<Vector<f64, D>>)> {
+        DistributedSph::gather_solid_walls(self, root)
+    }
+});
 decomposed!(DistributedMps<D>);
 
 /// Rank 0's search over the particles gathered for the probes: one cell list of the solver's
@@ -427,6 +445,9 @@ struct ProbeSearch<const D: usize> {
     split: bool,
     gathered: ParticleSet<f64, D>,
     time: f64,
+    /// Which gathered solids may pull and their walls' normals, in the gathered order (SPH
+    /// with mDBC or the Riemann term at walls; empty otherwise), for the force probe.
+    walls: GatheredWalls<D>,
 }
 
 impl<const D: usize> ProbeSearch<D> {
@@ -446,6 +467,7 @@ impl<const D: usize> ProbeSearch<D> {
             split,
             gathered: ParticleSet::new(),
             time: 0.0,
+            walls: GatheredWalls::default(),
         })
     }
 
@@ -504,9 +526,34 @@ impl<const D: usize> ProbeSearch<D> {
         } else {
             ProbeContext::new(self.time, p, &self.solids)
         };
-        match kernel {
+        let ctx = match kernel {
             Some(k) => ctx.with_kernel(k),
             None => ctx,
+        };
+        if self.walls.tension.is_empty() && self.walls.normals.is_empty() {
+            ctx
+        } else {
+            ctx.with_solver(&self.walls)
+        }
+    }
+
+    /// The walls of the gathered solids in their order, from the owners' (`ids` sorted, with
+    /// `tension` and `normals` alongside, each empty or as long).
+    fn match_walls(&mut self, ids: &[u32], tension: &[bool], normals: &[Vector<f64, D>]) {
+        self.walls.tension.clear();
+        self.walls.normals.clear();
+        let p = &self.gathered;
+        let solids = p.kinds().partition_point(|k| !k.is_fluid());
+        for &id in &p.ids()[..solids] {
+            let k = ids.binary_search(&id).ok();
+            if !tension.is_empty() {
+                self.walls.tension.push(k.is_none_or(|k| tension[k]));
+            }
+            if !normals.is_empty() {
+                self.walls
+                    .normals
+                    .push(k.map_or(Vector::zeros(), |k| normals[k]));
+            }
         }
     }
 }
@@ -580,8 +627,18 @@ impl<S: Decomposed<D>, const D: usize> Solver<f64, D> for RankSolver<S, D> {
     fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, D>, SolverError> {
         let time = self.inner.time();
         let reads = self.reads;
+        let walls = if self.search.split {
+            self.inner.gather_solid_walls(0)
+        } else {
+            None
+        };
         match self.inner.gather_kinds(0, &|kind| reads.includes(kind)) {
-            Some(all) => self.search.set(time, all)?,
+            Some(all) => {
+                self.search.set(time, all)?;
+                if let Some((ids, tension, normals)) = walls {
+                    self.search.match_walls(&ids, &tension, &normals);
+                }
+            }
             None => {
                 self.search.time = time;
                 self.search.gathered = ParticleSet::new();

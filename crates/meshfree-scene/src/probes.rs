@@ -385,16 +385,28 @@ fn sample_sph<const D: usize, K: SphKernel<f64, D>>(
             let solid = p.kinds().partition_point(|k| !k.is_fluid());
             // Which walls may pull: the solver's, when the context carries a scene solver
             // (a solver that wraps one passes on its context); otherwise every wall may.
-            let (tension, normals): (&[bool], &[Vector<f64, D>]) =
-                match ctx.solver::<SceneSphSolver<D>>() {
-                    Some(s) => (s.solid_tension(), s.wall_normals()),
-                    None => gpu_walls(ctx),
-                };
+            let (tension, normals): (&[bool], &[Vector<f64, D>]) = match (
+                ctx.solver::<SceneSphSolver<D>>(),
+                ctx.solver::<GatheredWalls<D>>(),
+            ) {
+                (Some(s), _) => (s.solid_tension(), s.wall_normals()),
+                (None, Some(w)) => (&w.tension, &w.normals),
+                (None, None) => gpu_walls(ctx),
+            };
             meshfree_sph::force_on_solids(params, kernel, tension, normals, p, solid, ctx, &|id| {
                 members[id as usize]
             })[*component]
         }
     }
+}
+
+/// Which solids of a context may pull the fluid and their walls' normals, in the context's solid
+/// order: what rank 0's context over the particles gathered from every rank of a decomposed run
+/// carries for the force probe, from the ranks that own the solids (the solver is not in it).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct GatheredWalls<const D: usize> {
+    pub(crate) tension: Vec<bool>,
+    pub(crate) normals: Vec<Vector<f64, D>>,
 }
 
 /// Which walls may pull and the walls' normals of the GPU engine's state (in its solid order).
