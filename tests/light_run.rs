@@ -144,20 +144,22 @@ fn the_light_loop_refuses_bad_settings_by_name() {
 #[test]
 fn the_default_build_pulls_none_of_the_scene_crates() {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = std::process::Command::new(cargo)
-        .args([
-            "tree",
-            "-p",
-            "meshfree",
-            "-e",
-            "normal",
-            "--prefix",
-            "none",
-            "--offline",
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cargo tree runs");
+    let tree_of = |offline: bool| {
+        let mut c = std::process::Command::new(&cargo);
+        c.args(["tree", "-p", "meshfree", "-e", "normal", "--prefix", "none"]);
+        if offline {
+            c.arg("--offline");
+        }
+        c.current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("cargo tree runs")
+    };
+    // Offline first (the build has fetched what the host needs); online where a package the
+    // tree lists was never downloaded here.
+    let out = match tree_of(true) {
+        out if out.status.success() => out,
+        _ => tree_of(false),
+    };
     assert!(
         out.status.success(),
         "{}",
