@@ -12,6 +12,8 @@ use std::time::Instant;
 /// The probes of a loop, their rows and their file.
 struct Sampling<T: Real, const D: usize> {
     probes: Vec<Box<dyn Probe<T, D>>>,
+    /// Each probe's number of columns, in order.
+    widths: Vec<usize>,
     rows: ProbeRows,
     csv: ProbeCsv,
 }
@@ -124,11 +126,13 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
         let mut sampling = if self.probes.is_empty() {
             None
         } else {
+            let widths: Vec<usize> = self.probes.iter().map(|p| p.columns().len()).collect();
             let columns: Vec<String> = self.probes.iter().flat_map(|p| p.columns()).collect();
             let csv = ProbeCsv::create(&self.dir.join("probes.csv"), &columns)?;
             Some(Sampling {
                 rows: ProbeRows::new(self.probe_interval, columns.len()),
                 probes: self.probes,
+                widths,
                 csv,
             })
         };
@@ -163,7 +167,7 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
                     Err(e) => break Err(failed(e)),
                 };
                 if let Some(s) = sampling.as_mut().filter(|_| row_due) {
-                    sample(&mut s.probes, &ctx, s.rows.values_mut());
+                    sample(&mut s.probes, &s.widths, &ctx, s.rows.values_mut());
                     let csv = &mut s.csv;
                     let written = s.rows.write_due(t, self.end, |ts, row| {
                         rows += 1;
@@ -197,8 +201,9 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
                             Ok(ctx) => ctx,
                             Err(e) => break Err(failed(e)),
                         };
-                        let probes = &mut s.probes;
-                        s.rows.remember(t, |before| sample(probes, &ctx, before));
+                        let (probes, widths) = (&mut s.probes, &s.widths);
+                        s.rows
+                            .remember(t, |before| sample(probes, widths, &ctx, before));
                     }
                     target = t; // one step
                 } else {
@@ -243,15 +248,15 @@ impl<T: Real, const D: usize> RunLoop<T, D> {
     }
 }
 
-/// Each probe's columns, in order, from the same state.
+/// Each probe's columns (`widths` of them), in order, from the same state.
 fn sample<T: Real, const D: usize>(
     probes: &mut [Box<dyn Probe<T, D>>],
+    widths: &[usize],
     ctx: &meshfree_core::ProbeContext<'_, T, D>,
     out: &mut [f64],
 ) {
     let mut start = 0;
-    for p in probes.iter_mut() {
-        let n = p.columns().len();
+    for (p, &n) in probes.iter_mut().zip(widths) {
         p.sample(ctx, &mut out[start..start + n]);
         start += n;
     }
