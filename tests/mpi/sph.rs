@@ -137,7 +137,12 @@ pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path)
             (run.gather(0).map(|p| describe(&p)), run.total_stats())
         }
         #[cfg(feature = "scene")]
-        "2d-mdbc" => {
+        "2d-mdbc" | "2d-mdbc-x" => {
+            if case == "2d-mdbc-x" {
+                // Cuts across the floor and the surge: the floor's ghost nodes beside a cut
+                // read the fluid past it.
+                settings.axis = Some(0);
+            }
             let mut run = DistributedSph::new(world, dam_break_2d_mdbc(), settings).unwrap();
             steps(STEPS_MDBC, &mut || run.step().map(|_| ())).unwrap();
             (run.gather(0).map(|p| describe(&p)), run.total_stats())
@@ -307,8 +312,10 @@ fn two_and_three_ranks_reproduce_one_process_in_2d() {
     }
 }
 
-/// mDBC decomposed: each rank's fluid ghosts reach past the ghost nodes of the solids near
-/// its slab, so it sets their densities as one process does.
+/// mDBC decomposed: each rank receives the fluid around the ghost nodes of the solids near
+/// its slab, so it sets their densities as one process does: cut in height on two ranks (the
+/// side walls' nodes lie beside their solids), along the floor on three (the floor's nodes
+/// beside a cut read across it).
 #[cfg(feature = "scene")]
 #[test]
 fn mdbc_walls_on_two_and_three_ranks_reproduce_one_process() {
@@ -317,11 +324,11 @@ fn mdbc_walls_on_two_and_three_ranks_reproduce_one_process() {
         solver.step().unwrap();
     }
     let reference = describe(solver.particles());
-    for ranks in [2, 3] {
-        let (text, stats, _) = mpirun(ranks, "sph:2d-mdbc", Duration::from_secs(240));
+    for (ranks, case) in [(2, "2d-mdbc"), (3, "2d-mdbc-x")] {
+        let (text, stats, _) = mpirun(ranks, &format!("sph:{case}"), Duration::from_secs(240));
         let worst = largest_differences(&reference, &text);
-        assert_close(&worst, 2, &format!("mDBC, {ranks} ranks"));
-        println!("mDBC, {ranks} ranks, all ranks: {stats}");
+        assert_close(&worst, 2, &format!("mDBC, {case}, {ranks} ranks"));
+        println!("mDBC, {case}, {ranks} ranks, all ranks: {stats}");
     }
 }
 

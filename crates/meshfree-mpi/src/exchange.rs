@@ -80,8 +80,16 @@ pub(crate) struct Exchange {
     pub(crate) rank: usize,
     pub(crate) size: usize,
     pub(crate) decomposition: SlabDecomposition,
-    /// Halo depth: kernel support + skin (m).
+    /// Halo depth (m): the farthest from a rank's slab that a particle may be one of its
+    /// ghosts (the ranks a particle is sent to are among those within it).
     pub(crate) reach: f64,
+    /// Where a rank reads fluid beyond `slab_reach` of its slab: the points of the boundary
+    /// model (mDBC's ghost nodes) whose surroundings it needs, per rank. Empty: every particle
+    /// within `reach` of a slab is that rank's ghost.
+    pub(crate) read_points: Vec<ReadPoints>,
+    /// With read points: the depth from a rank's slab within which every particle is its
+    /// ghost (kernel support + skin, m).
+    pub(crate) slab_reach: f64,
     pub(crate) solid_count: usize,
     /// Per rank: ids of this rank's fluid that it holds as ghosts (sorted), and the ids of
     /// this rank's ghosts that it owns (sorted).
@@ -104,6 +112,72 @@ pub(crate) struct Exchange {
     pub(crate) send_counts: Vec<Count>,
     pub(crate) receive_counts: Vec<Count>,
     pub(crate) stats: ExchangeStats,
+}
+
+/// Points around which a rank needs every fluid particle within a radius, binned in cells of
+/// that radius (coordinates past the third are ignored; fewer are padded with 0).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ReadPoints {
+    radius: f64,
+    cells: HashMap<[i64; 3], Vec<[f64; 3]>>,
+    count: usize,
+}
+
+impl ReadPoints {
+    fn cell(&self, x: &[f64; 3]) -> [i64; 3] {
+        x.map(|c| (c / self.radius).floor() as i64)
+    }
+
+    fn padded<T: Real, const D: usize>(x: &Vector<T, D>) -> [f64; 3] {
+        let mut out = [0.0; 3];
+        for (o, c) in out.iter_mut().zip(x.iter()) {
+            *o = c.to_f64();
+        }
+        out
+    }
+
+    /// Forgets the points and sets the radius (m, positive).
+    pub(crate) fn reset(&mut self, radius: f64) {
+        self.radius = radius;
+        self.cells.values_mut().for_each(Vec::clear);
+        self.count = 0;
+    }
+
+    /// Adds a point.
+    pub(crate) fn push<T: Real, const D: usize>(&mut self, x: &Vector<T, D>) {
+        let x = Self::padded(x);
+        let cell = self.cell(&x);
+        self.cells.entry(cell).or_default().push(x);
+        self.count += 1;
+    }
+
+    /// Whether a point lies closer than the radius to `x`.
+    fn any_within<T: Real, const D: usize>(&self, x: &Vector<T, D>) -> bool {
+        if self.count == 0 {
+            return false;
+        }
+        let x = Self::padded(x);
+        let [i, j, k] = self.cell(&x);
+        let radius2 = self.radius * self.radius;
+        let depth = if D >= 3 { 1 } else { 0 };
+        for a in -1..=1 {
+            for b in -1..=1 {
+                for c in -depth..=depth {
+                    let Some(points) = self.cells.get(&[i + a, j + b, k + c]) else {
+                        continue;
+                    };
+                    let near = points.iter().any(|p| {
+                        let d2: f64 = p.iter().zip(&x).map(|(p, x)| (p - x) * (p - x)).sum();
+                        d2 < radius2
+                    });
+                    if near {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
 }
 
 /// The values one ghost fluid particle carries at the corrector's exchange: x, v, ρ.
@@ -137,6 +211,8 @@ impl Exchange {
             size,
             decomposition,
             reach,
+            read_points: Vec::new(),
+            slab_reach: reach,
             solid_count,
             fluid_sends: vec![Vec::new(); size],
             fluid_receives: vec![Vec::new(); size],
@@ -294,6 +370,35 @@ impl Exchange {
         Ok(())
     }
 
+    /// Whether rank `r` holds a particle at `x` as a ghost (or owns it): within
+    /// [`reach`](Self::reach) of its slab, or, with [`read_points`](Self::read_points), within
+    /// `slab_reach` of its slab or of one of its read points.
+    fn wants<T: Real, const D: usize>(&self, r: usize, x: &Vector<T, D>) -> bool {
+        Self::wants_with(
+            &self.decomposition,
+            &self.read_points,
+            self.slab_reach,
+            self.reach,
+            r,
+            x,
+        )
+    }
+
+    fn wants_with<T: Real, const D: usize>(
+        d: &SlabDecomposition,
+        read_points: &[ReadPoints],
+        slab_reach: f64,
+        reach: f64,
+        r: usize,
+        x: &Vector<T, D>,
+    ) -> bool {
+        let c = x[d.axis()].to_f64();
+        match read_points.get(r) {
+            None => d.near(r, c, reach),
+            Some(points) => d.near(r, c, slab_reach) || points.any_within(x),
+        }
+    }
+
     /// Routes particles `sources` of `p`: each to the rank that owns its position, and a ghost
     /// copy to every other rank within reach; fills `owned` and `ghosts` with what this rank
     /// receives (sorted by nothing: the solver sorts by cell). `send`: exchange with the other
@@ -310,15 +415,17 @@ impl Exchange {
         let (rank, size, reach) = (self.rank, self.size, self.reach);
         let d = &self.decomposition;
         let axis = d.axis();
+        let wants = |r: usize, x: &Vector<T, D>| self.wants(r, x);
         // A leading tag tells owned (0) from ghost (1) records.
         let len = record_len(D) + 1;
         buckets.resize_with(size, Vec::new);
         buckets.iter_mut().for_each(Vec::clear);
         let mut migrated = 0u64;
         for i in sources {
-            let c = p.positions()[i][axis].to_f64();
+            let x = &p.positions()[i];
+            let c = x[axis].to_f64();
             let owner = d.owner(c);
-            if !send && owner != rank && !d.near(rank, c, reach) {
+            if !send && owner != rank && !wants(rank, x) {
                 continue;
             }
             if owner != rank {
@@ -328,7 +435,7 @@ impl Exchange {
             for r in d.ranks_within(c, reach) {
                 let tag = if r == owner {
                     0.0
-                } else if d.near(r, c, reach) {
+                } else if wants(r, x) {
                     1.0
                 } else {
                     continue;
@@ -380,11 +487,14 @@ impl Exchange {
             self.fluid_receives[r].clear();
         }
         for i in 0..set.len() {
-            let c = set.positions()[i][axis].to_f64();
+            let x = &set.positions()[i];
+            let c = x[axis].to_f64();
             let id = set.ids()[i];
             if i < owned {
                 for r in d.ranks_within(c, reach) {
-                    if r != rank && d.near(r, c, reach) {
+                    if r != rank
+                        && Self::wants_with(d, &self.read_points, self.slab_reach, reach, r, x)
+                    {
                         self.fluid_sends[r].push(id);
                     }
                 }

@@ -34,9 +34,11 @@ use std::sync::{Arc, Mutex, MutexGuard};
 ///
 /// The boundary model is DBC ([`DynamicBoundary`], the default) or mDBC
 /// ([`ModifiedDynamicBoundary`], or either through [`SphWall`]): mDBC sets each solid's
-/// density from the fluid around its ghost node, mirrored into the fluid, so the fluid ghosts
-/// reach that much further ([`HaloBoundary::fluid_beyond_solids`]) and every rank computes the
-/// values of the solids near its slab as one process does. The integrator must be symplectic.
+/// density from the fluid around its ghost node, mirrored into the fluid, so a rank also
+/// receives the fluid around the ghost nodes of the solids near its slab that lie outside it
+/// ([`HaloBoundary::solid_read_offsets`]; a model without such points gets a halo
+/// [`HaloBoundary::fluid_beyond_solids`] deeper) and every rank computes the values of the
+/// solids near its slab as one process does. The integrator must be symplectic.
 ///
 /// With one rank, nothing is exchanged and the solver runs exactly as it does alone.
 pub struct DistributedSph<
@@ -121,12 +123,16 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
         decomposition = SlabDecomposition::balanced(axis, lo, hi, support, &histogram, size)?;
         let solid_reach = support * (1.0 + settings.halo_skin);
         let beyond_solids = solver.boundary().fluid_beyond_solids(axis, solid_reach);
-        let exchange = Exchange::new(
+        let mut exchange = Exchange::new(
             comm,
             decomposition,
             solid_reach + beyond_solids,
             solid_count,
         );
+        if solver.boundary().solid_read_offsets().is_some() {
+            // The fluid beyond the slab's reach only around the points the solids read.
+            exchange.slab_reach = solid_reach;
+        }
         let mut this = Self {
             owned_fluid: solver.particles().len() - solid_count,
             solver,
@@ -455,6 +461,10 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
             x.rebalance(&b.coordinates, self.settings.rebalance_threshold, bounds)?;
         }
 
+        if let Some(offsets) = self.solver.boundary().solid_read_offsets() {
+            place_read_points(x, &p.positions()[..solid], offsets, reach);
+        }
+
         // At the start every rank holds every particle and looks at all of them.
         let (mut from_owned, mut from_all) = (owned.iter().copied(), solid..p.len());
         let sources: &mut dyn Iterator<Item = usize> =
@@ -546,6 +556,37 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: HaloBoundary<T, D>>
     }
 }
 
+/// For each rank, the points of the solids it reads (owns, or holds within `reach` of its
+/// slab) at `offsets` from them that lie outside its slab: the fluid within `reach` of those is
+/// the rank's beyond its slab's reach (a point inside the slab needs none).
+fn place_read_points<T: Real, const D: usize>(
+    x: &mut Exchange,
+    solids: &[Vector<T, D>],
+    offsets: &[Vector<T, D>],
+    reach: f64,
+) {
+    let d = &x.decomposition;
+    let axis = d.axis();
+    x.read_points.resize_with(x.size, Default::default);
+    for (r, points) in x.read_points.iter_mut().enumerate() {
+        points.reset(reach);
+        if d.is_empty(r) {
+            continue;
+        }
+        let (start, end) = d.slab(r);
+        for (s, o) in solids.iter().zip(offsets) {
+            if !d.near(r, s[axis].to_f64(), reach) {
+                continue;
+            }
+            let point = s + o;
+            let c = point[axis].to_f64();
+            if c < start || c > end {
+                points.push(&point);
+            }
+        }
+    }
+}
+
 /// Whether local particle `i` is a ghost by the solver's flags (empty: none is).
 fn is_ghost(ghosts: &[bool], i: usize) -> bool {
     ghosts.get(i) == Some(&true)
@@ -601,6 +642,16 @@ pub trait HaloBoundary<T: Real, const D: usize>: SphBoundary<T, D> {
     /// from the fluid within the kernel's reach. mDBC: the largest distance along `axis` from a
     /// solid to its ghost node, plus `solid_reach` (the fluid around the node).
     fn fluid_beyond_solids(&self, axis: usize, solid_reach: f64) -> f64;
+
+    /// Where each solid reads the fluid, when that is around one point of its own: the
+    /// offset from each solid (in the solver's solid order) of the point whose fluid within
+    /// the kernel's reach sets its values (mDBC's ghost node). With them, a rank receives the
+    /// fluid beyond its slab's reach only around the points of the solids it reads, not a
+    /// whole slab [`fluid_beyond_solids`](Self::fluid_beyond_solids) deep. `None` (the
+    /// default): the whole slab.
+    fn solid_read_offsets(&self) -> Option<&[Vector<T, D>]> {
+        None
+    }
 }
 
 impl<T: Real, const D: usize> HaloBoundary<T, D> for DynamicBoundary {
@@ -618,6 +669,10 @@ impl<T: Real, const D: usize> HaloBoundary<T, D> for ModifiedDynamicBoundary<T, 
             .fold(0.0, f64::max);
         node + solid_reach
     }
+
+    fn solid_read_offsets(&self) -> Option<&[Vector<T, D>]> {
+        Some(self.ghost_offsets())
+    }
 }
 
 impl<T: Real, const D: usize> HaloBoundary<T, D> for SphWall<T, D> {
@@ -625,6 +680,13 @@ impl<T: Real, const D: usize> HaloBoundary<T, D> for SphWall<T, D> {
         match self {
             Self::Dynamic(b) => HaloBoundary::<T, D>::fluid_beyond_solids(b, axis, solid_reach),
             Self::Modified(b) => b.fluid_beyond_solids(axis, solid_reach),
+        }
+    }
+
+    fn solid_read_offsets(&self) -> Option<&[Vector<T, D>]> {
+        match self {
+            Self::Dynamic(_) => None,
+            Self::Modified(b) => b.solid_read_offsets(),
         }
     }
 }
