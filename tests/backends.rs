@@ -1,6 +1,6 @@
 //! The solver seam: one driver, written against `Backend` and `Solver` only, runs SPH and MPS.
 
-mod common;
+use crate::common;
 use meshfree::core::{Backend, ParticleSet, Solver, Vector};
 
 /// Builds a solver through `backend`, advances it to `t_end` and reads its state back.

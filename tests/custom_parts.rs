@@ -2,13 +2,13 @@
 //! boundary model, add a probe and hand the scene engine its own solver) and checks what it
 //! produced.
 
-mod common;
+use crate::common;
 
 #[allow(dead_code)]
 #[path = "../examples/custom_parts.rs"]
-mod custom_parts;
+mod example;
 
-use custom_parts::WendlandC6;
+use example::WendlandC6;
 use meshfree::core::SphKernel;
 
 /// The user's kernel is a kernel: unit integral and a gradient that is the derivative of its
@@ -45,7 +45,7 @@ fn the_scene_engine_runs_boxed_builtin_and_user_solvers_with_a_user_probe() {
     let out = std::env::temp_dir().join(format!("meshfree-custom-parts-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let t_end = 0.3;
-    let outcomes = custom_parts::run_all(&out, 0.1, t_end).unwrap();
+    let outcomes = example::run_all(&out, 0.1, t_end).unwrap();
     assert_eq!(outcomes.len(), 3);
     assert!(
         outcomes[2].wall_passes.is_some_and(|p| p > 0),
@@ -121,7 +121,7 @@ fn the_scene_engine_runs_boxed_builtin_and_user_solvers_with_a_user_probe() {
 #[test]
 fn the_repulsive_wall_holds_the_dam_break_and_its_front_follows_dbc_and_the_data() {
     let data = common::read_pairs(&common::measured_data("koshizuka_oka_1996_front.csv"));
-    let runs = custom_parts::dam_break_walls(0.05, 0.62).unwrap();
+    let runs = example::dam_break_walls(0.05, 0.62).unwrap();
     let names: Vec<&str> = runs.iter().map(|r| r.wall).collect();
     assert_eq!(
         names,

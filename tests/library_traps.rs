@@ -3,7 +3,7 @@
 //! `run_engine` running a solver of another scene, the scene's probes reading every solver with
 //! Wendland C2, and a kernel reaching past the wall layers accepted.
 
-mod common;
+use crate::common;
 
 use meshfree::boundary::DynamicBoundary;
 use meshfree::core::{boxed, ProbeContext, Solver, SphKernel, Vector};

@@ -1,6 +1,6 @@
 //! MPS 2D dam break against the Koshizuka & Oka front data.
 
-mod common;
+use crate::common;
 use meshfree::cases::DamBreak2d;
 use meshfree::core::{BoundaryModel, Vector};
 use meshfree::measure::fluid_front;

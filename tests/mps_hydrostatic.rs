@@ -2,7 +2,7 @@
 //! d (their mean over the last quarter of the run) is within 5 % of ρ g d, and no particle
 //! crosses a wall.
 
-mod common;
+use crate::common;
 use meshfree::core::ParticleKind;
 use meshfree::mps::{MpsParameters, MpsSolver, SourceTerm, TimeStep};
 

@@ -2,7 +2,7 @@
 //! fields, the Laplacian of a quadratic field, the direct solution of the pressure system, NPCD
 //! on a resting block, and typed errors.
 
-mod common;
+use crate::common;
 use faer::prelude::*;
 use meshfree::core::ParameterError;
 use meshfree::core::{MpsWeight, NeighbourSearch, ParticleKind, ParticleSet, Vector};

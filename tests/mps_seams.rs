@@ -3,7 +3,7 @@
 //! solver to the same state, bit for bit, as the library's own. Any place where the solver
 //! bypassed the trait (a hard-coded weight, a hard-coded kind test) would show as a difference.
 
-mod common;
+use crate::common;
 use meshfree::core::{BoundaryModel, MpsBoundary, MpsWeight, ParticleKind};
 use meshfree::mps::MpsSolver;
 

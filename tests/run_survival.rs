@@ -6,7 +6,7 @@
 //! paths, damaged and foreign checkpoints, stops under `timeout`, checkpoints off the sample
 //! grid and at signals, absurd checkpoint intervals, flags over the file, non-UTF-8 paths).
 
-mod common;
+use crate::common;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

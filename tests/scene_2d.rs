@@ -1,7 +1,7 @@
 //! 2D scenes: the same file format and builder as 3D ones, in the x–z plane, run by the same
 //! run loop and `meshfree run`.
 
-mod common;
+use crate::common;
 
 use meshfree::cases::DamBreak2d;
 use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet};

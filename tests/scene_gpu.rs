@@ -3,7 +3,7 @@
 //! are refused with what to do instead; a killed GPU run resumes from its checkpoint.
 //! Skips (loudly) only where no GPU adapter exists at all.
 
-mod common;
+use crate::common;
 
 use meshfree::gpu::{GpuContext, GpuError};
 use meshfree::scene::{

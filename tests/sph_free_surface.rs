@@ -1,7 +1,7 @@
 //! The free-surface pressure floor (`FreeSurfacePressure::NonNegative`): which particles it
 //! finds at the free surface, and that those, and only those, lose their tension.
 
-mod common;
+use crate::common;
 use meshfree::cases::DamBreak2d;
 use meshfree::core::{measure::front_position, ParticleKind, Vector};
 use meshfree::sph::{FreeSurfacePressure, SphError, SphParameters, SphSolver};

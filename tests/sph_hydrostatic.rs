@@ -2,7 +2,7 @@
 //! bottom is hydrostatic within 3 %, no fluid particle has crossed a wall and none has moved
 //! noticeably; a column released from a non-hydrostatic state comes to rest.
 
-mod common;
+use crate::common;
 use meshfree::core::{ParticleKind, Real, Vector};
 use meshfree::sph::{DensityDiffusion, SphSolver};
 

@@ -2,7 +2,7 @@
 //! stepped bed and a moving gate; and a boundary model written here, outside the solver
 //! crates, with the public API only.
 
-mod common;
+use crate::common;
 use meshfree::boundary::{SolidShape, TankBox, WallGeometry};
 use meshfree::core::{
     BoundaryModel, ParticleKind, ParticleSet, SolidDensity, SphBoundary, SphKernel, SphSolidPass,

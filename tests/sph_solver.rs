@@ -1,7 +1,7 @@
 //! SPH solver: the 2D dam break against the Koshizuka & Oka front data, conservation and
 //! mirror symmetry, and the typed errors of invalid parameters and failing runs.
 
-mod common;
+use crate::common;
 use meshfree::cases::DamBreak2d;
 use meshfree::core::SphKernel;
 use meshfree::core::{measure::front_position, ParameterError, ParticleKind, ParticleSet, Vector};

@@ -3,7 +3,7 @@
 //! specific error before any non-finite value appears; degenerate scenes run or fail cleanly.
 //! The stable ranges are those measured by `examples/stability_sweep.rs` (docs/stability.md).
 
-mod common;
+use crate::common;
 use meshfree::cases::DamBreak2d;
 use meshfree::core::{BoundaryModel, ParticleKind, ParticleSet, Vector};
 use meshfree::mps::{MpsError, MpsParameters, MpsSolver, TimeStep, WallAndDummy};

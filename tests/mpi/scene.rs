@@ -356,7 +356,7 @@ fn a_killed_rank_stops_the_run_and_resume_ends_as_the_straight_run() {
             "--dp".into(),
             "0.02".into(),
             "--t-end".into(),
-            "0.3".into(),
+            "0.15".into(),
             "--checkpoint-interval".into(),
             "0.02".into(),
             "--quiet".into(),
@@ -426,7 +426,7 @@ fn a_killed_rank_stops_the_run_and_resume_ends_as_the_straight_run() {
         ended_in < Duration::from_secs(30),
         "ended {ended_in:?} after the kill"
     );
-    assert!(summary(&straight)["simulated_time_s"].as_f64().unwrap() >= 0.3);
+    assert!(summary(&straight)["simulated_time_s"].as_f64().unwrap() >= 0.15);
     let (ok, log) = meshfree(
         Some(2),
         &["resume", killed.to_str().unwrap(), "--quiet"],

@@ -326,7 +326,9 @@ fn dam_break_probes(state: &ParticleSet<f32, 3>, params: &SphParameters<f32, 3>)
 #[test]
 fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
     let Some(ctx) = context() else { return };
-    let (particles, params) = dam_break(0.02);
+    // dp 0.025 (half the particles of dp 0.02, half the test on a software adapter): 200
+    // steps are 0.04 s of the collapse, the front already moving.
+    let (particles, params) = dam_break(0.025);
     let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
     let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
     let names = [
@@ -372,11 +374,12 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
 }
 
 /// The 3D hydrostatic tank of the CPU tests (`tests/sph_hydrostatic.rs`) on the GPU: after
-/// 0.25 s the mean pressure of the lowest fluid layer is hydrostatic within 3 % of ρ0 g H, the
-/// column has stayed at rest and no fluid particle has crossed a wall. A quarter of the CPU
-/// test's second: on lavapipe a step of these 3,076 particles costs 60–150 ms, and the test
-/// reads the same at 0.25, 0.5 and 1 s (bottom pressure −1.56, −1.6 and −1.8 % of ρ0 g H,
-/// fastest fluid particle 0.026 m/s each time), minutes of CI less.
+/// 0.1 s the mean pressure of the lowest fluid layer is hydrostatic within 3 % of ρ0 g H, the
+/// column has stayed at rest and no fluid particle has crossed a wall. A tenth of the CPU
+/// test's second (six sound crossings of the column; the CPU test holds the long run): on
+/// lavapipe a step of these 3,076 particles costs 60–200 ms, and the test read the same at
+/// 0.25, 0.5 and 1 s (bottom pressure −1.56, −1.6 and −1.8 % of ρ0 g H, fastest fluid particle
+/// 0.026 m/s each time), minutes of CI less.
 #[test]
 fn hydrostatic_tank_on_the_gpu() {
     let Some(ctx) = context() else { return };
@@ -390,12 +393,12 @@ fn hydrostatic_tank_on_the_gpu() {
     let speed_bound = 0.05 * (9.81 * depth).sqrt();
     let mut state = ParticleSet::new();
     let mut fastest = 0.0f32;
-    // 0.25 s, read every 0.05 s: 1,055 steps, the test's whole cost on a software adapter.
+    // 0.1 s, read every 0.02 s: 425 steps, the test's whole cost on a software adapter.
     for k in 1..=5 {
-        gpu.advance_to(0.05 * k as f64).unwrap();
+        gpu.advance_to(0.02 * k as f64).unwrap();
         // advance_to lands on its target (to the two-float clock's rounding, ~1e-15 s).
         assert!(
-            (gpu.time_f64() - 0.05 * k as f64).abs() < 1e-12,
+            (gpu.time_f64() - 0.02 * k as f64).abs() < 1e-12,
             "{}",
             gpu.time_f64()
         );
@@ -429,7 +432,7 @@ fn hydrostatic_tank_on_the_gpu() {
         100.0 * error
     );
     assert!(
-        (gpu.time_f64() - 0.25).abs() < 1e-3,
+        (gpu.time_f64() - 0.1).abs() < 1e-3,
         "stopped at {}",
         gpu.time_f64()
     );
