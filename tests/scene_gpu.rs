@@ -201,9 +201,9 @@ fn a_killed_gpu_run_resumes_from_its_checkpoint() {
                 "--dp",
                 "0.1",
                 "--t-end",
-                "0.1",
+                "0.06",
                 "--checkpoint-interval",
-                "0.03",
+                "0.02",
             ])
             .arg("--out")
             .arg(out)
