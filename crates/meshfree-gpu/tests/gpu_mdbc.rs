@@ -162,9 +162,7 @@ fn one_mdbc_step_matches_the_cpu_model_in_f32() {
 #[test]
 fn mdbc_dam_break_agrees_with_the_cpu_over_200_steps() {
     let Some(ctx) = context() else { return };
-    // dp 0.025: half the particles of dp 0.02, half the test on a software adapter (the
-    // floor's first layer, z = −dp/2, stays inside the probe's band).
-    let (particles, params, mdbc) = dam_break(0.025);
+    let (particles, params, mdbc) = dam_break(0.02);
     let mut cpu = cpu_solver(particles.clone(), params.clone(), mdbc.clone());
     let mut gpu = gpu_solver(ctx, particles, params.clone(), &mdbc);
     let mut state = ParticleSet::new();

@@ -326,9 +326,7 @@ fn dam_break_probes(state: &ParticleSet<f32, 3>, params: &SphParameters<f32, 3>)
 #[test]
 fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
     let Some(ctx) = context() else { return };
-    // dp 0.025 (half the particles of dp 0.02, half the test on a software adapter): 200
-    // steps are 0.04 s of the collapse, the front already moving.
-    let (particles, params) = dam_break(0.025);
+    let (particles, params) = dam_break(0.02);
     let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
     let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
     let names = [
@@ -377,7 +375,9 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
 /// 0.1 s the mean pressure of the lowest fluid layer is hydrostatic within 3 % of ρ0 g H, the
 /// column has stayed at rest and no fluid particle has crossed a wall. A tenth of the CPU
 /// test's second (six sound crossings of the column; the CPU test holds the long run): on
-/// lavapipe a step of these 3,076 particles costs 60–200 ms, and the test read the same at
+/// lavapipe a step of these 3,076 particles costs 60–200 ms, nearly whatever the particle count
+/// (the 200-step series tests took 77 and 78 s at dp 0.025 against 80 and 83 s at dp 0.02), so
+/// what a GPU test costs in CI is its step count; the test read the same at
 /// 0.25, 0.5 and 1 s (bottom pressure −1.56, −1.6 and −1.8 % of ρ0 g H, fastest fluid particle
 /// 0.026 m/s each time), minutes of CI less.
 #[test]
