@@ -788,3 +788,53 @@ impl<T: Real, const D: usize> SphHalo<T, D> for MpiHalo<T, D> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::ReadPoints;
+    use meshfree_core::Vector;
+
+    /// A small deterministic sequence in [0, 1).
+    fn sequence(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// The binned lookup answers as the scan over every point does, in 2D and 3D, for queries
+    /// near the points (within a few radii, so both answers occur) and with negative
+    /// coordinates (the cells' floor); none when there are no points.
+    #[test]
+    fn points_within_the_radius_are_found_as_a_scan_finds_them() {
+        fn check<const D: usize>(seed: u64) {
+            let mut next = sequence(seed);
+            let radius = 0.07;
+            let mut points = ReadPoints::default();
+            points.reset(radius);
+            let query = Vector::<f64, D>::repeat(0.0);
+            assert!(!points.any_within(&query));
+            let all: Vec<Vector<f64, D>> = (0..60)
+                .map(|_| Vector::from_fn(|_, _| next() - 0.5))
+                .collect();
+            all.iter().for_each(|p| points.push(p));
+            let (mut inside, mut outside) = (0, 0);
+            for _ in 0..4000 {
+                let x = Vector::<f64, D>::from_fn(|_, _| 1.2 * (next() - 0.5));
+                let scan = all.iter().any(|p| (p - x).norm_squared() < radius * radius);
+                assert_eq!(points.any_within(&x), scan, "{x:?}");
+                if scan {
+                    inside += 1;
+                } else {
+                    outside += 1;
+                }
+            }
+            assert!(inside > 100 && outside > 100, "{inside} / {outside}");
+        }
+        check::<2>(7);
+        check::<3>(11);
+    }
+}
