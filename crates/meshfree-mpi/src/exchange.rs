@@ -374,28 +374,11 @@ impl Exchange {
     /// [`reach`](Self::reach) of its slab, or, with [`read_points`](Self::read_points), within
     /// `slab_reach` of its slab or of one of its read points.
     fn wants<T: Real, const D: usize>(&self, r: usize, x: &Vector<T, D>) -> bool {
-        Self::wants_with(
-            &self.decomposition,
-            &self.read_points,
-            self.slab_reach,
-            self.reach,
-            r,
-            x,
-        )
-    }
-
-    fn wants_with<T: Real, const D: usize>(
-        d: &SlabDecomposition,
-        read_points: &[ReadPoints],
-        slab_reach: f64,
-        reach: f64,
-        r: usize,
-        x: &Vector<T, D>,
-    ) -> bool {
+        let d = &self.decomposition;
         let c = x[d.axis()].to_f64();
-        match read_points.get(r) {
-            None => d.near(r, c, reach),
-            Some(points) => d.near(r, c, slab_reach) || points.any_within(x),
+        match self.read_points.get(r) {
+            None => d.near(r, c, self.reach),
+            Some(points) => d.near(r, c, self.slab_reach) || points.any_within(x),
         }
     }
 
@@ -415,7 +398,6 @@ impl Exchange {
         let (rank, size, reach) = (self.rank, self.size, self.reach);
         let d = &self.decomposition;
         let axis = d.axis();
-        let wants = |r: usize, x: &Vector<T, D>| self.wants(r, x);
         // A leading tag tells owned (0) from ghost (1) records.
         let len = record_len(D) + 1;
         buckets.resize_with(size, Vec::new);
@@ -425,7 +407,7 @@ impl Exchange {
             let x = &p.positions()[i];
             let c = x[axis].to_f64();
             let owner = d.owner(c);
-            if !send && owner != rank && !wants(rank, x) {
+            if !send && owner != rank && !self.wants(rank, x) {
                 continue;
             }
             if owner != rank {
@@ -435,7 +417,7 @@ impl Exchange {
             for r in d.ranks_within(c, reach) {
                 let tag = if r == owner {
                     0.0
-                } else if wants(r, x) {
+                } else if self.wants(r, x) {
                     1.0
                 } else {
                     continue;
@@ -492,9 +474,7 @@ impl Exchange {
             let id = set.ids()[i];
             if i < owned {
                 for r in d.ranks_within(c, reach) {
-                    if r != rank
-                        && Self::wants_with(d, &self.read_points, self.slab_reach, reach, r, x)
-                    {
+                    if r != rank && self.wants(r, x) {
                         self.fluid_sends[r].push(id);
                     }
                 }
