@@ -97,14 +97,22 @@ fn neighbour_sets_match_the_cpu_cell_list() {
     }
 }
 
-/// The CPU solver in f32 after `steps` steps of the dam break, as a particle set.
-fn dam_break_state(dp: f32, steps: usize) -> (ParticleSet<f32, 3>, SphParameters<f32, 3>) {
-    let (particles, params) = dam_break(dp);
-    let mut cpu = SphSolver::new(particles, params.clone()).unwrap();
-    for _ in 0..steps {
-        cpu.step().unwrap();
-    }
-    (cpu.particles().clone(), params)
+/// The flowing state the one-step tests start from: the CPU solver in f32, 300 steps (about
+/// 0.05 s) into the dam break at dp 0.02. Computed once for the whole binary (eight tests read
+/// it; each computing its own was most of their time).
+fn flowing_state() -> (ParticleSet<f32, 3>, SphParameters<f32, 3>) {
+    static STATE: std::sync::OnceLock<(ParticleSet<f32, 3>, SphParameters<f32, 3>)> =
+        std::sync::OnceLock::new();
+    STATE
+        .get_or_init(|| {
+            let (particles, params) = dam_break(0.02);
+            let mut cpu = SphSolver::new(particles, params.clone()).unwrap();
+            for _ in 0..300 {
+                cpu.step().unwrap();
+            }
+            (cpu.particles().clone(), params)
+        })
+        .clone()
 }
 
 /// Largest per-particle difference of `field` (GPU against CPU, matched by id), relative to
@@ -144,8 +152,7 @@ fn one_step_case_with_kernel<K: GpuKernel>(
     kernel: impl Fn(f32) -> Result<K, meshfree_core::ParameterError>,
 ) -> GpuAfter {
     let ctx = context()?;
-    // A flowing state: 300 CPU steps (0.05 s) into the dam break.
-    let (state, mut params) = dam_break_state(0.02, 300);
+    let (state, mut params) = flowing_state();
     configure(&mut params);
     let kernel = kernel(params.smoothing_length()).unwrap();
     let setup = SphSetup::with(params, kernel, DynamicBoundary);
@@ -195,7 +202,7 @@ fn one_step_with_the_wendland_c4_kernel_matches_the_cpu() {
         return;
     };
     // And it is C4 that ran: the step differs from Wendland C2's by far more than rounding.
-    let (state, params) = dam_break_state(0.02, 300);
+    let (state, params) = flowing_state();
     let mut c2 = SphSolver::new(state, params).unwrap();
     c2.step().unwrap();
     let v_max = (0..c4.len())
@@ -323,12 +330,37 @@ fn dam_break_probes(state: &ParticleSet<f32, 3>, params: &SphParameters<f32, 3>)
     [gauge(0.1), front, floor, energy]
 }
 
+/// 200 steps of the small dam break on both devices, the column released by a gate (three
+/// layers of boundary particles in front of it) lifted at 1.25 m/s, as in Case 2 of the
+/// reference paper: on the GPU the gate rises exactly as its motion says, and the four probes
+/// of the flow under it follow the CPU solver's as series. One run for both checks: on
+/// lavapipe a 200-step series is a minute and a half of CI.
 #[test]
-fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
+fn a_gated_dam_break_follows_the_gate_s_motion_and_the_cpu_s_probes_over_200_steps() {
     let Some(ctx) = context() else { return };
-    let (particles, params) = dam_break(0.02);
+    let dp = 0.02f32;
+    let (mut particles, params) = dam_break(dp);
+    let mut gate = Vec::new();
+    for i in 0..3 {
+        for j in 0..10 {
+            for k in 0..20 {
+                let x = V3::new(
+                    0.2 + (i as f32 + 0.5) * dp,
+                    (j as f32 + 0.5) * dp,
+                    (k as f32 + 0.5) * dp,
+                );
+                gate.push(particles.push(ParticleKind::Boundary, x, 1000.0 * dp * dp * dp));
+            }
+        }
+    }
+    for &id in &gate {
+        particles.densities_mut()[id as usize] = 1000.0;
+    }
+    let motion = LinearMotion::new(V3::new(0.0, 0.0, 1.25), 0.0, 0.02);
     let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
-    let mut gpu = GpuSphSolver::with_context(ctx, particles, params.clone()).unwrap();
+    cpu.set_motion(&gate, motion).unwrap();
+    let mut gpu = GpuSphSolver::with_context(ctx, particles.clone(), params.clone()).unwrap();
+    assert_eq!(gpu.set_motion(&gate, motion).unwrap(), gate.len());
     let names = [
         "gauge x=0.10 (m)",
         "surge front (m)",
@@ -343,15 +375,28 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
             gpu.step().unwrap();
         }
         gpu.read_state(&mut state).unwrap();
+        let index = by_id(&state);
+        let lift = 1.25 * gpu.time().min(0.02);
+        for &id in &gate {
+            let (x, x0) = (
+                state.positions()[index[&id]],
+                particles.positions()[id as usize],
+            );
+            assert!(
+                (x - x0 - V3::new(0.0, 0.0, lift)).norm() < 1e-5,
+                "gate particle {id} at {x:?}"
+            );
+        }
         series.push((
             dam_break_probes(cpu.particles(), &params),
             dam_break_probes(&state, &params),
         ));
     }
     println!(
-        "200 steps: CPU t = {:.5} s, GPU t = {:.5} s",
+        "200 steps: CPU t = {:.5} s, GPU t = {:.5} s, gate lifted {:.4} m",
         cpu.time(),
-        gpu.time()
+        gpu.time(),
+        1.25 * gpu.time().min(0.02)
     );
     for (k, name) in names.iter().enumerate() {
         let scale = series.iter().map(|s| s.0[k].abs()).fold(0.0, f32::max);
@@ -369,6 +414,8 @@ fn dam_break_probes_agree_with_the_cpu_over_200_steps() {
         assert!(scale > 0.0 && worst < 0.02, "{name} differs by {worst:e}");
     }
     assert_eq!(cpu.steps(), gpu.steps());
+    // Motions are set before stepping.
+    assert!(gpu.set_motion(&gate[..1], motion).is_err());
 }
 
 /// The 3D hydrostatic tank of the CPU tests (`tests/sph_hydrostatic.rs`) on the GPU: after
@@ -649,80 +696,4 @@ fn run_failures_name_step_time_and_particle() {
         GpuError::Sph(SphError::WallPenetration { step, .. }) => assert!(step > 1),
         other => panic!("expected a guard to trip, got {other:?}"),
     }
-}
-
-/// A gate (three layers of boundary particles in front of the column) lifted at 1.25 m/s, as
-/// in Case 2 of the reference paper: on the GPU it rises exactly as its motion says, and the
-/// flow under it follows the CPU solver's (surge front and kinetic energy within 2 %).
-#[test]
-fn a_moving_gate_follows_its_motion_and_the_flow_follows_the_cpu() {
-    let Some(ctx) = context() else { return };
-    let dp = 0.02f32;
-    let (mut particles, params) = dam_break(dp);
-    let mut gate = Vec::new();
-    for i in 0..3 {
-        for j in 0..10 {
-            for k in 0..20 {
-                let x = V3::new(
-                    0.2 + (i as f32 + 0.5) * dp,
-                    (j as f32 + 0.5) * dp,
-                    (k as f32 + 0.5) * dp,
-                );
-                gate.push(particles.push(ParticleKind::Boundary, x, 1000.0 * dp * dp * dp));
-            }
-        }
-    }
-    for &id in &gate {
-        particles.densities_mut()[id as usize] = 1000.0;
-    }
-    let motion = LinearMotion::new(V3::new(0.0, 0.0, 1.25), 0.0, 0.02);
-    let mut cpu = SphSolver::new(particles.clone(), params.clone()).unwrap();
-    cpu.set_motion(&gate, motion).unwrap();
-    let mut gpu = GpuSphSolver::with_context(ctx, particles.clone(), params.clone()).unwrap();
-    assert_eq!(gpu.set_motion(&gate, motion).unwrap(), gate.len());
-    let mut state = ParticleSet::new();
-    let mut worst = [0.0f32; 2];
-    let mut scale = [0.0f32; 2];
-    for _ in 0..10 {
-        for _ in 0..20 {
-            cpu.step().unwrap();
-            gpu.step().unwrap();
-        }
-        gpu.read_state(&mut state).unwrap();
-        let index = by_id(&state);
-        let lift = 1.25 * gpu.time().min(0.02);
-        for &id in &gate {
-            let (x, x0) = (
-                state.positions()[index[&id]],
-                particles.positions()[id as usize],
-            );
-            assert!(
-                (x - x0 - V3::new(0.0, 0.0, lift)).norm() < 1e-5,
-                "gate particle {id} at {x:?}"
-            );
-        }
-        let (a, b) = (
-            dam_break_probes(cpu.particles(), &params),
-            dam_break_probes(&state, &params),
-        );
-        for (k, p) in [1usize, 3].into_iter().enumerate() {
-            scale[k] = scale[k].max(a[p].abs());
-            worst[k] = worst[k].max((a[p] - b[p]).abs());
-        }
-    }
-    println!(
-        "gate lifted {:.4} m by t = {:.4} s; front differs by {:.2e} m (of {:.3}), KE by {:.2e} J (of {:.3e})",
-        1.25 * gpu.time().min(0.02),
-        gpu.time(),
-        worst[0],
-        scale[0],
-        worst[1],
-        scale[1]
-    );
-    assert!(
-        worst[0] < 0.02 * scale[0] && worst[1] < 0.02 * scale[1],
-        "{worst:?} of {scale:?}"
-    );
-    // Motions are set before stepping.
-    assert!(gpu.set_motion(&gate[..1], motion).is_err());
 }
