@@ -53,6 +53,31 @@ fn dam_break_3d() -> MpsSolver<f64, 3> {
     MpsSolver::new(particles, params).unwrap()
 }
 
+/// A narrow column (0.08 × 0.6 m at l0 0.04: two planes of 15 fluid particles) at one end of a
+/// 1 m tank, multigrid-preconditioned: cut along x into three slabs, a plane each for two of
+/// them, so the third rank starts with no fluid and no unknown of the pressure solve, and
+/// takes part in every collective of the solve all the same (its two companions' blocks are
+/// small enough to be the coarse level themselves: the solve is that level's, exact).
+fn narrow_column_2d() -> MpsSolver<f64, 2> {
+    let l0 = 0.04;
+    let (column, tank) = (Vector::from([0.08, 0.6]), Vector::from([1.0, 0.7]));
+    let mut particles = ParticleSet::<f64, 2>::new();
+    particles
+        .fill_box(ParticleKind::Fluid, Vector::zeros(), column, l0, 1000.0)
+        .unwrap();
+    let layers = [ParticleKind::Wall, ParticleKind::Dummy, ParticleKind::Dummy];
+    particles
+        .fill_tank_walls(&layers, Vector::zeros(), tank, l0, true, 1000.0)
+        .unwrap();
+    let margin = Vector::repeat(0.2);
+    let mut params = MpsParameters::new(l0, 0.6, -margin, tank + margin);
+    params.preconditioner = Preconditioner::Multigrid { sweeps: 1 };
+    MpsSolver::new(particles, params).unwrap()
+}
+
+/// Steps of the narrow column's runs.
+const STEPS_NARROW: usize = 100;
+
 /// The 2D dam break with its last fluid particle flung up out of the domain at 20 m/s over the
 /// far end of the tank (the last rank's slab along x); `remove`: removal of escaped particles.
 fn flung(remove: bool) -> MpsSolver<f64, 2> {
@@ -167,6 +192,22 @@ pub fn run_case(universe: &rsmpi::environment::Universe, case: &str, out: &Path)
                 std::fs::write(out, format!("{lines:?}")).unwrap();
             }
         }
+        "2d-empty" => {
+            let mut run =
+                DistributedMps::new(world, narrow_column_2d(), cut_along_x(settings)).unwrap();
+            let fluid = run
+                .owned_particles()
+                .kinds()
+                .iter()
+                .filter(|k| k.is_fluid())
+                .count();
+            println!("owned at the start: {fluid}");
+            let iterations = steps(&mut run, STEPS_NARROW).unwrap();
+            write(
+                run.gather(0).map(|p| describe(&p)),
+                format!("iterations: {iterations}"),
+            );
+        }
         "removed" => {
             // The flung particle of `escape` with removal on: it goes, from its owner and from
             // every copy, and the run goes on as one process's does.
@@ -278,14 +319,46 @@ fn mps_on_two_and_three_ranks_reproduces_one_process_with_one_pressure_solve() {
                     "{iterations} against {single}\n{log}"
                 );
             } else {
-                // Block Jacobi over ranks loses the couplings across the cuts: measured 1.81×
-                // on 2 ranks and 2.28× on 3 (docs/scale-out.md; the goal of 1.2× is not met).
-                // A ceiling that catches a broken halo in the solve, not the goal.
-                let ceiling = 1.0 + 0.5 * n as f64;
-                assert!(ratio < ceiling, "{iterations} against {single}\n{log}");
+                // The blocks' multigrid with one coarsest level over all ranks and the finest
+                // level smoothed with the whole matrix: measured 1.04× on 2 ranks and 1.07× on
+                // 3 (block Jacobi over ranks, without them, 1.81× and 2.28×; docs/scale-out.md).
+                // The ceiling is the goal, 1.2×: a coarse level or a smoothing that lost the
+                // couplings across the cuts fails it.
+                assert!(ratio < 1.2, "{iterations} against {single}\n{log}");
             }
         }
     }
+}
+
+#[test]
+fn an_mps_rank_with_no_fluid_takes_part_in_every_solve() {
+    let mut solver = narrow_column_2d();
+    let mut single = 0;
+    for _ in 0..STEPS_NARROW {
+        solver.step().unwrap();
+        single += solver.last_step_info().iterations;
+    }
+    let reference = describe(solver.particles());
+    let (text, stats, log) = mpirun(3, "mps:2d-empty", Duration::from_secs(120));
+    let owned: Vec<usize> = log
+        .lines()
+        .filter_map(|l| l.split("owned at the start: ").nth(1))
+        .map(|n| n.trim().parse().unwrap())
+        .collect();
+    assert_eq!(owned.len(), 3, "{log}");
+    assert!(
+        owned.contains(&0),
+        "some rank starts without fluid: {owned:?}"
+    );
+    assert_eq!(owned.iter().sum::<usize>(), 30);
+    let worst = largest_differences(&reference, &text);
+    assert_close(&worst, 2, "narrow column, 3 ranks");
+    let iterations = iterations_of(&stats);
+    println!("narrow column, 3 ranks: {owned:?} fluid at the start; {iterations} CG iterations ({single} on one process)");
+    assert!(
+        iterations > 0 && (iterations as f64) < 1.2 * single as f64,
+        "{iterations} against {single}"
+    );
 }
 
 #[test]

@@ -465,6 +465,21 @@ impl<const D: usize> MpsHalo<D> for MpiMpsHalo {
         }
     }
 
+    fn rank(&self) -> (usize, usize) {
+        let x = self.lock();
+        (x.rank, x.size)
+    }
+
+    fn refresh_rows(&self, width: usize, values: &mut [f64]) {
+        let mut x = self.lock();
+        x.refresh_by_index(width, |i, out| {
+            out.extend_from_slice(&values[i * width..(i + 1) * width])
+        });
+        for (i, v) in x.received(width) {
+            values[i * width..(i + 1) * width].copy_from_slice(v);
+        }
+    }
+
     fn sum(&self, values: &mut [f64]) {
         let all = self.lock().all_gather(values);
         // Rank by rank, in one order: the same bits on every rank.

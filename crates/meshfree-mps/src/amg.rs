@@ -63,7 +63,8 @@ struct LevelVectors {
 #[derive(Debug, Default)]
 pub struct AlgebraicMultigrid {
     levels: Vec<Level>,
-    /// Dense Cholesky factor (lower, row-major) of the coarsest operator, and its size.
+    /// The coarsest operator, its dense Cholesky factor (lower, row-major) and its size.
+    coarse_operator: CsrMatrix,
     coarse_factor: Vec<f64>,
     coarse_dim: usize,
     /// Damped-Jacobi sweeps before and after each coarse correction.
@@ -95,6 +96,14 @@ impl AlgebraicMultigrid {
     /// `sweeps` smoothing sweeps. Returns `false` if `a` has a non-positive diagonal entry or
     /// the coarsest operator is not positive definite (use another preconditioner).
     pub fn setup(&mut self, a: &CsrMatrix, sweeps: usize) -> bool {
+        self.setup_to(a, sweeps, COARSEST)
+    }
+
+    /// [`setup`](Self::setup), coarsening until at most `coarsest` unknowns are left (at most
+    /// the default's 400; fewer where the coarsest level is one part of a larger one, as in a
+    /// decomposed solve's global coarse level).
+    pub fn setup_to(&mut self, a: &CsrMatrix, sweeps: usize, coarsest: usize) -> bool {
+        let coarsest = coarsest.clamp(1, COARSEST);
         self.sweeps = sweeps.max(1);
         let mut spare = std::mem::take(&mut self.levels).into_iter();
         let mut levels: Vec<Level> = Vec::new();
@@ -102,7 +111,7 @@ impl AlgebraicMultigrid {
         let mut coarse = CsrMatrix::default();
         loop {
             let operator = if levels.is_empty() { a } else { &coarse };
-            if operator.dim() <= COARSEST {
+            if operator.dim() <= coarsest {
                 break;
             }
             let mut level = spare.next().unwrap_or_default();
@@ -162,6 +171,7 @@ impl AlgebraicMultigrid {
         }
         let ok = dense_cholesky(&current, &mut self.coarse_factor);
         self.coarse_dim = current.dim();
+        self.coarse_operator = current;
         let mut vectors = self.vectors.lock().expect("not poisoned");
         vectors.resize_with(self.levels.len() + 1, LevelVectors::default);
         for (v, n) in vectors.iter_mut().zip(self.level_sizes()) {
@@ -184,23 +194,77 @@ impl AlgebraicMultigrid {
     /// `z = M⁻¹ r` for the matrix `a` of the last [`setup`](Self::setup): one V-cycle from a
     /// zero guess.
     pub fn solve(&self, a: &CsrMatrix, r: &[f64], z: &mut [f64]) {
+        let (factor, n) = (&self.coarse_factor, self.coarse_dim);
+        self.solve_with(a, r, z, &|x: &mut [f64]| cholesky_solve(factor, n, x), None);
+    }
+
+    /// [`solve`](Self::solve) with the coarsest level's correction made by `coarse`, which
+    /// replaces the right-hand side it is given (the restricted residual, one entry per
+    /// coarsest unknown) by its solution, and, where `fine_residual` is given, the finest
+    /// level's residuals `b − A x` computed by it instead of with the matrix `a` (the
+    /// smoothing's sweeps and the residual restricted from it). With both left to `a` and the
+    /// coarsest operator this is [`solve`](Self::solve); a decomposed solve passes a coarse
+    /// operator over all ranks and the whole matrix, couplings across the cuts included. The
+    /// cycle stays symmetric for any symmetric positive definite coarse solve and residual.
+    pub fn solve_with(
+        &self,
+        a: &CsrMatrix,
+        r: &[f64],
+        z: &mut [f64],
+        coarse: &dyn Fn(&mut [f64]),
+        fine_residual: Option<&FineResidual<'_>>,
+    ) {
         let mut vectors = self.vectors.lock().expect("not poisoned");
         if self.levels.is_empty() {
             z.copy_from_slice(r);
-            cholesky_solve(&self.coarse_factor, self.coarse_dim, z);
+            coarse(z);
             return;
         }
         vectors[0].rhs.copy_from_slice(r);
-        self.cycle(a, 0, &mut vectors);
+        self.cycle(a, 0, &mut vectors, coarse, fine_residual);
         z.copy_from_slice(&vectors[0].x);
     }
 
+    /// The coarsest level's operator (the Galerkin product of the levels above it; the
+    /// matrix itself when it was small enough to need no coarsening).
+    pub fn coarse_operator(&self) -> &CsrMatrix {
+        &self.coarse_operator
+    }
+
+    /// The prolongation from the coarsest level to the finest, `P₀ P₁ ⋯` (one row a fine
+    /// unknown, one column a coarsest unknown; the identity without coarsening), into `out`.
+    pub fn composite_prolongation(&self, out: &mut CsrMatrix) {
+        let Some(last) = self.levels.last() else {
+            let n = self.coarse_dim;
+            out.row_start.clear();
+            out.row_start.extend(0..=n);
+            out.column.clear();
+            out.column.extend(0..n as u32);
+            out.value.clear();
+            out.value.resize(n, 1.0);
+            return;
+        };
+        *out = last.prolongation.clone();
+        let mut next = CsrMatrix::default();
+        for level in self.levels.iter().rev().skip(1) {
+            multiply(&level.prolongation, out, self.coarse_dim, true, &mut next);
+            std::mem::swap(out, &mut next);
+        }
+    }
+
     /// The V-cycle from level `l` down; `vectors[0]` holds level `l`'s vectors.
-    fn cycle(&self, finest: &CsrMatrix, l: usize, vectors: &mut [LevelVectors]) {
+    fn cycle(
+        &self,
+        finest: &CsrMatrix,
+        l: usize,
+        vectors: &mut [LevelVectors],
+        coarse_solve: &dyn Fn(&mut [f64]),
+        fine_residual: Option<&FineResidual<'_>>,
+    ) {
         if l == self.levels.len() {
             let v = &mut vectors[0];
             v.x.copy_from_slice(&v.rhs);
-            cholesky_solve(&self.coarse_factor, self.coarse_dim, &mut v.x);
+            coarse_solve(&mut v.x);
             return;
         }
         let level = &self.levels[l];
@@ -212,12 +276,26 @@ impl AlgebraicMultigrid {
             .zip(v.rhs.par_iter().zip(level.smoother.par_iter()))
             .with_min_len(4096)
             .for_each(|(x, (b, s))| *x = s * b);
+        let full = if l == 0 { fine_residual } else { None };
+        let sweep = |v: &mut LevelVectors| match full {
+            Some(f) => {
+                f(&v.rhs, &v.x, &mut v.residual);
+                v.x.par_iter_mut()
+                    .zip(v.residual.par_iter().zip(level.smoother.par_iter()))
+                    .with_min_len(4096)
+                    .for_each(|(x, (r, s))| *x += s * r);
+            }
+            None => jacobi_sweep(structure, level, v),
+        };
         for _ in 1..self.sweeps {
-            jacobi_sweep(structure, level, v);
+            sweep(v);
         }
-        residual(structure, &level.values, &v.rhs, &v.x, &mut v.residual);
+        match full {
+            Some(f) => f(&v.rhs, &v.x, &mut v.residual),
+            None => residual(structure, &level.values, &v.rhs, &v.x, &mut v.residual),
+        }
         level.restriction.multiply(&v.residual, &mut rest[0].rhs);
-        self.cycle(finest, l + 1, rest);
+        self.cycle(finest, l + 1, rest, coarse_solve, None);
         let coarse = &rest[0].x;
         let p = &level.prolongation;
         v.x.par_iter_mut()
@@ -228,10 +306,14 @@ impl AlgebraicMultigrid {
                 *x += row_dot(&p.value[row.clone()], &p.column[row], coarse);
             });
         for _ in 0..self.sweeps {
-            jacobi_sweep(structure, level, v);
+            sweep(v);
         }
     }
 }
+
+/// `r = b − A x` on the finest level, computed by the caller (`(b, x, r)`): a decomposed solve
+/// smooths its block with the whole matrix, couplings across the cuts included.
+pub type FineResidual<'a> = dyn Fn(&[f64], &[f64], &mut [f64]) + 'a;
 
 /// [`AlgebraicMultigrid`] with the finest matrix it was set up for: faer's `Precond`.
 #[derive(Clone, Copy, Debug)]
@@ -582,6 +664,12 @@ fn dense_cholesky(a: &CsrMatrix, factor: &mut Vec<f64>) -> bool {
             factor[i * n + a.column[k] as usize] = a.value[k];
         }
     }
+    cholesky_in_place(factor, n)
+}
+
+/// Overwrites the lower triangle of the row-major `n × n` array `factor` (the upper is not
+/// read) by its Cholesky factor `L`; `false` if the matrix is not positive definite.
+pub(crate) fn cholesky_in_place(factor: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = factor[j * n + j];
         for k in 0..j {
@@ -604,7 +692,7 @@ fn dense_cholesky(a: &CsrMatrix, factor: &mut Vec<f64>) -> bool {
 }
 
 /// Solves `L Lᵀ x = b` in place.
-fn cholesky_solve(factor: &[f64], n: usize, x: &mut [f64]) {
+pub(crate) fn cholesky_solve(factor: &[f64], n: usize, x: &mut [f64]) {
     for i in 0..n {
         let mut s = x[i];
         for k in 0..i {
@@ -772,5 +860,52 @@ mod tests {
                 "row {i}: {got} vs {expected}"
             );
         }
+    }
+
+    /// The composite prolongation carries the fine matrix to the coarsest operator:
+    /// `(P₀ P₁ ⋯)ᵀ A (P₀ P₁ ⋯) = A_c` (to rounding: 1e-12 of the largest entry), and the
+    /// cycle with the coarsest solve and the finest residual passed in as closures equal to the
+    /// built-in ones is the built-in cycle, to the bit.
+    #[test]
+    fn the_composite_prolongation_carries_the_matrix_to_the_coarsest_level() {
+        let a = laplacian(40, 0.01);
+        let mut mg = AlgebraicMultigrid::default();
+        assert!(mg.setup_to(&a, 2, 20));
+        assert!(mg.level_count() >= 3, "{:?}", mg.level_sizes());
+        let mut p = CsrMatrix::default();
+        mg.composite_prolongation(&mut p);
+        let nc = mg.coarse_operator().dim();
+        assert_eq!((p.dim(), nc), (a.dim(), *mg.level_sizes().last().unwrap()));
+        let pd = dense(&p, nc);
+        let pt: Vec<Vec<f64>> = (0..nc)
+            .map(|j| pd.iter().map(|row| row[j]).collect())
+            .collect();
+        let galerkin = dense_product(&pt, &dense_product(&dense(&a, a.dim()), &pd));
+        let coarse = dense(mg.coarse_operator(), nc);
+        let scale = coarse.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (i, (g, c)) in galerkin.iter().zip(&coarse).enumerate() {
+            for (j, (g, c)) in g.iter().zip(c).enumerate() {
+                assert!(
+                    (g - c).abs() <= 1e-12 * scale,
+                    "({i}, {j}): {g} against {c}"
+                );
+            }
+        }
+        let r: Vec<f64> = (0..a.dim())
+            .map(|i| ((i * 7919) % 97) as f64 - 48.0)
+            .collect();
+        let (mut built_in, mut passed) = (vec![0.0; a.dim()], vec![0.0; a.dim()]);
+        mg.solve(&a, &r, &mut built_in);
+        let (factor, n) = (&mg.coarse_factor, mg.coarse_dim);
+        let values: Vec<f32> = a.value.iter().map(|&v| v as f32).collect();
+        let fine = |b: &[f64], x: &[f64], out: &mut [f64]| residual(&a, &values, b, x, out);
+        mg.solve_with(
+            &a,
+            &r,
+            &mut passed,
+            &|x| cholesky_solve(factor, n, x),
+            Some(&fine),
+        );
+        assert_eq!(built_in, passed);
     }
 }

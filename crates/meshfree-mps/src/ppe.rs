@@ -363,9 +363,10 @@ pub struct PressureSolver {
     cholesky: IncompleteCholesky,
     multigrid: AlgebraicMultigrid,
     workspace: Option<(MemBuffer, StackReq)>,
-    /// The owned–owned block of a decomposed solve, and its CG vectors.
+    /// The owned–owned block of a decomposed solve, its CG vectors and its global coarse level.
     block: CsrMatrix,
     decomposed: CgVectors,
+    global: GlobalCoarse,
 }
 
 /// What a pressure solve split over ranks needs from the others
@@ -378,6 +379,191 @@ pub trait SolveHalo {
     /// Replaces each entry of `values` by its sum over all ranks, the same bits on every
     /// rank (so that every rank takes the same decisions). Collective.
     fn sum(&self, values: &mut [f64]);
+
+    /// This rank and the number of ranks. The default, `(0, 1)`, keeps the multigrid's
+    /// coarsest level on each rank (block Jacobi over ranks); a halo that names more ranks
+    /// gets the global coarse level of [`PressureSolver::solve_decomposed`], which also needs
+    /// [`exchange_rows`](Self::exchange_rows).
+    fn rank(&self) -> (usize, usize) {
+        (0, 1)
+    }
+
+    /// [`exchange`](Self::exchange) of `width` values an unknown (`x` holds them unknown by
+    /// unknown, `width` each). The default exchanges them one column at a time. Collective.
+    fn exchange_rows(&self, width: usize, x: &mut [f64]) {
+        let unknowns = x.len() / width.max(1);
+        let mut column = vec![0.0; unknowns];
+        for k in 0..width {
+            for (u, c) in column.iter_mut().enumerate() {
+                *c = x[u * width + k];
+            }
+            self.exchange(&mut column);
+            for (u, c) in column.iter().enumerate() {
+                x[u * width + k] = *c;
+            }
+        }
+    }
+}
+
+/// Largest size of the global coarse level of a decomposed multigrid solve (summed over the
+/// ranks; each rank coarsens its block to about `GLOBAL_COARSEST / ranks` unknowns). Beyond
+/// it (more than a few hundred ranks) the coarsest levels stay on their ranks.
+pub const GLOBAL_COARSEST: usize = 2048;
+
+/// The coarse level over all ranks of a decomposed multigrid solve: `E = Pᵀ A P` with `P` the
+/// block-diagonal of every rank's prolongation from its coarsest level to its particles and `A`
+/// the whole matrix, couplings across ranks included — the long error modes that block Jacobi
+/// cannot see (the column's hydrostatic pressure across a cut) are solved exactly once a cycle.
+#[derive(Default)]
+struct GlobalCoarse {
+    /// Dense Cholesky factor of `E` (row-major lower triangle), the same bits on every rank.
+    factor: Vec<f64>,
+    dim: usize,
+    /// This rank's first unknown in `E` and its count.
+    offset: usize,
+    own: usize,
+    /// The composite prolongation of this rank's block, and the rows exchanged for the ghosts.
+    prolongation: CsrMatrix,
+    rows: Vec<f64>,
+    /// The right-hand side gathered each cycle.
+    gathered: std::sync::Mutex<Vec<f64>>,
+    /// An iterate of the finest level with its ghosts, for the smoothing's residuals.
+    exchanged: std::sync::Mutex<Vec<f64>>,
+}
+
+impl GlobalCoarse {
+    /// Builds `E` (collective; `false` on every rank where it is not positive definite or the
+    /// ranks' levels together pass [`GLOBAL_COARSEST`]).
+    fn build(
+        &mut self,
+        a: &CsrMatrix,
+        unknowns: usize,
+        multigrid: Option<&AlgebraicMultigrid>,
+        halo: &dyn SolveHalo,
+    ) -> bool {
+        let (rank, ranks) = halo.rank();
+        let m = a.dim();
+        match multigrid {
+            Some(mg) => {
+                mg.composite_prolongation(&mut self.prolongation);
+                self.own = mg.coarse_operator().dim();
+            }
+            None => {
+                self.prolongation = CsrMatrix {
+                    row_start: vec![0; m + 1],
+                    ..CsrMatrix::default()
+                };
+                self.own = 0;
+            }
+        }
+        // Every rank's coarsest size and widest prolongation row, by a sum of one-hot rows.
+        let mut sizes = vec![0.0; 2 * ranks];
+        sizes[rank] = self.own as f64;
+        sizes[ranks + rank] = (0..m)
+            .map(|i| self.prolongation.row_start[i + 1] - self.prolongation.row_start[i])
+            .max()
+            .unwrap_or(0) as f64;
+        halo.sum(&mut sizes);
+        self.offset = sizes[..rank].iter().sum::<f64>() as usize;
+        self.dim = sizes[..ranks].iter().sum::<f64>() as usize;
+        let width = sizes[ranks..].iter().fold(0.0f64, |w, &x| w.max(x)) as usize;
+        if self.dim == 0 || self.dim > GLOBAL_COARSEST {
+            return false;
+        }
+        // The prolongation's rows for the ghosts: (column in E, weight) pairs, from their owners.
+        let stride = 2 * width;
+        self.rows.clear();
+        self.rows.resize(unknowns * stride, 0.0);
+        let p = &self.prolongation;
+        for i in 0..m {
+            let entries = p.row_start[i]..p.row_start[i + 1];
+            let row = &mut self.rows[i * stride..(i + 1) * stride];
+            for (k, (&c, &w)) in p.column[entries.clone()]
+                .iter()
+                .zip(&p.value[entries])
+                .enumerate()
+            {
+                row[2 * k] = (self.offset + c as usize) as f64;
+                row[2 * k + 1] = w;
+            }
+        }
+        if stride > 0 {
+            halo.exchange_rows(stride, &mut self.rows);
+        }
+        // This rank's rows of E: its own coarse operator, plus Pᵢᵀ a_ig P_g over the couplings
+        // of its unknowns with the ghosts'.
+        let n = self.dim;
+        let mut e = std::mem::take(&mut self.factor);
+        e.clear();
+        e.resize(n * n, 0.0);
+        if let Some(mg) = multigrid {
+            let c = mg.coarse_operator();
+            for i in 0..c.dim() {
+                for k in c.row_start[i]..c.row_start[i + 1] {
+                    e[(self.offset + i) * n + self.offset + c.column[k] as usize] += c.value[k];
+                }
+            }
+        }
+        for i in 0..m {
+            let fine = p.row_start[i]..p.row_start[i + 1];
+            for k in a.row_start[i]..a.row_start[i + 1] {
+                let g = a.column[k] as usize;
+                if g < m {
+                    continue;
+                }
+                let ghost = &self.rows[g * stride..(g + 1) * stride];
+                for (&ci, &wi) in p.column[fine.clone()].iter().zip(&p.value[fine.clone()]) {
+                    let row = (self.offset + ci as usize) * n;
+                    for pair in ghost.chunks_exact(2).filter(|pair| pair[1] != 0.0) {
+                        e[row + pair[0] as usize] += wi * a.value[k] * pair[1];
+                    }
+                }
+            }
+        }
+        halo.sum(&mut e);
+        let ok = crate::amg::cholesky_in_place(&mut e, n);
+        self.factor = e;
+        self.gathered.lock().expect("not poisoned").resize(n, 0.0);
+        self.exchanged
+            .lock()
+            .expect("not poisoned")
+            .resize(unknowns, 0.0);
+        ok
+    }
+
+    /// `r = b − A x` over this rank's rows of the whole matrix, the ghosts' entries of `x`
+    /// from their owners (collective).
+    fn full_residual(
+        &self,
+        a: &CsrMatrix,
+        halo: &dyn SolveHalo,
+        b: &[f64],
+        x: &[f64],
+        r: &mut [f64],
+    ) {
+        let mut y = self.exchanged.lock().expect("not poisoned");
+        y[..x.len()].copy_from_slice(x);
+        halo.exchange(&mut y);
+        a.multiply(&y, r);
+        r.iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+    }
+
+    /// The exchange of [`full_residual`](Self::full_residual) where this rank needs none.
+    fn idle_exchange(&self, halo: &dyn SolveHalo) {
+        halo.exchange(&mut self.exchanged.lock().expect("not poisoned"));
+    }
+
+    /// Replaces this rank's part of the coarsest right-hand side by its part of `E⁻¹ r`, `r`
+    /// gathered from every rank (collective: every rank calls it once a cycle, one with no
+    /// unknowns with an empty `x`).
+    fn solve(&self, halo: &dyn SolveHalo, x: &mut [f64]) {
+        let mut g = self.gathered.lock().expect("not poisoned");
+        g.fill(0.0);
+        g[self.offset..self.offset + x.len()].copy_from_slice(x);
+        halo.sum(&mut g);
+        crate::amg::cholesky_solve(&self.factor, self.dim, &mut g);
+        x.copy_from_slice(&g[self.offset..self.offset + x.len()]);
+    }
 }
 
 /// The vectors of the decomposed CG, kept between solves.
@@ -465,8 +651,13 @@ impl PressureSolver {
     ///
     /// The preconditioner is `settings.preconditioner` applied to the owned–owned block of `a`
     /// (block Jacobi over ranks: IC(0) or the multigrid of each rank's block, Jacobi where
-    /// their setup breaks down); the couplings across ranks are left to CG, so the iterations
-    /// grow with the rank count (measured in docs/scale-out.md). Every dot product
+    /// their setup breaks down). With the multigrid and a halo that names its ranks
+    /// ([`SolveHalo::rank`]) the blocks share one coarsest level: each rank coarsens its block
+    /// to its share of a 400-unknown coarsest level, and the V-cycle's
+    /// coarsest correction solves `E = Pᵀ A P` over all ranks, couplings across the cuts
+    /// included ([`GLOBAL_COARSEST`] unknowns at most; one sum of its right-hand side a cycle),
+    /// so that the long error modes across the cuts are not left to CG. The finer levels'
+    /// smoothing stays on each block. Every dot product
     /// is a global sum, so the tolerance means what it means on one rank: the relative residual
     /// `‖b − A x‖ / ‖b‖` over all rows of all ranks. All ranks make the same iterations and
     /// return the same report.
@@ -493,13 +684,18 @@ impl PressureSolver {
             }
             block.row_start.push(block.column.len());
         }
+        let ranks = halo.rank().1;
+        // With a global coarse level each rank coarsens its block to its share of it.
+        let coarsest = (crate::amg::COARSEST / ranks).max(16);
         let ready = m == 0
             || match settings.preconditioner {
                 Preconditioner::Jacobi => true,
                 Preconditioner::IncompleteCholesky { blocks } => {
                     self.cholesky.factor(block, blocks)
                 }
-                Preconditioner::Multigrid { sweeps } => self.multigrid.setup(block, sweeps),
+                Preconditioner::Multigrid { sweeps } => {
+                    self.multigrid.setup_to(block, sweeps, coarsest)
+                }
             };
         let chosen = if ready {
             settings.preconditioner
@@ -509,9 +705,45 @@ impl PressureSolver {
         if chosen == Preconditioner::Jacobi {
             self.jacobi.factor(block);
         }
+        // The global coarse level, where every rank's multigrid was built (all ranks agree).
+        let global = matches!(settings.preconditioner, Preconditioner::Multigrid { .. })
+            && ranks > 1
+            && {
+                let mut failed = [if ready { 0.0 } else { 1.0 }];
+                halo.sum(&mut failed);
+                failed[0] == 0.0
+            }
+            && self
+                .global
+                .build(a, x.len(), (m > 0).then_some(&self.multigrid), halo);
         let (jacobi, cholesky, multigrid) = (&self.jacobi, &self.cholesky, &self.multigrid);
+        let coarse = &self.global;
         let block = &self.block;
+        // A V-cycle's collectives: one exchange per finest-level residual (2 × sweeps of them)
+        // and one sum for the coarsest level, on every rank alike (a rank whose block needed no
+        // coarsening, or that has no unknowns, makes up the exchanges it did not need).
+        let exchanges = match settings.preconditioner {
+            Preconditioner::Multigrid { sweeps } => 2 * sweeps.max(1),
+            _ => 0,
+        };
         let precondition = |r: &[f64], z: &mut [f64]| {
+            if global {
+                let made = std::cell::Cell::new(0);
+                let full_residual = |b: &[f64], x: &[f64], r: &mut [f64]| {
+                    made.set(made.get() + 1);
+                    coarse.full_residual(a, halo, b, x, r);
+                };
+                let solve = |c: &mut [f64]| coarse.solve(halo, c);
+                if m > 0 {
+                    multigrid.solve_with(block, r, z, &solve, Some(&full_residual));
+                } else {
+                    solve(&mut []);
+                }
+                for _ in made.get()..exchanges {
+                    coarse.idle_exchange(halo);
+                }
+                return;
+            }
             if m > 0 {
                 match chosen {
                     Preconditioner::Jacobi => jacobi.solve(r, z),

@@ -87,6 +87,30 @@ pub trait MpsHalo<const D: usize>: Send + Sync {
 
     /// Replaces each entry of `values` by its sum over all ranks, the same bits on every rank.
     fn sum(&self, values: &mut [f64]);
+
+    /// This rank and the number of ranks. The default, `(0, 1)`, keeps the pressure solve's
+    /// multigrid coarse level on each rank; naming the ranks gives it one over all of them
+    /// ([`SolveHalo::rank`](crate::ppe::SolveHalo::rank)), which also calls
+    /// [`refresh_rows`](Self::refresh_rows).
+    fn rank(&self) -> (usize, usize) {
+        (0, 1)
+    }
+
+    /// [`refresh_values`](Self::refresh_values) of `width` values a particle (`values` holds
+    /// them particle by particle). The default refreshes them one column at a time.
+    fn refresh_rows(&self, width: usize, values: &mut [f64]) {
+        let particles = values.len() / width.max(1);
+        let mut column = vec![0.0; particles];
+        for k in 0..width {
+            for (i, c) in column.iter_mut().enumerate() {
+                *c = values[i * width + k];
+            }
+            self.refresh_values(&mut column);
+            for (i, c) in column.iter().enumerate() {
+                values[i * width + k] = *c;
+            }
+        }
+    }
 }
 
 /// The pressure solve's view of the halo: ghost unknowns by way of their particles.
@@ -118,6 +142,24 @@ impl<const D: usize> crate::ppe::SolveHalo for UnknownHalo<'_, D> {
 
     fn sum(&self, values: &mut [f64]) {
         self.halo.sum(values);
+    }
+
+    fn rank(&self) -> (usize, usize) {
+        self.halo.rank()
+    }
+
+    fn exchange_rows(&self, width: usize, x: &mut [f64]) {
+        let mut scratch = self.scratch.borrow_mut();
+        scratch.resize(self.unknown.len() * width, 0.0);
+        for (u, &i) in self.own_rows.iter().enumerate() {
+            scratch[i * width..(i + 1) * width].copy_from_slice(&x[u * width..(u + 1) * width]);
+        }
+        self.halo.refresh_rows(width, &mut scratch[..]);
+        let own = self.own_rows.len();
+        for (g, &i) in self.ghost_rows.iter().enumerate() {
+            x[(own + g) * width..(own + g + 1) * width]
+                .copy_from_slice(&scratch[i * width..(i + 1) * width]);
+        }
     }
 }
 
