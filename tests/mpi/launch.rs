@@ -195,3 +195,22 @@ pub fn assert_every_rank_stopped_with_one_error(log: &str, ranks: usize, marker:
         "no error relayed twice:\n{log}"
     );
 }
+
+/// The fluid each rank owned at the start, from the lines `owned at the start: N` a case
+/// prints on every rank; asserts that there is one a rank, that one of them is empty (the
+/// cases built for it put their water in fewer slabs than ranks) and that they add up to
+/// `fluid`.
+pub fn assert_a_rank_starts_empty(log: &str, ranks: usize, fluid: usize) -> Vec<usize> {
+    let owned: Vec<usize> = log
+        .lines()
+        .filter_map(|l| l.split("owned at the start: ").nth(1))
+        .map(|n| n.trim().parse().unwrap())
+        .collect();
+    assert_eq!(owned.len(), ranks, "{log}");
+    assert!(
+        owned.contains(&0),
+        "some rank starts without fluid: {owned:?}"
+    );
+    assert_eq!(owned.iter().sum::<usize>(), fluid);
+    owned
+}

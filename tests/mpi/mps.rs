@@ -10,8 +10,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use crate::launch::{
-    assert_every_rank_stopped_with_one_error, describe, largest_differences, motion_differences,
-    mpirun,
+    assert_a_rank_starts_empty, assert_every_rank_stopped_with_one_error, describe,
+    largest_differences, motion_differences, mpirun,
 };
 
 /// Steps of the 2D runs: the first 0.1 s of the collapse (the column's foot moves out 0.1 m).
@@ -33,14 +33,15 @@ fn dam_break_2d(preconditioner: Preconditioner) -> MpsSolver<f64, 2> {
     MpsSolver::new(particles, params).unwrap()
 }
 
-/// A 3D dam break: a 0.3 × 0.15 × 0.3 m column at one end of a 0.8 × 0.15 m tank, l0 0.03 m.
-fn dam_break_3d() -> MpsSolver<f64, 3> {
-    let l0 = 0.03;
-    let (column, tank) = (
-        Vector::from([0.3, 0.15, 0.3]),
-        Vector::from([0.8, 0.15, 0.4]),
-    );
-    let mut particles = ParticleSet::<f64, 3>::new();
+/// A column `column` at one end of a tank `tank` (wall and two dummy layers, open top), at
+/// spacing `l0`, with the paper's defaults for a column `height` tall.
+fn column_in_tank<const D: usize>(
+    column: Vector<f64, D>,
+    tank: Vector<f64, D>,
+    l0: f64,
+    height: f64,
+) -> (ParticleSet<f64, D>, MpsParameters<D>) {
+    let mut particles = ParticleSet::<f64, D>::new();
     particles
         .fill_box(ParticleKind::Fluid, Vector::zeros(), column, l0, 1000.0)
         .unwrap();
@@ -49,7 +50,17 @@ fn dam_break_3d() -> MpsSolver<f64, 3> {
         .fill_tank_walls(&layers, Vector::zeros(), tank, l0, true, 1000.0)
         .unwrap();
     let margin = Vector::repeat(0.2);
-    let params = MpsParameters::new(l0, 0.3, -margin, tank + margin);
+    let params = MpsParameters::new(l0, height, -margin, tank + margin);
+    (particles, params)
+}
+
+/// A 3D dam break: a 0.3 × 0.15 × 0.3 m column at one end of a 0.8 × 0.15 m tank, l0 0.03 m.
+fn dam_break_3d() -> MpsSolver<f64, 3> {
+    let (column, tank) = (
+        Vector::from([0.3, 0.15, 0.3]),
+        Vector::from([0.8, 0.15, 0.4]),
+    );
+    let (particles, params) = column_in_tank(column, tank, 0.03, 0.3);
     MpsSolver::new(particles, params).unwrap()
 }
 
@@ -59,18 +70,8 @@ fn dam_break_3d() -> MpsSolver<f64, 3> {
 /// takes part in every collective of the solve all the same (its two companions' blocks are
 /// small enough to be the coarse level themselves: the solve is that level's, exact).
 fn narrow_column_2d() -> MpsSolver<f64, 2> {
-    let l0 = 0.04;
     let (column, tank) = (Vector::from([0.08, 0.6]), Vector::from([1.0, 0.7]));
-    let mut particles = ParticleSet::<f64, 2>::new();
-    particles
-        .fill_box(ParticleKind::Fluid, Vector::zeros(), column, l0, 1000.0)
-        .unwrap();
-    let layers = [ParticleKind::Wall, ParticleKind::Dummy, ParticleKind::Dummy];
-    particles
-        .fill_tank_walls(&layers, Vector::zeros(), tank, l0, true, 1000.0)
-        .unwrap();
-    let margin = Vector::repeat(0.2);
-    let mut params = MpsParameters::new(l0, 0.6, -margin, tank + margin);
+    let (particles, mut params) = column_in_tank(column, tank, 0.04, 0.6);
     params.preconditioner = Preconditioner::Multigrid { sweeps: 1 };
     MpsSolver::new(particles, params).unwrap()
 }
@@ -340,17 +341,7 @@ fn an_mps_rank_with_no_fluid_takes_part_in_every_solve() {
     }
     let reference = describe(solver.particles());
     let (text, stats, log) = mpirun(3, "mps:2d-empty", Duration::from_secs(120));
-    let owned: Vec<usize> = log
-        .lines()
-        .filter_map(|l| l.split("owned at the start: ").nth(1))
-        .map(|n| n.trim().parse().unwrap())
-        .collect();
-    assert_eq!(owned.len(), 3, "{log}");
-    assert!(
-        owned.contains(&0),
-        "some rank starts without fluid: {owned:?}"
-    );
-    assert_eq!(owned.iter().sum::<usize>(), 30);
+    let owned = assert_a_rank_starts_empty(&log, 3, 30);
     let worst = largest_differences(&reference, &text);
     assert_close(&worst, 2, "narrow column, 3 ranks");
     let iterations = iterations_of(&stats);

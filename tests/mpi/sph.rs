@@ -9,8 +9,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use crate::launch::{
-    assert_every_rank_stopped_with_one_error, describe, largest_differences, motion_differences,
-    mpirun, mpirun_status,
+    assert_a_rank_starts_empty, assert_every_rank_stopped_with_one_error, describe,
+    largest_differences, motion_differences, mpirun, mpirun_status,
 };
 
 /// Steps of the 2D runs: 0.2 s of the collapse, the surge 0.6 m along the floor and the
@@ -353,17 +353,7 @@ fn a_rank_with_no_fluid_takes_part_in_every_step() {
     }
     let reference = describe(solver.particles());
     let (text, stats, log) = mpirun(3, "sph:2d-empty", Duration::from_secs(120));
-    let owned: Vec<usize> = log
-        .lines()
-        .filter_map(|l| l.split("owned at the start: ").nth(1))
-        .map(|n| n.trim().parse().unwrap())
-        .collect();
-    assert_eq!(owned.len(), 3, "{log}");
-    assert!(
-        owned.contains(&0),
-        "some rank starts without fluid: {owned:?}"
-    );
-    assert_eq!(owned.iter().sum::<usize>(), 30);
+    let owned = assert_a_rank_starts_empty(&log, 3, 30);
     let worst = largest_differences(&reference, &text);
     assert_close(&worst, 2, "small column, 3 ranks");
     println!("small column, 3 ranks: {owned:?} fluid at the start; {stats}");

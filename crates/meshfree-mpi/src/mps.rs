@@ -32,7 +32,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 ///   unknowns; conjugate gradients exchange the ghosts' entries before every matrix–vector
 ///   product and sum every dot product over the ranks, so the tolerance is the relative
 ///   residual of the whole system, as on one rank; the preconditioner is each rank's own
-///   (block Jacobi over ranks, IC(0) or the multigrid inside each block);
+///   (IC(0) or Jacobi: block Jacobi over ranks), or, with the multigrid, each rank's hierarchy
+///   with one coarsest level over all ranks and the finest level smoothed with the whole
+///   matrix ([`PressureSolver::solve_decomposed`](meshfree_mps::ppe::PressureSolver::solve_decomposed));
 /// * the ghosts' pressures come from their owners before the pressure gradient;
 /// * a failure on any rank stops every rank at the same step with that rank's error
 ///   ([`MpsError::RankFailed`] on the others), never a hang.

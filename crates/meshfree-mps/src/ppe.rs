@@ -12,7 +12,7 @@ use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef, Par};
 use rayon::prelude::*;
 
-pub use crate::amg::{AlgebraicMultigrid, BoundMultigrid};
+pub use crate::amg::{AlgebraicMultigrid, BoundMultigrid, FineResidual};
 use crate::params::Preconditioner;
 
 /// A square sparse matrix in compressed sparse row form, columns sorted within each row. Its
@@ -391,16 +391,21 @@ pub trait SolveHalo {
     /// [`exchange`](Self::exchange) of `width` values an unknown (`x` holds them unknown by
     /// unknown, `width` each). The default exchanges them one column at a time. Collective.
     fn exchange_rows(&self, width: usize, x: &mut [f64]) {
-        let unknowns = x.len() / width.max(1);
-        let mut column = vec![0.0; unknowns];
-        for k in 0..width {
-            for (u, c) in column.iter_mut().enumerate() {
-                *c = x[u * width + k];
-            }
-            self.exchange(&mut column);
-            for (u, c) in column.iter().enumerate() {
-                x[u * width + k] = *c;
-            }
+        column_by_column(width, x, &mut |column| self.exchange(column));
+    }
+}
+
+/// Applies `f` to each column of `rows` (`width` values a row, row after row), for halos that
+/// move one value an item at a time.
+pub(crate) fn column_by_column(width: usize, rows: &mut [f64], f: &mut dyn FnMut(&mut [f64])) {
+    let mut column = vec![0.0; rows.len() / width.max(1)];
+    for k in 0..width {
+        for (i, c) in column.iter_mut().enumerate() {
+            *c = rows[i * width + k];
+        }
+        f(&mut column);
+        for (i, c) in column.iter().enumerate() {
+            rows[i * width + k] = *c;
         }
     }
 }

@@ -99,17 +99,7 @@ pub trait MpsHalo<const D: usize>: Send + Sync {
     /// [`refresh_values`](Self::refresh_values) of `width` values a particle (`values` holds
     /// them particle by particle). The default refreshes them one column at a time.
     fn refresh_rows(&self, width: usize, values: &mut [f64]) {
-        let particles = values.len() / width.max(1);
-        let mut column = vec![0.0; particles];
-        for k in 0..width {
-            for (i, c) in column.iter_mut().enumerate() {
-                *c = values[i * width + k];
-            }
-            self.refresh_values(&mut column);
-            for (i, c) in column.iter().enumerate() {
-                values[i * width + k] = *c;
-            }
-        }
+        crate::ppe::column_by_column(width, values, &mut |column| self.refresh_values(column));
     }
 }
 
