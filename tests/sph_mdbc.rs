@@ -187,9 +187,12 @@ fn floor_clearance(positions: &[Vector<f64, 2>], width: f64, dp: f64) -> f64 {
 #[test]
 fn dbc_opens_a_gap_after_impacts_and_mdbc_does_not() {
     // A 2D dam break (column 0.2 × 0.2 m in a tank 0.6 m long, dp = 0.01 m) runs into the far
-    // wall and sloshes back; after 2 s the water's lowest particles are measured against the
-    // floor. DBC's boundary densities rise at each impact and, held at ρ ≥ ρ0 by their own
-    // continuity equation, keep the water off the wall; mDBC's follow the fluid.
+    // wall (at about 0.3 s) and back; after 1 s the water's lowest particles are measured
+    // against the floor. DBC's boundary densities rise at the impact and, held at ρ ≥ ρ0 by
+    // their own continuity equation, keep the water off the wall; mDBC's follow the fluid.
+    // Measured at 0.8, 1, 1.2, 1.5 and 2 s: mDBC 0.52, 0.53, 0.52, 0.54, 0.51 dp, DBC 1.67,
+    // 1.67, 1.68, 1.70, 1.68 dp — the gap is open by the first second and stays; the test ran
+    // to 2 s before (twice the CI time for the same verdict).
     let dp = 0.01;
     let (width, column) = (0.6, 0.2);
     let tank_hi = Vector::from([width, 0.4]);
@@ -200,7 +203,7 @@ fn dbc_opens_a_gap_after_impacts_and_mdbc_does_not() {
         let mut solver =
             SphSolver::with_kernel_and_boundary(particles.clone(), params.clone(), kernel, wall)
                 .unwrap();
-        while solver.time() < 2.0 {
+        while solver.time() < 1.0 {
             solver.step().unwrap();
         }
         floor_clearance(solver.fluid_positions(), width, dp)
@@ -213,7 +216,7 @@ fn dbc_opens_a_gap_after_impacts_and_mdbc_does_not() {
     );
     let m = run(SphWall::Modified(mdbc));
     let d = run(SphWall::Dynamic(DynamicBoundary));
-    println!("floor clearance after 2 s (dp): mDBC {m:.3}, DBC {d:.3}");
+    println!("floor clearance after 1 s (dp): mDBC {m:.3}, DBC {d:.3}");
     // No gap: within 0.6 dp of the floor surface (the lattice starts the water at 0.5 dp).
     assert!(m < 0.6, "mDBC clearance {m} dp");
     // DBC's gap, for contrast.
