@@ -277,23 +277,15 @@ impl AlgebraicMultigrid {
             .with_min_len(4096)
             .for_each(|(x, (b, s))| *x = s * b);
         let full = if l == 0 { fine_residual } else { None };
-        let sweep = |v: &mut LevelVectors| match full {
-            Some(f) => {
-                f(&v.rhs, &v.x, &mut v.residual);
-                v.x.par_iter_mut()
-                    .zip(v.residual.par_iter().zip(level.smoother.par_iter()))
-                    .with_min_len(4096)
-                    .for_each(|(x, (r, s))| *x += s * r);
-            }
-            None => jacobi_sweep(structure, level, v),
-        };
-        for _ in 1..self.sweeps {
-            sweep(v);
-        }
-        match full {
+        let residual_of = |v: &mut LevelVectors| match full {
             Some(f) => f(&v.rhs, &v.x, &mut v.residual),
             None => residual(structure, &level.values, &v.rhs, &v.x, &mut v.residual),
+        };
+        for _ in 1..self.sweeps {
+            residual_of(v);
+            jacobi_update(level, v);
         }
+        residual_of(v);
         level.restriction.multiply(&v.residual, &mut rest[0].rhs);
         self.cycle(finest, l + 1, rest, coarse_solve, None);
         let coarse = &rest[0].x;
@@ -306,7 +298,8 @@ impl AlgebraicMultigrid {
                 *x += row_dot(&p.value[row.clone()], &p.column[row], coarse);
             });
         for _ in 0..self.sweeps {
-            sweep(v);
+            residual_of(v);
+            jacobi_update(level, v);
         }
     }
 }
@@ -334,9 +327,9 @@ impl BoundMultigrid<'_> {
     }
 }
 
-/// `x += ω D⁻¹ (b − A x)`.
-fn jacobi_sweep(structure: &CsrMatrix, level: &Level, v: &mut LevelVectors) {
-    residual(structure, &level.values, &v.rhs, &v.x, &mut v.residual);
+/// `x += ω D⁻¹ r`, the damped-Jacobi sweep with the residual `r = b − A x` already in
+/// `v.residual`.
+fn jacobi_update(level: &Level, v: &mut LevelVectors) {
     v.x.par_iter_mut()
         .zip(v.residual.par_iter().zip(level.smoother.par_iter()))
         .with_min_len(4096)

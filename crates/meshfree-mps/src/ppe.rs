@@ -424,9 +424,8 @@ struct GlobalCoarse {
     /// Dense Cholesky factor of `E` (row-major lower triangle), the same bits on every rank.
     factor: Vec<f64>,
     dim: usize,
-    /// This rank's first unknown in `E` and its count.
+    /// This rank's first unknown in `E`.
     offset: usize,
-    own: usize,
     /// The composite prolongation of this rank's block, and the rows exchanged for the ghosts.
     prolongation: CsrMatrix,
     rows: Vec<f64>,
@@ -437,42 +436,48 @@ struct GlobalCoarse {
 }
 
 impl GlobalCoarse {
-    /// Builds `E` (collective; `false` on every rank where it is not positive definite or the
-    /// ranks' levels together pass [`GLOBAL_COARSEST`]).
+    /// Builds `E` (collective; `false` on every rank where some rank's multigrid was not
+    /// `ready`, `E` is not positive definite or the ranks' levels together pass
+    /// [`GLOBAL_COARSEST`]). `multigrid`: this rank's hierarchy, `None` without unknowns.
     fn build(
         &mut self,
         a: &CsrMatrix,
         unknowns: usize,
+        ready: bool,
         multigrid: Option<&AlgebraicMultigrid>,
         halo: &dyn SolveHalo,
     ) -> bool {
         let (rank, ranks) = halo.rank();
         let m = a.dim();
-        match multigrid {
+        let own = match multigrid {
             Some(mg) => {
                 mg.composite_prolongation(&mut self.prolongation);
-                self.own = mg.coarse_operator().dim();
+                mg.coarse_operator().dim()
             }
             None => {
                 self.prolongation = CsrMatrix {
                     row_start: vec![0; m + 1],
                     ..CsrMatrix::default()
                 };
-                self.own = 0;
+                0
             }
-        }
-        // Every rank's coarsest size and widest prolongation row, by a sum of one-hot rows.
-        let mut sizes = vec![0.0; 2 * ranks];
-        sizes[rank] = self.own as f64;
+        };
+        // Every rank's coarsest size and widest prolongation row, by a sum of one-hot rows, and
+        // how many ranks' multigrids failed.
+        let mut sizes = vec![0.0; 2 * ranks + 1];
+        sizes[rank] = own as f64;
         sizes[ranks + rank] = (0..m)
             .map(|i| self.prolongation.row_start[i + 1] - self.prolongation.row_start[i])
             .max()
             .unwrap_or(0) as f64;
+        sizes[2 * ranks] = if ready { 0.0 } else { 1.0 };
         halo.sum(&mut sizes);
         self.offset = sizes[..rank].iter().sum::<f64>() as usize;
         self.dim = sizes[..ranks].iter().sum::<f64>() as usize;
-        let width = sizes[ranks..].iter().fold(0.0f64, |w, &x| w.max(x)) as usize;
-        if self.dim == 0 || self.dim > GLOBAL_COARSEST {
+        let width = sizes[ranks..2 * ranks]
+            .iter()
+            .fold(0.0f64, |w, &x| w.max(x)) as usize;
+        if sizes[2 * ranks] > 0.0 || self.dim == 0 || self.dim > GLOBAL_COARSEST {
             return false;
         }
         // The prolongation's rows for the ghosts: (column in E, weight) pairs, from their owners.
@@ -548,9 +553,7 @@ impl GlobalCoarse {
     ) {
         let mut y = self.exchanged.lock().expect("not poisoned");
         y[..x.len()].copy_from_slice(x);
-        halo.exchange(&mut y);
-        a.multiply(&y, r);
-        r.iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+        residual_with_ghosts(a, halo, b, &mut y, r);
     }
 
     /// The exchange of [`full_residual`](Self::full_residual) where this rank needs none.
@@ -569,6 +572,20 @@ impl GlobalCoarse {
         crate::amg::cholesky_solve(&self.factor, self.dim, &mut g);
         x.copy_from_slice(&g[self.offset..self.offset + x.len()]);
     }
+}
+
+/// `r = b − A x` over this rank's rows, `x` holding the own unknowns and, after the exchange
+/// this makes, the ghosts' (collective).
+fn residual_with_ghosts(
+    a: &CsrMatrix,
+    halo: &dyn SolveHalo,
+    b: &[f64],
+    x: &mut [f64],
+    r: &mut [f64],
+) {
+    halo.exchange(x);
+    a.multiply(x, r);
+    r.iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
 }
 
 /// The vectors of the decomposed CG, kept between solves.
@@ -661,8 +678,9 @@ impl PressureSolver {
     /// to its share of a 400-unknown coarsest level, and the V-cycle's
     /// coarsest correction solves `E = Pᵀ A P` over all ranks, couplings across the cuts
     /// included ([`GLOBAL_COARSEST`] unknowns at most; one sum of its right-hand side a cycle),
-    /// so that the long error modes across the cuts are not left to CG. The finer levels'
-    /// smoothing stays on each block. Every dot product
+    /// so that the long error modes across the cuts are not left to CG, and the finest level's
+    /// smoothing uses this rank's rows of the whole matrix (the ghosts' entries exchanged first);
+    /// the levels between stay on each block. Every dot product
     /// is a global sum, so the tolerance means what it means on one rank: the relative residual
     /// `‖b − A x‖ / ‖b‖` over all rows of all ranks. All ranks make the same iterations and
     /// return the same report.
@@ -713,14 +731,13 @@ impl PressureSolver {
         // The global coarse level, where every rank's multigrid was built (all ranks agree).
         let global = matches!(settings.preconditioner, Preconditioner::Multigrid { .. })
             && ranks > 1
-            && {
-                let mut failed = [if ready { 0.0 } else { 1.0 }];
-                halo.sum(&mut failed);
-                failed[0] == 0.0
-            }
-            && self
-                .global
-                .build(a, x.len(), (m > 0).then_some(&self.multigrid), halo);
+            && self.global.build(
+                a,
+                x.len(),
+                ready,
+                (m > 0 && ready).then_some(&self.multigrid),
+                halo,
+            );
         let (jacobi, cholesky, multigrid) = (&self.jacobi, &self.cholesky, &self.multigrid);
         let coarse = &self.global;
         let block = &self.block;
@@ -769,9 +786,7 @@ impl PressureSolver {
             &mut v.product,
         );
 
-        halo.exchange(x);
-        a.multiply(x, r);
-        r.iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+        residual_with_ghosts(a, halo, b, x, r);
         precondition(r, z);
         let mut sums = [dot(b, b), dot(r, r), dot(r, z)];
         halo.sum(&mut sums);
