@@ -8,10 +8,17 @@ use std::time::{Duration, Instant};
 const BINARY: &str = env!("CARGO_BIN_EXE_meshfree");
 
 /// The 2D dam break of `scenes/dambreak_2d.toml` (Koshizuka & Oka's column, a surge-front
-/// probe and a gauge), its comparison data found from anywhere, with snapshots every
-/// `snapshot_s` if given, and, with `gate`, the column held by a gate that rises from the
-/// floor at 3 m/s (an imposed motion, as `scenes/aureli.toml`'s).
+/// probe and a gauge) with pressure sensors on the left wall and the floor (both readings),
+/// its comparison data found from anywhere, with snapshots every `snapshot_s` if given, and,
+/// with `gate`, the column held by a gate that rises from the floor at 3 m/s (an imposed
+/// motion, as `scenes/aureli.toml`'s).
 fn scene_file(dir: &Path, snapshot_s: Option<f64>, gate: bool) -> PathBuf {
+    scene_file_with(dir, snapshot_s, gate, true)
+}
+
+/// [`scene_file`], with or without the force probes (SPH's are read from particles gathered
+/// to rank 0; without them every probe is read across the ranks, each over its own particles).
+fn scene_file_with(dir: &Path, snapshot_s: Option<f64>, gate: bool, forces: bool) -> PathBuf {
     let root = env!("CARGO_MANIFEST_DIR");
     let mut text = std::fs::read_to_string(format!("{root}/scenes/dambreak_2d.toml"))
         .unwrap()
@@ -23,11 +30,24 @@ fn scene_file(dir: &Path, snapshot_s: Option<f64>, gate: bool) -> PathBuf {
         );
         assert!(text.contains("snapshot_interval"));
     }
+    for (name, position, normal) in [
+        ("Pwall", "[0.0, 0.0, 0.3]", "[1.0, 0.0, 0.0]"),
+        ("Pfloor", "[0.5, 0.0, 0.0]", "[0.0, 0.0, 1.0]"),
+    ] {
+        for (reading, suffix) in [("", "e"), ("reading = \"surface\"\n", "s")] {
+            text.push_str(&format!(
+                "\n[[probe]]\ntype = \"pressure\"\nname = \"{name}{suffix}\"\n{reading}\
+                 position = {position}\nnormal = {normal}\n"
+            ));
+        }
+    }
     // The forces on the wall behind the column and on the floor: the probe that reads solids.
-    text.push_str(
-        "\n[[probe]]\ntype = \"force\"\nname = \"Fleft\"\nsolid = \"tank\"\nface = \"-x\"\n\
-         \n[[probe]]\ntype = \"force\"\nname = \"Ffloor\"\nsolid = \"tank\"\nface = \"-z\"\n",
-    );
+    if forces {
+        text.push_str(
+            "\n[[probe]]\ntype = \"force\"\nname = \"Fleft\"\nsolid = \"tank\"\nface = \"-x\"\n\
+             \n[[probe]]\ntype = \"force\"\nname = \"Ffloor\"\nsolid = \"tank\"\nface = \"-z\"\n",
+        );
+    }
     if gate {
         text.push_str(
             "\n[[solid]]\nname = \"gate\"\n\n[solid.shape]\ntype = \"cuboid\"\n\
@@ -35,7 +55,11 @@ fn scene_file(dir: &Path, snapshot_s: Option<f64>, gate: bool) -> PathBuf {
              velocity = [0.0, 0.0, 3.0]\nstart = 0.0\nstop = 0.2\n",
         );
     }
-    let path = dir.join("scene.toml");
+    let path = dir.join(if forces {
+        "scene.toml"
+    } else {
+        "scene-no-forces.toml"
+    });
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -116,7 +140,8 @@ fn rows(path: &Path) -> Vec<Vec<f64>> {
 }
 
 /// Largest difference between two probe files with the same rows, over the columns of lengths
-/// (and time), and over the force columns (`_N`) relative to the largest force of the first.
+/// (and time), and over the force and pressure columns (`_N`, `_Pa`) relative to the largest
+/// value of each in the first.
 fn largest_row_difference(a: &Path, b: &Path) -> (f64, f64) {
     let header: Vec<String> = std::fs::read_to_string(a)
         .unwrap()
@@ -136,7 +161,7 @@ fn largest_row_difference(a: &Path, b: &Path) -> (f64, f64) {
             .zip(&b)
             .map(|(x, y)| (x[k] - y[k]).abs())
             .fold(0.0, f64::max);
-        if name.ends_with("_N") {
+        if name.ends_with("_N") || name.ends_with("_Pa") {
             force = force.max(d / scale.max(1e-300));
         } else {
             length = length.max(d);
@@ -150,26 +175,34 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 /// The probe rows of a decomposed run are those of one process: MPS on 3 ranks, SPH (mDBC, the
-/// scene's walls) on 2, the column let go by a rising gate (an imposed motion: its walls are
-/// replicated on every SPH rank and re-sorted as they move, and owned, migrated and ghosted by
-/// id on the MPS ranks). Tolerance 1e-5 m (a quarter of a thousandth of dp) on the front and the
-/// gauge: rank 0 sums each probe's particles in another order than one process, so a row may
-/// differ by rounding, which the gauge's search for the surface can turn into a few units of the
-/// CSV's seventh digit; a lost or doubled halo particle moves the front by centimetres.
-/// Measured 2026-12-24: MPS equal to the seventh digit, SPH 2e-6 m.
+/// scene's walls) on 2 with the force probes and on 3 without, the column let go by a rising
+/// gate (an imposed motion: its walls are replicated on every SPH rank and re-sorted as they
+/// move, and owned, migrated and ghosted by id on the MPS ranks). MPS's probes and SPH's
+/// without forces are read across the ranks (each over its own particles, the parts combined);
+/// SPH's force probe has rank 0 gather the particles. Tolerance 1e-5 m (a quarter of a
+/// thousandth of dp) on the front and the gauge: the sums run in another order than in one
+/// process, so a row may differ by rounding, which the gauge's search for the surface can turn
+/// into a few units of the CSV's seventh digit; a lost or doubled particle moves the front by
+/// centimetres. Measured 2026-12-24: MPS equal to the seventh digit, SPH 2e-6 m.
 ///
-/// The forces on the tank's left wall and floor within 0.2 % of their largest value: a wall
-/// force sums pressures, which the equation of state makes stiff (δp = c0² δρ), so positions
-/// that differ by rounding (2e-6 m) move it by up to 0.1 % (SPH mDBC: 17.8 N of 19.5 kN on the
-/// left wall, 9.7 N on the floor). Rank 0 reads which walls may pull from the ranks that own
-/// them; read from its own idle copies (or every wall pulling) the floor was 58 N (0.3 %) off.
+/// The forces on the tank's left wall and floor and the pressure sensors within 0.2 % of their
+/// largest value: a wall force sums pressures, which the equation of state makes stiff (δp =
+/// c0² δρ), so positions that differ by rounding (2e-6 m) move it by up to 0.1 % (SPH mDBC:
+/// 17.8 N of 19.5 kN on the left wall, 9.7 N on the floor). Rank 0 reads which walls may pull
+/// from the ranks that own them; read from its own idle copies (or every wall pulling) the
+/// floor was 58 N (0.3 %) off.
 #[test]
 fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
     let dir = fresh_dir("rows");
-    let scene = scene_file(&dir, None, true);
-    let scene = scene.to_str().unwrap();
-    for (method, ranks, t_end, boundary) in [("mps", 3, "0.2", "mdbc"), ("sph", 2, "0.1", "mdbc")] {
-        let one = dir.join(format!("{method}-one"));
+    let with_forces = scene_file(&dir, None, true);
+    let without_forces = scene_file_with(&dir, None, true, false);
+    for (method, ranks, t_end, boundary, scene) in [
+        ("mps", 3, "0.2", "mdbc", &with_forces),
+        ("sph", 2, "0.1", "mdbc", &with_forces),
+        ("sph", 3, "0.1", "mdbc", &without_forces),
+    ] {
+        let scene = scene.to_str().unwrap();
+        let one = dir.join(format!("{method}-one-{ranks}"));
         let many = dir.join(format!("{method}-{ranks}"));
         let args = |out: &Path| {
             [
@@ -205,12 +238,13 @@ fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
         let (difference, force) =
             largest_row_difference(&one.join("probes.csv"), &many.join("probes.csv"));
         println!(
-            "{method} on {ranks} ranks: rows within {difference:e} m, forces within {force:e}"
+            "{method} on {ranks} ranks: rows within {difference:e} m, forces and pressures \
+             within {force:e}"
         );
         assert!(difference <= 1e-5, "{method}: rows differ by {difference}");
         assert!(
             force <= 2e-3,
-            "{method}: forces differ by {force} of their largest"
+            "{method}: forces or pressures differ by {force} of their largest"
         );
         let (a, b) = (summary(&one), summary(&many));
         for key in ["particles", "fluid_particles", "escaped", "steps"] {
@@ -226,7 +260,7 @@ fn a_scene_on_two_and_three_ranks_writes_the_rows_of_one_process() {
         Some(2),
         &[
             "run",
-            scene,
+            with_forces.to_str().unwrap(),
             "--backend",
             "gpu",
             "--out",

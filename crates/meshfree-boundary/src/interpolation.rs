@@ -47,6 +47,10 @@ impl<T: Real, const D: usize> Interpolated<T, D> {
     }
 }
 
+/// The number of sums a set of [`Moments`] carries as an array: the matrix's 16 and the
+/// right-hand side's 4 (those beyond `D + 1` stay 0).
+pub const MOMENTS_LEN: usize = 20;
+
 /// The sums of the correction system, accumulated one neighbour at a time.
 #[derive(Clone, Copy, Debug)]
 pub struct Moments<const D: usize> {
@@ -98,6 +102,35 @@ impl<const D: usize> Moments<D> {
                 self.matrix[row][1 + k] += b * offset[k].to_f64();
             }
             self.rhs[row] += b * phi;
+        }
+    }
+
+    /// The sums as a flat array (the matrix row by row, then the right-hand side): what one
+    /// rank of a decomposed run sends for a point whose neighbours other ranks hold too.
+    pub fn to_array(&self) -> [f64; MOMENTS_LEN] {
+        let mut out = [0.0; MOMENTS_LEN];
+        for (row, values) in self.matrix.iter().enumerate() {
+            out[4 * row..4 * row + 4].copy_from_slice(values);
+        }
+        out[16..].copy_from_slice(&self.rhs);
+        out
+    }
+
+    /// Adds the sums of [`to_array`](Self::to_array) from another set of neighbours: the
+    /// moments over the union of the two (the sums are linear in the neighbours).
+    pub fn add_array(&mut self, sums: &[f64]) {
+        assert_eq!(
+            sums.len(),
+            MOMENTS_LEN,
+            "a moments array has {MOMENTS_LEN} sums"
+        );
+        for (row, values) in self.matrix.iter_mut().enumerate() {
+            for (entry, &v) in values.iter_mut().zip(&sums[4 * row..4 * row + 4]) {
+                *entry += v;
+            }
+        }
+        for (entry, &v) in self.rhs.iter_mut().zip(&sums[16..]) {
+            *entry += v;
         }
     }
 
@@ -184,6 +217,22 @@ where
     T: Real,
     K: SphKernel<T, D>,
 {
+    moments(kernel, point, visit_near, sample).solve(determinant_limit, 0.0)
+}
+
+/// The sums of [`interpolate`] at `point`, before the solve: sums over disjoint sets of
+/// neighbours (one rank's particles each) add up ([`Moments::add_array`]) to those over their
+/// union, which [`Moments::solve`] then solves as `interpolate` does.
+pub fn moments<T, const D: usize, K>(
+    kernel: &K,
+    point: &Vector<T, D>,
+    visit_near: impl FnOnce(&Vector<T, D>, &mut dyn FnMut(usize, &Vector<T, D>, T)),
+    sample: impl Fn(usize) -> Option<(T, T)>,
+) -> Moments<D>
+where
+    T: Real,
+    K: SphKernel<T, D>,
+{
     let support = kernel.support_radius();
     let mut moments = Moments::<D>::new();
     visit_near(point, &mut |index, offset, r| {
@@ -200,7 +249,7 @@ where
             );
         }
     });
-    moments.solve(determinant_limit, 0.0)
+    moments
 }
 
 #[cfg(test)]

@@ -77,6 +77,23 @@ where
     K: SphKernel<T, D>,
     Q: PointQuery<T, D> + ?Sized,
 {
+    let [weighted, weights] = shepard_sums(kernel, query, positions, pressure, point);
+    (weights > T::zero()).then(|| weighted / weights)
+}
+
+/// The two sums of [`shepard_pressure`], `[Σ_b P_b W_ab, Σ_b W_ab]`: over disjoint sets of
+/// particles (one rank's each) they add up to the sums over the union.
+pub fn shepard_sums<T: Real, const D: usize, K, Q>(
+    kernel: &K,
+    query: &Q,
+    positions: &[Vector<T, D>],
+    pressure: impl Fn(usize) -> Option<T>,
+    point: &Vector<T, D>,
+) -> [T; 2]
+where
+    K: SphKernel<T, D>,
+    Q: PointQuery<T, D> + ?Sized,
+{
     let support = kernel.support_radius();
     let (mut weighted, mut weights) = (T::zero(), T::zero());
     query.visit_near_point(positions, point, &mut |nb| {
@@ -88,7 +105,7 @@ where
             }
         }
     });
-    (weights > T::zero()).then(|| weighted / weights)
+    [weighted, weights]
 }
 
 /// Pressure on a wall at `point` (on the solid's surface; `normal`: unit normal into the
@@ -113,9 +130,39 @@ where
     K: SphKernel<T, D>,
     Q: PointQuery<T, D> + ?Sized,
 {
-    use meshfree_boundary::interpolation::{interpolate, DETERMINANT_LIMIT};
+    let sums = surface_moments(
+        kernel,
+        query,
+        positions,
+        volume_pressure,
+        point,
+        normal,
+        distance,
+    );
+    surface_pressure_from(&sums, normal, distance)
+}
+
+/// The sums of [`surface_pressure`] at its node, before the solve: over disjoint sets of
+/// particles (one rank's each) they add up ([`Moments::add_array`]) to those over the union,
+/// which [`surface_pressure_from`] reads.
+///
+/// [`Moments::add_array`]: meshfree_boundary::interpolation::Moments::add_array
+#[allow(clippy::too_many_arguments)]
+pub fn surface_moments<T: Real, const D: usize, K, Q>(
+    kernel: &K,
+    query: &Q,
+    positions: &[Vector<T, D>],
+    volume_pressure: impl Fn(usize) -> Option<(T, T)>,
+    point: &Vector<T, D>,
+    normal: &Vector<T, D>,
+    distance: T,
+) -> meshfree_boundary::interpolation::Moments<D>
+where
+    K: SphKernel<T, D>,
+    Q: PointQuery<T, D> + ?Sized,
+{
     let node = point + normal * distance;
-    interpolate(
+    meshfree_boundary::interpolation::moments(
         kernel,
         &node,
         |x, add| {
@@ -124,9 +171,19 @@ where
             })
         },
         volume_pressure,
-        DETERMINANT_LIMIT,
     )
-    .map(|at_node| at_node.at(&(-(normal * distance))))
+}
+
+/// The wall pressure of [`surface_pressure`] from its node's sums (`sums` of
+/// [`surface_moments`], the same `normal` and `distance`).
+pub fn surface_pressure_from<T: Real, const D: usize>(
+    sums: &meshfree_boundary::interpolation::Moments<D>,
+    normal: &Vector<T, D>,
+    distance: T,
+) -> Option<T> {
+    use meshfree_boundary::interpolation::DETERMINANT_LIMIT;
+    sums.solve(DETERMINANT_LIMIT, 0.0)
+        .map(|at_node| at_node.at(&(-(normal * distance))))
 }
 
 /// Pressure of the particle nearest to `point` among those with `pressure(b) = Some(P_b)`
@@ -141,15 +198,29 @@ pub fn nearest_pressure<T: Real, const D: usize, Q>(
 where
     Q: PointQuery<T, D> + ?Sized,
 {
-    let mut best: Option<(T, T)> = None;
+    nearest(query, positions, pressure, point).map(|(_, _, p)| p)
+}
+
+/// The particle of [`nearest_pressure`] as `(distance, index, P_b)`: of two sets of particles
+/// (one rank's each), the nearer of their two nearest is the union's.
+pub fn nearest<T: Real, const D: usize, Q>(
+    query: &Q,
+    positions: &[Vector<T, D>],
+    pressure: impl Fn(usize) -> Option<T>,
+    point: &Vector<T, D>,
+) -> Option<(T, usize, T)>
+where
+    Q: PointQuery<T, D> + ?Sized,
+{
+    let mut best: Option<(T, usize, T)> = None;
     query.visit_near_point(positions, point, &mut |nb| {
         if let Some(p) = pressure(nb.index) {
-            if best.is_none_or(|(r, _)| nb.distance < r) {
-                best = Some((nb.distance, p));
+            if best.is_none_or(|(r, _, _)| nb.distance < r) {
+                best = Some((nb.distance, nb.index, p));
             }
         }
     });
-    best.map(|(_, p)| p)
+    best
 }
 
 /// The surge front over a probe context's particles (fluid and solids):
@@ -234,9 +305,16 @@ impl<T: Real, const D: usize> WaveGauge<T, D> {
     /// Water height above the base, from the filling fraction `fraction(x)` (e.g.
     /// [`kernel_fraction`]), scanning down from the top.
     pub fn height(&self, fraction: impl Fn(&Vector<T, D>) -> T) -> T {
+        self.height_from_samples(|k| fraction(&self.point(k)))
+    }
+
+    /// Water height above the base from the filling fraction at each sampling point `k`
+    /// (`fraction(k)` at [`point(k)`](Self::point)), as [`height`](Self::height) reads it: for
+    /// fractions summed elsewhere (over the ranks of a decomposed run, say).
+    pub fn height_from_samples(&self, fraction: impl Fn(usize) -> T) -> T {
         let mut above = T::zero();
         for k in (0..self.samples()).rev() {
-            let f = fraction(&self.point(k));
+            let f = fraction(k);
             if f >= self.threshold {
                 let z = self.spacing * T::of(k as f64);
                 if k + 1 == self.samples() || f <= above {

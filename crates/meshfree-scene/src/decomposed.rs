@@ -8,11 +8,13 @@
 //! - **Decisions**: whatever rests on the wall clock or a signal (how many steps a call takes,
 //!   a checkpoint's age, a stop request) is rank 0's, broadcast; a write that fails on one rank
 //!   fails the run on every rank at the same point ([`SceneError::RankFailed`] elsewhere).
-//! - **Probes** are read on rank 0 from every rank's own particles of the kinds they read
-//!   (the fluid; MPS's walls for its sensors and forces; every particle for SPH's forces),
-//!   gathered at each sample: a probe whose support straddles a cut reads every particle it
-//!   reads in one process; the sums run in another order, so values may differ from one
-//!   process's by rounding.
+//! - **Probes** are read where their particles are: each rank computes its part of every
+//!   scene probe over its own particles (sums, a farthest or a nearest particle) and the parts
+//!   are combined (`probes::across`), so a probe whose support straddles a cut reads every
+//!   particle it reads in one process. A set with SPH's force probe or a user's probe is read
+//!   on rank 0 from every rank's own particles of the kinds it reads (the fluid; MPS's walls;
+//!   every particle for SPH's forces), gathered at each sample. Either way the sums run in
+//!   another order than in one process, so values may differ from one process's by rounding.
 //! - **Outputs**: rank 0 writes `probes.csv`, `summary.json` and the plots; each snapshot is one
 //!   VTU piece a rank (`snapshot_NNNNN_R.vtu`, its own particles) joined by
 //!   `snapshot_NNNNN.pvtu`, listed in `snapshots.pvd` (ParaView opens it as one dataset).
@@ -43,6 +45,7 @@ use meshfree_kernels::WendlandC2;
 use meshfree_mpi::{DecompositionSettings, DistributedMps, DistributedSph, MpiError};
 use meshfree_neighbours::CellList;
 use meshfree_sph::SphWall;
+use mpi::datatype::PartitionMut;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::path::Path;
@@ -178,7 +181,11 @@ fn start<const D: usize>(
     let (estimate, lock) = agreed(ranks, claimed)?;
     let (record, part) = resumed.unzip();
     // Collective: the ranks check that they were given the same particles and cut them.
-    let engine = build_engine(scene, &generated, probes.reads(), world, part.as_ref())?;
+    let reading = ProbeReading {
+        reads: probes.reads(),
+        across: probes.reads_across(),
+    };
+    let engine = build_engine(scene, &generated, reading, world, part.as_ref())?;
     let restored = record.is_some();
     drive(
         scene,
@@ -213,10 +220,20 @@ fn prepare<const D: usize>(
     Ok((generated, probes))
 }
 
+/// How a run's probes read the ranks' particles.
+#[derive(Clone, Copy, Debug)]
+struct ProbeReading {
+    /// The particles the probes read.
+    reads: KindsRead,
+    /// Whether every rank reads its own ([`ProbeSet::reads_across`]); otherwise rank 0
+    /// gathers those the probes read from every rank.
+    across: bool,
+}
+
 fn build_engine<const D: usize>(
     scene: &Scene,
     generated: &SceneParticles<D>,
-    reads: KindsRead,
+    reading: ProbeReading,
     world: SimpleCommunicator,
     part: Option<&StateRecord>,
 ) -> Result<Engine<D>, SceneError> {
@@ -243,14 +260,15 @@ fn build_engine<const D: usize>(
                 params.domain_min,
                 params.domain_max,
                 kernel.support_radius() + params.neighbour_skin,
-                true,
+                // The solids first for the force probe, which is gathered.
+                !reading.across,
             )?;
             let rank = RankSolver {
                 inner,
                 counted_at_start: fluid,
                 escaped: 0,
                 search,
-                reads,
+                reading,
                 kernel: Some(kernel),
                 name: format!("SPH (CPU, {size} MPI ranks)"),
             };
@@ -277,7 +295,7 @@ fn build_engine<const D: usize>(
                 counted_at_start: generated.particles.len(),
                 escaped: 0,
                 search,
-                reads,
+                reading,
                 kernel: None,
                 name: format!("MPS (CPU, {size} MPI ranks)"),
             };
@@ -354,6 +372,31 @@ impl Ranks for MpiRanks {
         let mut all = vec![0u64; self.size];
         self.comm.all_gather_into(&mine, &mut all[..]);
         all
+    }
+
+    fn all_gather(&self, mine: &[f64]) -> Vec<Vec<f64>> {
+        let counts: Vec<i32> = self
+            .all_values(mine.len() as u64)
+            .into_iter()
+            .map(|n| n as i32)
+            .collect();
+        let displacements: Vec<i32> = counts
+            .iter()
+            .scan(0, |at, &n| {
+                let start = *at;
+                *at += n;
+                Some(start)
+            })
+            .collect();
+        let total = counts.iter().sum::<i32>() as usize;
+        let mut all = vec![0.0; total];
+        let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displacements[..]);
+        self.comm.all_gather_varcount_into(mine, &mut partition);
+        counts
+            .iter()
+            .zip(&displacements)
+            .map(|(&n, &at)| all[at as usize..(at + n) as usize].to_vec())
+            .collect()
     }
 }
 
@@ -561,8 +604,8 @@ struct RankSolver<S, const D: usize> {
     counted_at_start: usize,
     escaped: usize,
     search: ProbeSearch<D>,
-    /// The particles the probes read: only those are gathered.
-    reads: KindsRead,
+    /// The particles the probes read (only those are gathered or searched), and where.
+    reading: ProbeReading,
     kernel: Option<WendlandC2<f64, D>>,
     name: String,
 }
@@ -616,11 +659,25 @@ impl<S: Decomposed<D>, const D: usize> Solver<f64, D> for RankSolver<S, D> {
         Ok(())
     }
 
-    /// Collective: on rank 0 every rank's own particles, gathered and searched; an empty
-    /// context on the others (only rank 0 samples).
+    /// Where the probes read across the ranks, this rank's own particles of the kinds they
+    /// read, searched (nothing travels). Otherwise collective: on rank 0 every rank's own
+    /// particles, gathered and searched; an empty context on the others (only rank 0 samples).
     fn probe_context(&mut self) -> Result<ProbeContext<'_, f64, D>, SolverError> {
         let time = self.inner.time();
-        let reads = self.reads;
+        let reads = self.reading.reads;
+        let kernel = self
+            .kernel
+            .as_ref()
+            .map(|k| k as &dyn KernelFunction<f64, D>);
+        if self.reading.across {
+            let all = self.inner.owned_particles();
+            let mut own = ParticleSet::with_capacity(all.len());
+            for i in (0..all.len()).filter(|&i| reads.includes(all.kinds()[i])) {
+                own.push_state(all.state(i));
+            }
+            self.search.set(time, own)?;
+            return Ok(self.search.context(kernel));
+        }
         let walls = if self.search.split {
             self.inner.gather_solid_walls(0)
         } else {
@@ -638,10 +695,6 @@ impl<S: Decomposed<D>, const D: usize> Solver<f64, D> for RankSolver<S, D> {
                 self.search.gathered = ParticleSet::new();
             }
         }
-        let kernel = self
-            .kernel
-            .as_ref()
-            .map(|k| k as &dyn KernelFunction<f64, D>);
         Ok(self.search.context(kernel))
     }
 

@@ -21,7 +21,7 @@ use crate::probes::ProbeSet;
 use crate::report::{comparison_plots, progress_bar, write_summary, RunSummary};
 use crate::run_state::{RunState, Schedule, MIN_CHECKPOINT_WALL_S};
 use crate::spec::Scene;
-use meshfree_core::StateRecord;
+use meshfree_core::{ProbeContext, StateRecord};
 use meshfree_run::ProbeRows;
 use std::path::Path;
 use std::path::PathBuf;
@@ -359,10 +359,35 @@ pub(crate) trait Ranks {
     fn first_failure(&self, mine: Option<String>) -> Option<(usize, String)>;
     /// Every rank's `mine`, in rank order, on every rank.
     fn all_values(&self, mine: u64) -> Vec<u64>;
+    /// Every rank's `mine` (of any length), in rank order, on every rank.
+    #[cfg(feature = "mpi")]
+    fn all_gather(&self, mine: &[f64]) -> Vec<Vec<f64>>;
 
     /// Rank 0's `flag`, on every rank.
     fn root_flag(&self, flag: bool) -> bool {
         self.root_value(if flag { 1.0 } else { 0.0 }) != 0.0
+    }
+}
+
+/// The probes' row at the engine's state, on rank 0 (only its rows are written): read there
+/// from the context of every rank's particles, or, where a decomposed run's probes read across
+/// the ranks, by every rank from its own particles together.
+fn sample_row<const D: usize>(
+    probes: &mut ProbeSet<D>,
+    ctx: &ProbeContext<'_, f64, D>,
+    ranks: Option<&dyn Ranks>,
+    root: bool,
+    out: &mut [f64],
+) {
+    #[cfg(feature = "mpi")]
+    if let Some(ranks) = ranks.filter(|_| probes.reads_across()) {
+        probes.sample_across(ctx, ranks.rank(), &|mine| ranks.all_gather(mine), out);
+        return;
+    }
+    #[cfg(not(feature = "mpi"))]
+    let _ = ranks;
+    if root {
+        probes.sample(ctx, out);
     }
 }
 
@@ -665,9 +690,7 @@ impl<'a, 'r, const D: usize> Loop<'a, 'r, D> {
             }
         };
         if sample_due {
-            if self.root {
-                probes.sample(&ctx, state.rows.values_mut());
-            }
+            sample_row(probes, &ctx, self.ranks, self.root, state.rows.values_mut());
             // A row at every sample time reached: the values there, interpolated linearly
             // between the last state sampled before it and this one; not past the end (an
             // MPS run's last step ends up to a step past it).
@@ -782,12 +805,10 @@ impl<'a, 'r, const D: usize> Loop<'a, 'r, D> {
             if self.state.rows.needs(t) {
                 match self.engine.probe_context() {
                     Ok(ctx) => {
-                        let (probes, root) = (&mut self.probes, self.root);
-                        self.state.rows.remember(t, |before| {
-                            if root {
-                                probes.sample(&ctx, before);
-                            }
-                        });
+                        let (probes, ranks, root) = (&mut self.probes, self.ranks, self.root);
+                        self.state
+                            .rows
+                            .remember(t, |before| sample_row(probes, &ctx, ranks, root, before));
                     }
                     Err(e) => {
                         self.failure = Some(e);

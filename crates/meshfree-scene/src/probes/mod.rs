@@ -8,12 +8,42 @@ use crate::engine::SceneSphSolver;
 use crate::error::SceneError;
 use crate::generate::{Owner, SceneParticles};
 use crate::spec::{Face, ProbeSpec, Scene, Shape};
+use meshfree_boundary::interpolation::{Moments, MOMENTS_LEN};
 use meshfree_core::{ParticleKind, Probe, ProbeContext, SphKernel, Vector};
 use meshfree_kernels::WendlandC2;
 use meshfree_probes::{
-    kernel_fraction, nearest_pressure, pressure_force, shepard_pressure, surface_pressure,
-    surge_front, WaveGauge,
+    kernel_fraction, nearest, shepard_sums, surface_moments, surface_pressure_from, surge_front,
+    WaveGauge,
 };
+
+#[cfg(any(feature = "mpi", test))]
+mod across;
+
+/// A probe of a set: the scene's (which a decomposed run reads on every rank, [`across`]) or a
+/// user's.
+enum Entry<const D: usize> {
+    Scene(SceneProbe<D>),
+    Front(FrontProbe),
+    User(Box<dyn Probe<f64, D>>),
+}
+
+impl<const D: usize> Entry<D> {
+    fn probe(&self) -> &dyn Probe<f64, D> {
+        match self {
+            Self::Scene(p) => p,
+            Self::Front(p) => p,
+            Self::User(p) => p.as_ref(),
+        }
+    }
+
+    fn probe_mut(&mut self) -> &mut dyn Probe<f64, D> {
+        match self {
+            Self::Scene(p) => p,
+            Self::Front(p) => p,
+            Self::User(p) => p.as_mut(),
+        }
+    }
+}
 
 /// What a scene probe measures, in the solver's coordinates.
 enum Kind<const D: usize> {
@@ -60,16 +90,24 @@ impl<const D: usize> Probe<f64, D> for SceneProbe<D> {
         vec![self.column.clone()]
     }
 
-    /// Dry sensors read 0.
+    /// Dry sensors read 0. A gauge reads its fractions from the top down and stops at the
+    /// water; every other probe but SPH's force is the [`finish`](SceneProbe::finish) of its
+    /// one part over the whole context, as a decomposed run puts the ranks' parts together.
     fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
-        out[0] = match &self.reading {
+        out[0] = match (&self.kind, &self.reading) {
+            (Kind::Gauge(gauge), _) => gauge.height(|x| self.fraction(ctx, x)),
             // With the solver's own kernel where it lends one (a user's may differ from the
             // scene's Wendland C2), so a probe weights particles as the solver does.
-            Reading::Sph { params, kernel } => match ctx.kernel() {
-                Some(lent) => sample_sph(&self.kind, ctx, params, &lent),
-                None => sample_sph(&self.kind, ctx, params, kernel),
+            (Kind::Force { .. }, Reading::Sph { params, kernel }) => match ctx.kernel() {
+                Some(lent) => sph_force(&self.kind, ctx, params, &lent),
+                None => sph_force(&self.kind, ctx, params, kernel),
             },
-            Reading::Mps { l0, kernel } => sample_mps(&self.kind, ctx, *l0, kernel),
+            _ => {
+                let mut part = [0.0; MOMENTS_LEN];
+                let part = &mut part[..self.part_len()];
+                self.part(ctx, part);
+                self.finish(&[part])
+            }
         };
     }
 }
@@ -81,6 +119,10 @@ struct FrontProbe {
     axis: usize,
     upper: bool,
     column: String,
+    /// In a decomposed run, between the two rounds of a sample: this rank's farthest reach of
+    /// a fluid particle with a fluid neighbour on the rank (`across`).
+    #[cfg_attr(not(any(feature = "mpi", test)), allow(dead_code))]
+    own_farthest: Option<f64>,
 }
 
 impl<const D: usize> Probe<f64, D> for FrontProbe {
@@ -127,7 +169,7 @@ impl KindsRead {
 /// The probes of a run, in scene order, ready to sample, then any a user adds. `D` is the
 /// scene's dimensions.
 pub struct ProbeSet<const D: usize = 3> {
-    probes: Vec<Box<dyn Probe<f64, D>>>,
+    probes: Vec<Entry<D>>,
     /// The particles the probes read.
     reads: KindsRead,
     /// The column range of each probe in a row.
@@ -268,8 +310,9 @@ impl<const D: usize> ProbeSet<D> {
                         axis: solver_axis(axis),
                         upper,
                         column: spec.column(),
+                        own_farthest: None,
                     };
-                    set.push_reading(Box::new(front), KindsRead::Fluid);
+                    set.push_entry(Entry::Front(front), KindsRead::Fluid);
                     continue;
                 }
             };
@@ -287,7 +330,7 @@ impl<const D: usize> ProbeSet<D> {
                 reading: reading.clone(),
                 column: spec.column(),
             };
-            set.push_reading(Box::new(probe), reads);
+            set.push_entry(Entry::Scene(probe), reads);
         }
         Ok(set)
     }
@@ -295,13 +338,13 @@ impl<const D: usize> ProbeSet<D> {
     /// Adds a probe (a user's): its columns follow those already in the set.
     pub fn push(&mut self, probe: Box<dyn Probe<f64, D>>) {
         // A probe from outside may read any particle.
-        self.push_reading(probe, KindsRead::All);
+        self.push_entry(Entry::User(probe), KindsRead::All);
     }
 
     /// Adds a probe that reads the particles `reads` says.
-    fn push_reading(&mut self, probe: Box<dyn Probe<f64, D>>, reads: KindsRead) {
+    fn push_entry(&mut self, probe: Entry<D>, reads: KindsRead) {
         self.reads = self.reads.max(reads);
-        let columns = probe.columns();
+        let columns = probe.probe().columns();
         self.widths.push(columns.len());
         self.columns.extend(columns);
         self.probes.push(probe);
@@ -322,82 +365,41 @@ impl<const D: usize> ProbeSet<D> {
     pub fn sample(&mut self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
         let mut at = 0;
         for (probe, &width) in self.probes.iter_mut().zip(&self.widths) {
-            probe.sample(ctx, &mut out[at..at + width]);
+            probe.probe_mut().sample(ctx, &mut out[at..at + width]);
             at += width;
         }
     }
 }
 
-fn sample_sph<const D: usize, K: SphKernel<f64, D>>(
+/// SPH's force on the face's solid particles ([`meshfree_sph::force_on_solids`]).
+fn sph_force<const D: usize, K: SphKernel<f64, D>>(
     probe: &Kind<D>,
     ctx: &ProbeContext<'_, f64, D>,
     params: &meshfree_sph::SphParameters<f64, D>,
     kernel: &K,
 ) -> f64 {
+    let Kind::Force {
+        members, component, ..
+    } = probe
+    else {
+        unreachable!("called for a force probe")
+    };
     let p = ctx.particles;
-    let positions = p.positions();
-    let fluid = |b: usize| p.kinds()[b].is_fluid();
-    match probe {
-        Kind::Gauge(gauge) => gauge.height(|x| {
-            kernel_fraction(
-                kernel,
-                ctx,
-                positions,
-                |b| {
-                    if fluid(b) {
-                        p.masses()[b] / p.densities()[b]
-                    } else {
-                        0.0
-                    }
-                },
-                x,
-            )
-        }),
-        Kind::Pressure {
-            position,
-            surface: Some((normal, distance)),
-            ..
-        } => surface_pressure(
-            kernel,
-            ctx,
-            positions,
-            |b| {
-                let rho = p.densities()[b];
-                fluid(b).then(|| (p.masses()[b] / rho, params.pressure(rho)))
-            },
-            position,
-            normal,
-            *distance,
-        )
-        .unwrap_or(0.0),
-        Kind::Pressure { shepard_point, .. } => shepard_pressure(
-            kernel,
-            ctx,
-            positions,
-            |b| fluid(b).then(|| params.pressure(p.densities()[b])),
-            shepard_point,
-        )
-        .unwrap_or(0.0),
-        Kind::Force {
-            members, component, ..
-        } => {
-            // SPH solvers hold their solids first.
-            let solid = p.kinds().partition_point(|k| !k.is_fluid());
-            // Which walls may pull: the solver's, when the context carries a scene solver
-            // (a solver that wraps one passes on its context); otherwise every wall may.
-            let (tension, normals): (&[bool], &[Vector<f64, D>]) = match (
-                ctx.solver::<SceneSphSolver<D>>(),
-                ctx.solver::<GatheredWalls<D>>(),
-            ) {
-                (Some(s), _) => (s.solid_tension(), s.wall_normals()),
-                (None, Some(w)) => (&w.tension, &w.normals),
-                (None, None) => gpu_walls(ctx),
-            };
-            meshfree_sph::force_on_solids(params, kernel, tension, normals, p, solid, ctx, &|id| {
-                members[id as usize]
-            })[*component]
-        }
-    }
+    // SPH solvers hold their solids first.
+    let solid = p.kinds().partition_point(|k| !k.is_fluid());
+    // Which walls may pull: the solver's, when the context carries a scene solver
+    // (a solver that wraps one passes on its context); otherwise every wall may.
+    let (tension, normals): (&[bool], &[Vector<f64, D>]) = match (
+        ctx.solver::<SceneSphSolver<D>>(),
+        ctx.solver::<GatheredWalls<D>>(),
+    ) {
+        (Some(s), _) => (s.solid_tension(), s.wall_normals()),
+        (None, Some(w)) => (&w.tension, &w.normals),
+        (None, None) => gpu_walls(ctx),
+    };
+    meshfree_sph::force_on_solids(params, kernel, tension, normals, p, solid, ctx, &|id| {
+        members[id as usize]
+    })[*component]
 }
 
 /// Which solids of a context may pull the fluid and their walls' normals, in the context's solid
@@ -425,65 +427,203 @@ fn gpu_walls<'a, const D: usize>(
     (&[], &[])
 }
 
-fn sample_mps<const D: usize>(
-    probe: &Kind<D>,
-    ctx: &ProbeContext<'_, f64, D>,
-    l0: f64,
-    kernel: &WendlandC2<f64, D>,
-) -> f64 {
-    let p = ctx.particles;
-    // The volume l0^D of a particle (written as the product, as in 3D l0 · l0 · l0).
-    let volume = (0..D).fold(1.0, |v, _| v * l0);
-    match probe {
-        Kind::Gauge(gauge) => gauge.height(|x| {
-            kernel_fraction(
-                kernel,
-                ctx,
-                p.positions(),
-                |b| {
+impl<const D: usize> SceneProbe<D> {
+    /// The filling fraction at `x` over the context's fluid ([`kernel_fraction`]): SPH's
+    /// volumes `m/ρ` with the solver's kernel where it lends one, MPS's `l0^D`.
+    fn fraction(&self, ctx: &ProbeContext<'_, f64, D>, x: &Vector<f64, D>) -> f64 {
+        let p = ctx.particles;
+        match &self.reading {
+            Reading::Sph { kernel, .. } => {
+                let volume = |b: usize| {
                     if p.kinds()[b].is_fluid() {
-                        volume
+                        p.masses()[b] / p.densities()[b]
                     } else {
                         0.0
                     }
+                };
+                match ctx.kernel() {
+                    Some(lent) => kernel_fraction(&lent, ctx, p.positions(), volume, x),
+                    None => kernel_fraction(kernel, ctx, p.positions(), volume, x),
+                }
+            }
+            Reading::Mps { l0, kernel } => {
+                // The volume l0^D of a particle (written as the product, as in 3D l0 · l0 · l0).
+                let volume = (0..D).fold(1.0, |v, _| v * l0);
+                let fluid = |b: usize| if p.kinds()[b].is_fluid() { volume } else { 0.0 };
+                kernel_fraction(kernel, ctx, p.positions(), fluid, x)
+            }
+        }
+    }
+
+    /// How many numbers this probe's part holds.
+    fn part_len(&self) -> usize {
+        match (&self.kind, &self.reading) {
+            (Kind::Gauge(gauge), _) => gauge.samples(),
+            (
+                Kind::Pressure {
+                    surface: Some(_), ..
                 },
-                x,
-            )
-        }),
+                _,
+            ) => MOMENTS_LEN,
+            // Eq. (16)'s two sums; MPS's nearest wall particle's distance and pressure.
+            (Kind::Pressure { surface: None, .. }, _) => 2,
+            (Kind::Force { .. }, _) => 1,
+        }
+    }
+
+    /// The probe's part over the context's particles (one rank's own in a decomposed run):
+    /// the numbers whose sum, maximum or nearest over the ranks [`finish`](Self::finish)
+    /// reads. SPH's force probe has none (it is read over all the particles at once).
+    fn part(&self, ctx: &ProbeContext<'_, f64, D>, out: &mut [f64]) {
+        if let Kind::Gauge(gauge) = &self.kind {
+            for (k, value) in out.iter_mut().enumerate() {
+                *value = self.fraction(ctx, &gauge.point(k));
+            }
+            return;
+        }
+        match &self.reading {
+            Reading::Sph { params, kernel } => match ctx.kernel() {
+                Some(lent) => part_sph(&self.kind, ctx, params, &lent, out),
+                None => part_sph(&self.kind, ctx, params, kernel, out),
+            },
+            Reading::Mps { l0, kernel } => part_mps(&self.kind, ctx, *l0, kernel, out),
+        }
+    }
+
+    /// The value from every rank's part (dry sensors read 0, as in one process).
+    fn finish(&self, parts: &[&[f64]]) -> f64 {
+        let sum = |k: usize| parts.iter().fold(0.0, |s, p| s + p[k]);
+        match (&self.kind, &self.reading) {
+            (Kind::Gauge(gauge), _) => gauge.height_from_samples(sum),
+            (
+                Kind::Pressure {
+                    surface: Some((normal, distance)),
+                    ..
+                },
+                _,
+            ) => {
+                let mut moments = Moments::<D>::new();
+                for p in parts {
+                    moments.add_array(p);
+                }
+                surface_pressure_from(&moments, normal, *distance).unwrap_or(0.0)
+            }
+            (Kind::Pressure { surface: None, .. }, Reading::Sph { .. }) => {
+                let (weighted, weights) = (sum(0), sum(1));
+                if weights > 0.0 {
+                    weighted / weights
+                } else {
+                    0.0
+                }
+            }
+            (Kind::Pressure { surface: None, .. }, Reading::Mps { .. }) => {
+                let mut best = (f64::INFINITY, 0.0);
+                for p in parts {
+                    if p[0] < best.0 {
+                        best = (p[0], p[1]);
+                    }
+                }
+                best.1
+            }
+            (
+                Kind::Force {
+                    into_solid,
+                    component,
+                    ..
+                },
+                _,
+            ) => (into_solid * sum(0))[*component],
+        }
+    }
+}
+
+fn part_sph<const D: usize, K: SphKernel<f64, D>>(
+    probe: &Kind<D>,
+    ctx: &ProbeContext<'_, f64, D>,
+    params: &meshfree_sph::SphParameters<f64, D>,
+    kernel: &K,
+    out: &mut [f64],
+) {
+    let p = ctx.particles;
+    let positions = p.positions();
+    let fluid = |b: usize| p.kinds()[b].is_fluid();
+    match probe {
+        Kind::Gauge(_) => unreachable!("a gauge's part is its fractions (SceneProbe::part)"),
         Kind::Pressure {
             position,
             surface: Some((normal, distance)),
             ..
-        } => surface_pressure(
-            kernel,
-            ctx,
-            p.positions(),
-            |b| p.kinds()[b].is_fluid().then(|| (volume, p.pressures()[b])),
-            position,
-            normal,
-            *distance,
-        )
-        .unwrap_or(0.0),
-        Kind::Pressure { position, .. } => nearest_pressure(
-            ctx,
-            p.positions(),
-            |b| (p.kinds()[b] == ParticleKind::Wall).then(|| p.pressures()[b]),
-            position,
-        )
-        .unwrap_or(0.0),
-        Kind::Force {
-            members,
-            into_solid,
-            component,
         } => {
-            // The face area of a wall particle, l0^(D-1) (per unit width in 2D).
-            let area = (1..D).fold(1.0, |a, _| a * l0);
-            let force = pressure_force(
-                p.len(),
-                |b| members[p.ids()[b] as usize].then(|| (p.pressures()[b], area)),
-                into_solid,
+            let sums = surface_moments(
+                kernel,
+                ctx,
+                positions,
+                |b| {
+                    let rho = p.densities()[b];
+                    fluid(b).then(|| (p.masses()[b] / rho, params.pressure(rho)))
+                },
+                position,
+                normal,
+                *distance,
             );
-            force[*component]
+            out.copy_from_slice(&sums.to_array());
+        }
+        Kind::Pressure { shepard_point, .. } => {
+            out.copy_from_slice(&shepard_sums(
+                kernel,
+                ctx,
+                positions,
+                |b| fluid(b).then(|| params.pressure(p.densities()[b])),
+                shepard_point,
+            ));
+        }
+        Kind::Force { .. } => unreachable!("SPH's force probe is gathered"),
+    }
+}
+
+fn part_mps<const D: usize>(
+    probe: &Kind<D>,
+    ctx: &ProbeContext<'_, f64, D>,
+    l0: f64,
+    kernel: &WendlandC2<f64, D>,
+    out: &mut [f64],
+) {
+    let p = ctx.particles;
+    // As `sample_mps`: the volume l0^D, the face area l0^(D−1).
+    let volume = (0..D).fold(1.0, |v, _| v * l0);
+    match probe {
+        Kind::Gauge(_) => unreachable!("a gauge's part is its fractions (SceneProbe::part)"),
+        Kind::Pressure {
+            position,
+            surface: Some((normal, distance)),
+            ..
+        } => {
+            let sums = surface_moments(
+                kernel,
+                ctx,
+                p.positions(),
+                |b| p.kinds()[b].is_fluid().then(|| (volume, p.pressures()[b])),
+                position,
+                normal,
+                *distance,
+            );
+            out.copy_from_slice(&sums.to_array());
+        }
+        Kind::Pressure { position, .. } => {
+            let near = nearest(
+                ctx,
+                p.positions(),
+                |b| (p.kinds()[b] == ParticleKind::Wall).then(|| p.pressures()[b]),
+                position,
+            );
+            let (distance, pressure) = near.map_or((f64::INFINITY, 0.0), |(r, _, p)| (r, p));
+            out.copy_from_slice(&[distance, pressure]);
+        }
+        Kind::Force { members, .. } => {
+            let area = (1..D).fold(1.0, |a, _| a * l0);
+            out[0] = (0..p.len())
+                .filter(|&b| members[p.ids()[b] as usize])
+                .fold(0.0, |sum, b| sum + p.pressures()[b] * area);
         }
     }
 }
