@@ -21,8 +21,9 @@ pub fn data_file(name: &str) -> String {
 /// gauges H1–H4 and the pressure sensors P1–P8 of `cases.md`, compared with the measured H2,
 /// H4, P1 and P3 of the repository's `data/kleefsman_experiment.csv` ([`data_file`]; a plot
 /// whose data file is missing is skipped with a warning). SPH runs with mDBC walls, the
-/// low-dissipation Riemann term between fluid particles (`sph.riemann`) and Fourtakas'
-/// diffusion also next to walls (`sph.diffusion = "fourtakas_full"`);
+/// low-dissipation Riemann term between fluid particles (`sph.riemann`), Fourtakas'
+/// diffusion between fluid particles (`sph.diffusion = "fourtakas"`) and the free surface
+/// without tension (`sph.free_surface_pressure = "non_negative"`);
 /// [`SphSettings::use_paper_pair_law`](crate::SphSettings::use_paper_pair_law) gives
 /// the paper's formulation back. MPS runs the mixed source of Tanaka & Masunaga (2010,
 /// `mps.source = "mixed"`); `mps.source = None` gives the paper's Eq. (13) back.
@@ -94,7 +95,12 @@ pub fn kleefsman(method: Method, dp: f64, t_end: f64) -> Result<Scene, SceneErro
             // paper's formulation (docs/validation-history.md, "The dp 0.03 run, and the choice"):
             // the impact rings less and the P1 impulse converges on both readings.
             s.sph.riemann = Some(true);
-            s.sph.diffusion = Some("fourtakas_full".into());
+            // Chosen by measurement on this case at dp 0.05 and 0.04 against the tension case
+            // (docs/validation.md, "SPH's suction on the top of the box"): no suction on the
+            // top of the box over the impact, and with the diffusion off the walls no water
+            // through the floor; both complete 6 s, where the tension case stopped at dp 0.04.
+            s.sph.diffusion = Some("fourtakas".into());
+            s.sph.free_surface_pressure = Some("non_negative".into());
             // Chosen by measurement at dp 0.05 against Eq. (13) (docs/validation.md, "MPS's
             // impact: the mixed source"): the velocity-divergence term restores the impact
             // that Eq. (13)'s relaxation of 0.01 smears (first P1 peak by Eq. 16 9.4 kPa at

@@ -64,6 +64,13 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let pos = self.particles.positions();
         let (solid_pos, fluid_pos) = pos.split_at(solid);
         let sides = &self.fields.sides;
+        // Every term below is ≥ 0 where the kernel falls off monotonically (every kernel of
+        // meshfree-kernels; checked on 256 radii, as a user's kernel need not), and adding a
+        // non-negative term never lowers a rounded sum: a particle whose fluid neighbours
+        // already reach the threshold is in the bulk whatever its solids add, so they are not
+        // searched (most of the fluid; the flag is the same bit).
+        let falls_off = (1..=256)
+            .all(|k| kernel.gradient_factor(c.support * T::of(k as f64 / 256.0)) <= T::zero());
         let flags = &mut self.fields.free_surface;
         flags.resize(fluid_pos.len(), false);
         flags
@@ -72,18 +79,20 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             .with_min_len(256)
             .for_each(|(i, flag)| {
                 let mut divergence = T::zero();
-                let mut add = |b: &PairSide<T, D>, r: T| {
+                let add = |divergence: &mut T, b: &PairSide<T, D>, r: T| {
                     if r < c.support {
-                        divergence -=
+                        *divergence -=
                             b.mass * b.inverse_density * r * r * kernel.gradient_factor(r);
                     }
                 };
                 fluid_search.for_each_neighbour(fluid_pos, i, |nb| {
-                    add(&sides[solid + nb.index], nb.distance)
+                    add(&mut divergence, &sides[solid + nb.index], nb.distance)
                 });
-                solid_search.for_each_near_point(solid_pos, &fluid_pos[i], |nb| {
-                    add(&sides[nb.index], nb.distance)
-                });
+                if divergence < threshold || !falls_off {
+                    solid_search.for_each_near_point(solid_pos, &fluid_pos[i], |nb| {
+                        add(&mut divergence, &sides[nb.index], nb.distance)
+                    });
+                }
                 *flag = divergence < threshold;
             });
         if let Some(halo) = self.halo.as_mut() {
