@@ -12,13 +12,14 @@
 //! | what crossed, and the time spent in MPI | [`ExchangeStats`] |
 //!
 //! Scenes run decomposed through `meshfree_scene::run_decomposed` (`mpirun -np N meshfree run
-//! scene.toml`: probes on rank 0 from the gathered particles, a VTU piece a rank, checkpoint
+//! scene.toml`: probes read on each rank over its own particles and combined, or on rank 0 from
+//! the gathered particles for SPH's force probe and a user's; a VTU piece a rank, checkpoint
 //! parts), built on [`DistributedSph::owned_particles`], [`DistributedSph::gather`] and the
 //! parts above.
 //!
-//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB) or moving solids; the Verlet
-//! integrator; a global coarse level for the pressure solve. See `docs/scale-out.md` in the
-//! repository.
+//! Not yet decomposed: MPS with per-particle λ (BiCGSTAB); the Verlet integrator; a multigrid
+//! under the pressure solve's one coarsest level (gathered on every rank) past a few hundred
+//! ranks; GPU ranks. See `docs/scale-out.md` in the repository.
 //!
 //! ```no_run
 //! use meshfree_core::{ParticleKind, ParticleSet, Vector};

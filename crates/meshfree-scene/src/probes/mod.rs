@@ -537,6 +537,28 @@ impl<const D: usize> SceneProbe<D> {
     }
 }
 
+/// The surface reading's part: the moments of its node (`sensor`: position on the face, unit
+/// normal into the fluid, the node's distance), from `volume_pressure(b)` of the particles
+/// that count.
+fn surface_part<const D: usize, K: SphKernel<f64, D>>(
+    kernel: &K,
+    ctx: &ProbeContext<'_, f64, D>,
+    volume_pressure: impl Fn(usize) -> Option<(f64, f64)>,
+    (position, normal, distance): (&Vector<f64, D>, &Vector<f64, D>, f64),
+    out: &mut [f64],
+) {
+    let sums = surface_moments(
+        kernel,
+        ctx,
+        ctx.particles.positions(),
+        volume_pressure,
+        position,
+        normal,
+        distance,
+    );
+    out.copy_from_slice(&sums.to_array());
+}
+
 fn part_sph<const D: usize, K: SphKernel<f64, D>>(
     probe: &Kind<D>,
     ctx: &ProbeContext<'_, f64, D>,
@@ -553,21 +575,16 @@ fn part_sph<const D: usize, K: SphKernel<f64, D>>(
             position,
             surface: Some((normal, distance)),
             ..
-        } => {
-            let sums = surface_moments(
-                kernel,
-                ctx,
-                positions,
-                |b| {
-                    let rho = p.densities()[b];
-                    fluid(b).then(|| (p.masses()[b] / rho, params.pressure(rho)))
-                },
-                position,
-                normal,
-                *distance,
-            );
-            out.copy_from_slice(&sums.to_array());
-        }
+        } => surface_part(
+            kernel,
+            ctx,
+            |b| {
+                let rho = p.densities()[b];
+                fluid(b).then(|| (p.masses()[b] / rho, params.pressure(rho)))
+            },
+            (position, normal, *distance),
+            out,
+        ),
         Kind::Pressure { shepard_point, .. } => {
             out.copy_from_slice(&shepard_sums(
                 kernel,
@@ -589,7 +606,7 @@ fn part_mps<const D: usize>(
     out: &mut [f64],
 ) {
     let p = ctx.particles;
-    // As `sample_mps`: the volume l0^D, the face area l0^(D−1).
+    // The volume l0^D of a particle and the face area l0^(D−1) it stands for.
     let volume = (0..D).fold(1.0, |v, _| v * l0);
     match probe {
         Kind::Gauge(_) => unreachable!("a gauge's part is its fractions (SceneProbe::part)"),
@@ -597,18 +614,13 @@ fn part_mps<const D: usize>(
             position,
             surface: Some((normal, distance)),
             ..
-        } => {
-            let sums = surface_moments(
-                kernel,
-                ctx,
-                p.positions(),
-                |b| p.kinds()[b].is_fluid().then(|| (volume, p.pressures()[b])),
-                position,
-                normal,
-                *distance,
-            );
-            out.copy_from_slice(&sums.to_array());
-        }
+        } => surface_part(
+            kernel,
+            ctx,
+            |b| p.kinds()[b].is_fluid().then(|| (volume, p.pressures()[b])),
+            (position, normal, *distance),
+            out,
+        ),
         Kind::Pressure { position, .. } => {
             let near = nearest(
                 ctx,
