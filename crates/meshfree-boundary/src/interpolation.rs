@@ -118,12 +118,7 @@ impl<const D: usize> Moments<D> {
 
     /// Adds the sums of [`to_array`](Self::to_array) from another set of neighbours: the
     /// moments over the union of the two (the sums are linear in the neighbours).
-    pub fn add_array(&mut self, sums: &[f64]) {
-        assert_eq!(
-            sums.len(),
-            MOMENTS_LEN,
-            "a moments array has {MOMENTS_LEN} sums"
-        );
+    pub fn add_array(&mut self, sums: &[f64; MOMENTS_LEN]) {
         for (row, values) in self.matrix.iter_mut().enumerate() {
             for (entry, &v) in values.iter_mut().zip(&sums[4 * row..4 * row + 4]) {
                 *entry += v;

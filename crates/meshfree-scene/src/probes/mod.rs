@@ -504,7 +504,10 @@ impl<const D: usize> SceneProbe<D> {
             ) => {
                 let mut moments = Moments::<D>::new();
                 for p in parts {
-                    moments.add_array(p);
+                    // A surface reading's part is its MOMENTS_LEN sums (part_len).
+                    if let Ok(sums) = <&[f64; MOMENTS_LEN]>::try_from(*p) {
+                        moments.add_array(sums);
+                    }
                 }
                 surface_pressure_from(&moments, normal, *distance).unwrap_or(0.0)
             }
