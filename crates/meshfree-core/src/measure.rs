@@ -33,6 +33,24 @@ pub fn surge_front<T: Real, const D: usize, Q>(
 where
     Q: PointQuery<T, D> + ?Sized,
 {
+    surge_front_noting_unconnected(query, positions, is_fluid, axis, upper, |_| {})
+}
+
+/// [`surge_front`], calling `unconnected(i)` for each fluid particle it found without a fluid
+/// neighbour while farther than the front found so far: every such particle farther than the
+/// returned front is among them (in a decomposed run, the particles whose neighbours may lie on
+/// another rank).
+pub fn surge_front_noting_unconnected<T: Real, const D: usize, Q>(
+    query: &Q,
+    positions: &[Vector<T, D>],
+    is_fluid: impl Fn(usize) -> bool,
+    axis: usize,
+    upper: bool,
+    mut unconnected: impl FnMut(usize),
+) -> Option<T>
+where
+    Q: PointQuery<T, D> + ?Sized,
+{
     let sign = if upper { T::one() } else { -T::one() };
     let mut front: Option<T> = None;
     for (i, x) in positions.iter().enumerate() {
@@ -46,6 +64,8 @@ where
         });
         if connected {
             front = Some(reach);
+        } else {
+            unconnected(i);
         }
     }
     front.map(|f| sign * f)

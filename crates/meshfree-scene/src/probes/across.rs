@@ -23,6 +23,7 @@
 //! rank 0 ([`ProbeSet::reads_across`]).
 
 use super::{Entry, FrontProbe, Kind, ProbeSet, Reading};
+use meshfree_core::measure::surge_front_noting_unconnected;
 use meshfree_core::{PointQuery, ProbeContext, Vector};
 
 impl<const D: usize> ProbeSet<D> {
@@ -68,24 +69,16 @@ impl<const D: usize> ProbeSet<D> {
                 continue;
             };
             let sign = front.sign();
-            let mut farthest: Option<f64> = None;
             let mut lonely = Vec::new();
-            // The loop of `surge_front`, keeping the particles it finds unconnected.
-            for (i, x) in positions.iter().enumerate() {
-                let reach = sign * x[front.axis];
-                if !fluid(i) || farthest.is_some_and(|f| reach <= f) {
-                    continue;
-                }
-                let mut connected = false;
-                ctx.visit_near_point(positions, x, &mut |nb| {
-                    connected |= nb.index != i && fluid(nb.index);
-                });
-                if connected {
-                    farthest = Some(reach);
-                } else {
-                    lonely.push(i);
-                }
-            }
+            let farthest = surge_front_noting_unconnected(
+                ctx,
+                positions,
+                fluid,
+                front.axis,
+                front.upper,
+                |i| lonely.push(i),
+            )
+            .map(|f| sign * f);
             front.own_farthest = farthest;
             for i in lonely {
                 if farthest.is_none_or(|f| sign * positions[i][front.axis] > f) {
@@ -135,7 +128,8 @@ impl<const D: usize> ProbeSet<D> {
         out
     }
 
-    /// The row from every rank's candidates and parts.
+    /// The row from every rank's candidates and parts (every probe of a set read across has
+    /// one column: probe `j` writes `out[j]`).
     fn combine(&self, candidates: &[Vec<f64>], parts: &[Vec<f64>], out: &mut [f64]) {
         let mut at = 0;
         for (j, entry) in self.probes.iter().enumerate() {
@@ -143,7 +137,7 @@ impl<const D: usize> ProbeSet<D> {
                 Entry::Scene(probe) => {
                     let len = probe.part_len();
                     let each: Vec<&[f64]> = parts.iter().map(|p| &p[at..at + len]).collect();
-                    out[j_column(&self.widths, j)] = probe.finish(&each);
+                    out[j] = probe.finish(&each);
                     at += len;
                 }
                 Entry::Front(front) => {
@@ -162,7 +156,7 @@ impl<const D: usize> ProbeSet<D> {
                         }
                     }
                     at = flag;
-                    out[j_column(&self.widths, j)] = if farthest == f64::NEG_INFINITY {
+                    out[j] = if farthest == f64::NEG_INFINITY {
                         f64::NAN
                     } else {
                         sign * farthest
@@ -172,11 +166,6 @@ impl<const D: usize> ProbeSet<D> {
             }
         }
     }
-}
-
-/// The column of probe `j` (scene probes have one).
-fn j_column(widths: &[usize], j: usize) -> usize {
-    widths[..j].iter().sum()
 }
 
 /// The positions of probe `j`'s candidates among `records`.

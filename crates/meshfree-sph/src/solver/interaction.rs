@@ -64,13 +64,11 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
         let pos = self.particles.positions();
         let (solid_pos, fluid_pos) = pos.split_at(solid);
         let sides = &self.fields.sides;
-        // Every term below is ≥ 0 where the kernel falls off monotonically (every kernel of
-        // meshfree-kernels; checked on 256 radii, as a user's kernel need not), and adding a
-        // non-negative term never lowers a rounded sum: a particle whose fluid neighbours
-        // already reach the threshold is in the bulk whatever its solids add, so they are not
-        // searched (most of the fluid; the flag is the same bit).
-        let falls_off = (1..=256)
-            .all(|k| kernel.gradient_factor(c.support * T::of(k as f64 / 256.0)) <= T::zero());
+        // Every term below is ≥ 0 where the kernel falls off, and adding a non-negative term
+        // never lowers a rounded sum: a particle whose fluid neighbours already reach the
+        // threshold is in the bulk whatever its solids add, so they are not searched (most of
+        // the fluid; the flag is the same bit).
+        let falls_off = self.kernel_falls_off;
         let flags = &mut self.fields.free_surface;
         flags.resize(fluid_pos.len(), false);
         flags

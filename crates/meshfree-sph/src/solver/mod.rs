@@ -74,6 +74,10 @@ pub struct SphSolver<
     params: SphParameters<T, D>,
     constants: PairConstants<T, D>,
     kernel: K,
+    /// Whether the kernel falls off monotonically over its support (`(dW/dr)/r ≤ 0`, every
+    /// kernel of meshfree-kernels; checked on 256 radii, as a user's kernel need not): the
+    /// free-surface detection may then stop adding terms once its sum reaches the threshold.
+    kernel_falls_off: bool,
     boundary: B,
     particles: ParticleSet<T, D>,
     fields: Fields<T, D>,
@@ -179,6 +183,8 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
 
         let constants = PairConstants::new(&params, &kernel);
         let support = kernel.support_radius();
+        let kernel_falls_off = (1..=256)
+            .all(|k| kernel.gradient_factor(support * T::of(k as f64 / 256.0)) <= T::zero());
         let (lo, hi) = (params.domain_min, params.domain_max);
         let k = params.cells_per_support as usize;
         let mut solid_search =
@@ -247,6 +253,7 @@ impl<T: Real, const D: usize, K: SphKernel<T, D>, B: SphBoundary<T, D>, S: PairS
             params,
             constants,
             kernel,
+            kernel_falls_off,
             boundary,
             particles,
             fluid_search,
